@@ -1,0 +1,81 @@
+"""Env steps per second of the jitted JAX env under `lax.scan`, random actions.
+
+    python benchmarks/env_throughput.py --num-envs 4096 --steps 1000
+
+Noise (sigma 2), dropout (10 %), an intermittent window (L = 50) and the four-trajectory mix are
+on. Actions are drawn in bulk before timing (uniform in [-1, 1]) and streamed through the scan.
+Prints a table and writes JSON with the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import jax
+import jax.numpy as jnp
+
+import uavland_jax
+from uavland_jax import UAVLanding
+
+
+def machine() -> dict:
+    cpu = platform.processor() or "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "jax": jax.__version__, "backend": jax.default_backend(),
+            "uavland_jax": uavland_jax.__version__}
+
+
+def measure(num_envs: int, steps: int, repeats: int = 3) -> dict:
+    env = UAVLanding(trajectory=("linear", "circular", "random1", "random2"), noise_std=2.0,
+                     dropout_prob=0.1, window_len=50)
+    actions = jax.random.uniform(jax.random.key(1), (steps, num_envs, env.action_size), minval=-1, maxval=1)
+    step = jax.vmap(env.step)
+
+    @jax.jit
+    def run(state, actions):
+        def body(s, a):
+            s = step(s, a)
+            return s, s.reward.sum()
+        state, rewards = jax.lax.scan(body, state, actions)
+        return state, rewards.sum()
+
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(0), num_envs))
+    t0 = time.perf_counter()
+    jax.block_until_ready(run(state, actions))
+    compile_s = time.perf_counter() - t0
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(run(state, actions))
+        best = min(best, time.perf_counter() - t0)
+    return {"num_envs": num_envs, "steps": steps, "seconds": best, "first_call_s": compile_s,
+            "steps_per_s": num_envs * steps / best}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--num-envs", type=int, nargs="+", default=[4096])
+    parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--out", default="benchmarks/results/env_throughput.json")
+    args = parser.parse_args()
+    if min(args.num_envs) < 1 or args.steps < 1:
+        parser.error("--num-envs and --steps must be positive")
+    rows = [measure(n, args.steps) for n in args.num_envs]
+    print(f"| envs | steps/s | best of 3 (s) | first call (s) |\n|---:|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r['num_envs']} | {r['steps_per_s']:.3g} | {r['seconds']:.3f} | {r['first_call_s']:.2f} |")
+    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+    with open(args.out, "w") as f:
+        json.dump({"machine": machine(), "results": rows}, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,18 @@
+"""Small shared pieces for the tests."""
+
+import jax
+import jax.numpy as jnp
+
+from uavland_jax.env import EpisodeParams
+
+
+def episode(trajectory=0, noise_std=0.0, window_len=0, window_start=1):
+    return EpisodeParams(jnp.int32(trajectory), jnp.float32(noise_std), jnp.int32(window_len), jnp.int32(window_start))
+
+
+def run(env, state, actions):
+    """Steps one env through actions (T, action_size); returns the stacked states."""
+    def body(s, a):
+        s = env.step(s, a)
+        return s, s
+    return jax.lax.scan(body, state, actions)[1]

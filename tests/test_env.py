@@ -1,0 +1,134 @@
+import brax.envs
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from brax.envs.wrappers import training as brax_training
+
+from helpers import episode, run
+from uavland_jax.env import EnvParams, UAVLanding
+
+MIX = dict(trajectory=("linear", "circular", "random1", "random2"), noise_std=(0.0, 2.0), window_len=(0, 40),
+           dropout_prob=0.1, latency_steps=2)
+
+
+def test_registered_with_brax(key):
+    env = brax.envs.get_environment("uav_landing", trajectory="circular", noise_std=1.5, window_len=20)
+    assert isinstance(env, UAVLanding)
+    assert env.params.noise_std == (1.5,) and env.observation_size == 12 and env.action_size == 2
+    state = env.reset(key)
+    assert state.obs.shape == (12,)
+    assert {"dist", "height", "success", "crash"} <= set(state.metrics)
+
+
+def test_step_equal_under_jit_and_vmap(key):
+    env = UAVLanding(**MIX)
+    keys = jax.random.split(key, 8)
+    actions = jax.random.uniform(jax.random.key(1), (8, 2), minval=-1, maxval=1)
+    one = [env.step(env.reset(k), a) for k, a in zip(keys, actions)]
+    jitted = [jax.jit(env.step)(jax.jit(env.reset)(k), a) for k, a in zip(keys, actions)]
+    batched = jax.vmap(env.step)(jax.vmap(env.reset)(keys), actions)
+    for i in range(8):
+        chex.assert_trees_all_close(one[i], jitted[i], atol=1e-5)
+        chex.assert_trees_all_close(one[i], jax.tree.map(lambda x: x[i], batched), atol=1e-5)
+
+
+def test_same_seed_same_rollout_and_other_seed_differs(key):
+    env = UAVLanding(**MIX)
+    actions = jnp.full((300, 2), 0.1)
+    roll = jax.jit(lambda k: run(env, env.reset(k), actions))
+    a, b, c = roll(key), roll(key), roll(jax.random.key(7))
+    chex.assert_trees_all_equal(a, b)
+    assert not np.allclose(a.obs, c.obs)
+
+
+@pytest.mark.parametrize("bad", [jnp.nan, jnp.inf, -jnp.inf])
+def test_non_finite_actions_never_reach_the_state(key, bad):
+    env = UAVLanding(action_dims=3, **MIX)
+    actions = jnp.full((100, 3), bad).at[::3, 0].set(0.5)
+    steps = run(env, env.reset(key), actions)
+    for leaf in jax.tree.leaves(steps):
+        if jnp.issubdtype(leaf.dtype, jnp.floating):
+            assert bool(jnp.all(jnp.isfinite(leaf)))
+
+
+def _state_with(env, key, uav_pos, uav_vel=(0.0, 0.0, 0.0), plat_pos=(0.0, 0.0, 0.0)):
+    state = env.reset_with(key, episode())
+    sim = state.pipeline_state.replace(
+        uav_pos=jnp.array(uav_pos, jnp.float32), uav_vel=jnp.array(uav_vel, jnp.float32),
+        plat_pos=jnp.array(plat_pos, jnp.float32), plat_vel=jnp.zeros(3, jnp.float32),
+    )
+    obs = jnp.concatenate([sim.uav_pos, sim.uav_vel, sim.plat_pos, sim.plat_vel])
+    return state.replace(pipeline_state=sim, obs=obs)
+
+
+def test_success_terminates_a_landing_episode(key):
+    env = UAVLanding(action_dims=3, trajectory="linear", linear_speed=(0.0, 0.0))
+    state = _state_with(env, key, uav_pos=(0.3, 0.0, 0.12), uav_vel=(0.0, 0.0, -1.0))
+    state = env.step(state, env.velocity_to_action(jnp.array([0.0, 0.0, -1.0])))
+    assert float(state.metrics["success"]) == 1.0 and float(state.done) == 1.0
+    assert float(state.info["truncation"]) == 0.0 and float(state.reward) == 10.0
+
+
+def test_crash_off_the_platform_terminates(key):
+    env = UAVLanding(action_dims=3, trajectory="linear", linear_speed=(0.0, 0.0))
+    state = _state_with(env, key, uav_pos=(2.0, 0.0, 0.05), uav_vel=(0.0, 0.0, -2.0))
+    state = env.step(state, env.velocity_to_action(jnp.array([0.0, 0.0, -3.0])))
+    assert float(state.metrics["crash"]) == 1.0 and float(state.metrics["success"]) == 0.0
+    assert float(state.done) == 1.0 and float(state.info["truncation"]) == 0.0
+
+
+def test_time_limit_is_truncation_not_termination(key):
+    env = UAVLanding(mode="tracking", max_steps=30)
+    steps = run(env, env.reset(key), jnp.zeros((30, 2)))
+    assert np.all(np.asarray(steps.done)[:-1] == 0) and float(steps.done[-1]) == 1.0
+    assert float(steps.info["truncation"][-1]) == 1.0
+
+
+def test_tracking_mode_holds_altitude(key):
+    env = UAVLanding(mode="tracking", action_dims=3)
+    steps = run(env, env.reset(key), jnp.full((200, 3), -1.0))
+    np.testing.assert_array_equal(steps.pipeline_state.uav_pos[:, 2], 5.0)
+
+
+def test_rules_read_the_observation_not_the_truth(key):
+    """With a huge noise the 2-D mode's vertical command follows the noisy height."""
+    env = UAVLanding(noise_std=4.0)
+    clean = UAVLanding()
+    state = env.reset(key)
+    noisy_vz = env.action_to_velocity(jnp.zeros(2), state.obs)[2]
+    true_obs = jnp.concatenate([state.pipeline_state.uav_pos, state.pipeline_state.uav_vel,
+                                state.pipeline_state.plat_pos, state.pipeline_state.plat_vel])
+    assert float(noisy_vz) != float(clean.action_to_velocity(jnp.zeros(2), true_obs)[2])
+
+
+def test_brax_training_wrappers_run_the_env():
+    env = brax_training.wrap(UAVLanding(**MIX), episode_length=50)
+    state = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(0), 4))  # Brax uses raw uint32 keys
+    step = jax.jit(env.step)
+    for _ in range(60):
+        state = step(state, jnp.zeros((4, 2)))
+    assert state.obs.shape == (4, 12) and bool(jnp.all(jnp.isfinite(state.obs)))
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(noise_std=-1.0), "noise_std"),
+        (dict(noise_std=(0.0, float("nan"))), "noise_std"),
+        (dict(window_len=700, max_steps=600), "window_len"),
+        (dict(dt=0.0), "dt must be positive"),
+        (dict(dt=-0.05), "dt must be positive"),
+        (dict(mode="hover"), "mode"),
+        (dict(action_dims=4), "action_dims"),
+        (dict(dropout_prob=1.0), "dropout_prob"),
+        (dict(latency_steps=-1), "latency_steps"),
+        (dict(circle_speed=(1.0, 9.0)), "circle_speed"),
+    ],
+)
+def test_invalid_parameters_fail_at_construction(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        EnvParams(**kwargs)
+    with pytest.raises(ValueError, match=message):
+        UAVLanding(**kwargs)

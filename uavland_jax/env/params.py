@@ -1,0 +1,142 @@
+"""Every constant of the simulator, validated once at construction (never inside jit).
+
+Frame: world frame, x east, y north, z up, origin at the arena centre, SI units. The paper's
+vertical speed is positive when descending; ours is positive when climbing. `paper_vz_to_up` is
+the one place that converts between the two.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Sequence
+
+MODES = ("landing", "tracking")
+
+
+def paper_vz_to_up(vz_paper):
+    """Paper sign (positive = descend, Eq. 1) to our frame (positive = climb)."""
+    return -vz_paper
+
+
+def _as_tuple(value) -> tuple:
+    if isinstance(value, (str, int, float)):
+        return (value,)
+    return tuple(value)
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvParams:
+    """Constants of one environment. Fields that take a tuple define a per-episode mix: each
+    episode draws one value uniformly from the tuple (domain randomisation)."""
+
+    # Task.
+    mode: str = "landing"  # "landing" (from 5 m, §4.3) or "tracking" (altitude held, §4.2)
+    action_dims: int = 2  # 2: agent gives vx, vy and Table 2 gives vz; 3: agent gives all three
+    dt: float = 0.05  # s, 20 Hz control (§4.1)
+    max_steps: int = 600  # steps per episode before truncation (30 s)
+
+    # UAV: a point mass whose velocity follows the command through a first-order lag.
+    tau: float = 0.25  # s, velocity time constant
+    accel_max: float = 10.0  # m/s^2, bound on the norm of the acceleration
+    uav_vxy_max: float = 10.0  # m/s, |vx|, |vy| (Eq. 1)
+    uav_vz_paper: tuple[float, float] = (-1.0, 3.0)  # m/s, paper sign: climb 1, descend 3 (Eq. 1)
+    start_altitude: float = 5.0  # m (§4.2, §4.3)
+    init_offset_max: float = 4.0  # m, initial horizontal UAV-platform offset, uniform in a disc
+
+    # Platform: on the ground (z = 0), inside the arena.
+    platform_v_max: float = 5.0  # m/s, |vx|, |vy| (Eq. 1)
+    arena_size: tuple[float, float] = (37.0, 85.0)  # m, x by y (§4.1)
+    spawn_margin: float = 5.0  # m, platform starts at least this far from a wall
+
+    # Trajectories (see trajectories.py). A name or a tuple of names to mix.
+    trajectory: str | tuple[str, ...] = "linear"
+    linear_speed: tuple[float, float] = (1.0, 5.0)  # m/s, drawn uniformly per episode
+    circle_radius: tuple[float, float] = (5.0, 15.0)  # m
+    circle_speed: tuple[float, float] = (1.0, 5.0)  # m/s along the circle
+    random1_rate: float = 0.5  # 1/s, mean rate of velocity re-draws
+    random1_accel: float = 2.0  # m/s^2, bound while turning to a new velocity
+    random2_theta: float = 0.5  # 1/s, Ornstein-Uhlenbeck mean reversion of the velocity
+    random2_sigma: float = 3.0  # m/s/sqrt(s), Ornstein-Uhlenbeck diffusion
+
+    # Sensors. The noise and window fields take a tuple to mix per episode.
+    noise_std: float | tuple[float, ...] = 0.0  # m and m/s, Gaussian, added to all 12 values
+    noise_on_uav: bool = True  # False: the UAV's own 6 values are exact
+    window_len: int | tuple[int, ...] = 0  # steps of the intermittent window (§4.2), 0 = none
+    dropout_prob: float = 0.0  # per-step probability that the observation is not updated
+    latency_steps: int = 0  # fixed delay of the observation, in steps
+
+    # Reward (Eq. 3) and task thresholds.
+    lost_dist: float = 6.0  # m, beyond this the reward is -10 and the UAV climbs back
+    land_dist: float = 0.8  # m, reward +10 below this; landing needs it too (§3.1)
+    land_height: float = 0.1  # m, landing needs height below this (§3.1)
+    track_dist: float = 3.0  # m, a tracked step for TSR (Eq. 10)
+
+    def __post_init__(self):
+        object.__setattr__(self, "trajectory", _as_tuple(self.trajectory))
+        object.__setattr__(self, "noise_std", tuple(float(s) for s in _as_tuple(self.noise_std)))
+        object.__setattr__(self, "window_len", tuple(int(w) for w in _as_tuple(self.window_len)))
+        for name in ("arena_size", "uav_vz_paper", "linear_speed", "circle_radius", "circle_speed"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
+        self.validate()
+
+    def validate(self) -> None:
+        from uavland_jax.env.trajectories import registered_trajectories
+
+        def require(ok: bool, message: str) -> None:
+            if not ok:
+                raise ValueError(message)
+
+        require(self.mode in MODES, f"mode must be one of {MODES}, got {self.mode!r}")
+        require(self.action_dims in (2, 3), f"action_dims must be 2 or 3, got {self.action_dims}")
+        require(self.dt > 0, f"dt must be positive, got {self.dt}")
+        require(self.max_steps >= 2, f"max_steps must be at least 2, got {self.max_steps}")
+        require(self.tau > 0, f"tau must be positive, got {self.tau}")
+        require(self.accel_max > 0, f"accel_max must be positive, got {self.accel_max}")
+        require(self.uav_vxy_max > 0, f"uav_vxy_max must be positive, got {self.uav_vxy_max}")
+        lo, hi = self.uav_vz_paper
+        require(lo < 0 < hi, f"uav_vz_paper must bracket 0 (climb < 0 < descend), got {self.uav_vz_paper}")
+        require(self.start_altitude > self.land_height, "start_altitude must exceed land_height")
+        require(self.init_offset_max >= 0, "init_offset_max must be non-negative")
+        require(self.platform_v_max > 0, "platform_v_max must be positive")
+        require(len(self.arena_size) == 2 and min(self.arena_size) > 0, "arena_size must be two positive lengths")
+        require(0 <= self.spawn_margin < min(self.arena_size) / 2, "spawn_margin must leave room inside the arena")
+        known = registered_trajectories()
+        require(len(self.trajectory) > 0, "trajectory must name at least one trajectory")
+        for name in self.trajectory:
+            require(name in known, f"unknown trajectory {name!r}; known: {', '.join(known)}")
+        _check_range(self.linear_speed, "linear_speed", 0.0, self.platform_v_max)
+        _check_range(self.circle_speed, "circle_speed", 0.0, self.platform_v_max)
+        _check_range(self.circle_radius, "circle_radius", 0.0, min(self.arena_size) / 2 - 0.5)
+        require(self.random1_rate >= 0 and self.random1_accel > 0, "random1_rate >= 0 and random1_accel > 0 required")
+        require(self.random2_theta > 0 and self.random2_sigma >= 0, "random2_theta > 0 and random2_sigma >= 0 required")
+        require(len(self.noise_std) > 0, "noise_std needs at least one value")
+        for sigma in self.noise_std:
+            require(sigma >= 0 and sigma == sigma and sigma != float("inf"), f"noise_std must be finite and >= 0, got {sigma}")
+        require(len(self.window_len) > 0, "window_len needs at least one value")
+        for length in self.window_len:
+            require(
+                0 <= length <= self.max_steps - 1,
+                f"window_len must be in [0, max_steps - 1 = {self.max_steps - 1}], got {length}",
+            )
+        require(0 <= self.dropout_prob < 1, f"dropout_prob must be in [0, 1), got {self.dropout_prob}")
+        require(0 <= self.latency_steps < self.max_steps, f"latency_steps must be in [0, max_steps), got {self.latency_steps}")
+        require(0 < self.land_dist < self.track_dist <= self.lost_dist, "need 0 < land_dist < track_dist <= lost_dist")
+        require(self.land_height > 0, "land_height must be positive")
+
+    @property
+    def half_arena(self) -> tuple[float, float]:
+        return (self.arena_size[0] / 2, self.arena_size[1] / 2)
+
+    @property
+    def vz_up_limits(self) -> tuple[float, float]:
+        """(lowest, highest) vertical speed in our frame, m/s: (-descend max, climb max)."""
+        climb_paper, descend_paper = self.uav_vz_paper
+        return (paper_vz_to_up(descend_paper), paper_vz_to_up(climb_paper))
+
+    def replace(self, **changes) -> "EnvParams":
+        return dataclasses.replace(self, **changes)
+
+
+def _check_range(bounds: Sequence[float], name: str, low: float, high: float) -> None:
+    if len(bounds) != 2 or not (low <= bounds[0] <= bounds[1] <= high):
+        raise ValueError(f"{name} must be (min, max) with {low} <= min <= max <= {high:g}, got {tuple(bounds)}")

@@ -1,0 +1,230 @@
+"""The UAV tracking-and-landing POMDP as a Brax `Env`, registered as "uav_landing".
+
+Observation (`state.obs`, shape (12,), Eq. 2 in the order of Eq. 1, world frame, z up):
+
+    | index | value                         | unit |
+    | 0-2   | UAV x, y, z                   | m    |
+    | 3-5   | UAV vx, vy, vz                | m/s  |
+    | 6-8   | platform x, y, z (z = 0)      | m    |
+    | 9-11  | platform vx, vy, vz (vz = 0)  | m/s  |
+
+every value as the sensors give it: with noise, latency and held steps. Action: in [-1, 1],
+(vx, vy) scaled by uav_vxy_max; with action_dims=3 a third value mapped onto the vertical
+limits. With action_dims=2 the vertical speed comes from Table 2 applied to the observation.
+Reward, termination and every metric use the true state.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from uavland_jax.env import random
+from uavland_jax.env.dynamics import platform_step, uav_step
+from uavland_jax.env.landing_rules import landing_vz
+from uavland_jax.env.params import EnvParams
+from uavland_jax.env.reward import crashed, horizontal_dist, landed, tracking_reward
+from uavland_jax.env.sensors import OBS_SIZE, in_window, noisy_reading, sense, true_observation
+from uavland_jax.env.trajectories import INIT_RANDOMS, STEP_RANDOMS, get_trajectory
+
+with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional GPU backend prints on import
+    from brax.envs.base import Env, State
+
+_RESET_COUNTER = 0xFFFFFFFF  # step counters never reach it, so reset draws are their own stream
+_STEP_RANDOMS = OBS_SIZE + STEP_RANDOMS + 1  # observation noise, trajectory, dropout
+
+
+@struct.dataclass
+class EpisodeParams:
+    """Per-episode parameters, traced so one batch can mix them and one jit can sweep them."""
+
+    trajectory: jax.Array  # int32, index into UAVLanding.trajectory_names (the env's mix)
+    noise_std: jax.Array  # float32, m and m/s
+    window_len: jax.Array  # int32, steps of the intermittent window, 0 = none
+    window_start: jax.Array  # int32, first held observation index, in [1, max_steps - window_len]
+
+
+@struct.dataclass
+class SimState:
+    """The true state (our frame) and the bookkeeping of one episode."""
+
+    uav_pos: jax.Array  # (3,) m
+    uav_vel: jax.Array  # (3,) m/s
+    plat_pos: jax.Array  # (3,) m, z = 0
+    plat_vel: jax.Array  # (3,) m/s, vz = 0
+    traj_aux: jax.Array  # (AUX_SIZE,) the trajectory's private state
+    episode: EpisodeParams
+    seed: jax.Array  # uint32, seed of this episode's counter-based random stream
+    step: jax.Array  # int32, index of the current observation
+    queue: jax.Array  # (latency_steps, 12) readings not yet released by the sensor
+
+
+class UAVLanding(Env):
+    """Quadrotor tracking and landing on a moving platform (see the module docstring)."""
+
+    def __init__(self, params: EnvParams | None = None, **overrides):
+        params = params if params is not None else EnvParams()
+        self.params = params.replace(**overrides) if overrides else params
+        p = self.params
+        # An episode's trajectory index points into this tuple; a one-trajectory env pays for
+        # one trajectory only (under vmap a switch evaluates every branch).
+        self.trajectory_names = p.trajectory
+        self._trajectories = [get_trajectory(name) for name in self.trajectory_names]
+        self._mix_trajectory = jnp.arange(len(self.trajectory_names), dtype=jnp.int32)
+        self._mix_noise = jnp.array(p.noise_std, jnp.float32)
+        self._mix_window = jnp.array(p.window_len, jnp.int32)
+
+    # Brax Env interface.
+    @property
+    def observation_size(self) -> int:
+        return OBS_SIZE
+
+    @property
+    def action_size(self) -> int:
+        return self.params.action_dims
+
+    @property
+    def backend(self) -> str:
+        return "jax"
+
+    def reset(self, rng: jax.Array) -> State:
+        return self.reset_from_seed(random.seed_from_key(rng))
+
+    def step(self, state: State, action: jax.Array) -> State:
+        p, sim = self.params, state.pipeline_state
+        command = self.action_to_velocity(action, state.obs)
+        uav_pos, uav_vel = uav_step(sim.uav_pos, sim.uav_vel, command, p)
+
+        step = sim.step + 1
+        u = random.uniforms(sim.seed, step, _STEP_RANDOMS)
+        traj_aux, plat_v2 = self._trajectory_step(sim, u[OBS_SIZE : OBS_SIZE + STEP_RANDOMS])
+        plat_p2, plat_v2 = platform_step(sim.plat_pos[:2], plat_v2, p)
+        plat_pos, plat_vel = _on_ground(plat_p2), _on_ground(plat_v2)
+        # Without this barrier XLA recomputes the hash and trajectory inside every consumer.
+        plat_pos, plat_vel, uav_pos, uav_vel = jax.lax.optimization_barrier((plat_pos, plat_vel, uav_pos, uav_vel))
+
+        ep = sim.episode
+        hold = in_window(step, ep.window_start, ep.window_len) | (u[-1] < p.dropout_prob)
+        truth = true_observation(uav_pos, uav_vel, plat_pos, plat_vel)
+        queue, obs = sense(sim.queue, state.obs, truth, random.normal(u[:OBS_SIZE]), ep.noise_std, hold, p)
+
+        sim = sim.replace(
+            uav_pos=uav_pos, uav_vel=uav_vel, plat_pos=plat_pos, plat_vel=plat_vel,
+            traj_aux=traj_aux, step=step, queue=queue,
+        )
+        dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
+        success = landed(height, dist, p) & (p.mode == "landing")
+        crash = crashed(height, dist, p)
+        terminated = success | crash
+        truncated = (step >= p.max_steps) & ~terminated
+        reward = tracking_reward(dist, p)
+        done = (terminated | truncated).astype(jnp.float32)
+        info = dict(state.info, truncation=truncated.astype(jnp.float32))
+        return State(sim, obs, reward, done, self._metrics(sim, dist, height, success, crash), info)
+
+    # Beyond the Brax interface.
+    def sample_episode(self, u: jax.Array) -> EpisodeParams:
+        """Draws the per-episode parameters from the configured mix, given 4 U(0, 1) values."""
+
+        def pick(values, x):
+            return values[jnp.minimum((x * values.shape[0]).astype(jnp.int32), values.shape[0] - 1)]
+
+        window_len = pick(self._mix_window, u[2])
+        slots = self.params.max_steps - window_len  # start in [1, max_steps - L]
+        window_start = 1 + jnp.minimum((u[3] * slots).astype(jnp.int32), slots - 1)
+        return EpisodeParams(pick(self._mix_trajectory, u[0]), pick(self._mix_noise, u[1]), window_len, window_start)
+
+    def reset_from_seed(self, seed: jax.Array, episode: EpisodeParams | None = None) -> State:
+        """A fresh episode from a uint32 seed; `episode` overrides the mix (for sweeps)."""
+        p = self.params
+        u = random.uniforms(seed, _RESET_COUNTER, 4 + 2 + INIT_RANDOMS + 2)
+        episode = self.sample_episode(u[:4]) if episode is None else _as_episode(episode)
+        half = jnp.asarray(p.half_arena, jnp.float32)
+        spawn = (2 * u[4:6] - 1) * (half - p.spawn_margin)
+        branches = [lambda r, x, t=t: t.init(r, x, p) for t in self._trajectories]
+        plat_p2, plat_v2, traj_aux = _switch(episode.trajectory, branches, u[6 : 6 + INIT_RANDOMS], spawn)
+        plat_p2, plat_v2 = jnp.clip(plat_p2, -half, half), jnp.clip(plat_v2, -p.platform_v_max, p.platform_v_max)
+        radius = p.init_offset_max * jnp.sqrt(u[-2])
+        angle = 2 * jnp.pi * u[-1]
+        offset = radius * jnp.stack([jnp.cos(angle), jnp.sin(angle)])
+        uav_pos = jnp.concatenate([plat_p2 + offset, jnp.array([p.start_altitude], jnp.float32)])
+        uav_vel = jnp.zeros(3, jnp.float32)
+        plat_pos, plat_vel = _on_ground(plat_p2), _on_ground(plat_v2)
+
+        truth = true_observation(uav_pos, uav_vel, plat_pos, plat_vel)
+        gauss = random.normal(random.uniforms(seed, 0, OBS_SIZE))
+        reading = noisy_reading(truth, gauss, episode.noise_std, p)
+        queue = jnp.broadcast_to(reading, (p.latency_steps, OBS_SIZE))  # the sensor's past readings
+        sim = SimState(
+            uav_pos=uav_pos, uav_vel=uav_vel, plat_pos=plat_pos, plat_vel=plat_vel, traj_aux=traj_aux,
+            episode=episode, seed=jnp.asarray(seed, jnp.uint32), step=jnp.zeros((), jnp.int32), queue=queue,
+        )
+        dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
+        zero = jnp.zeros((), jnp.float32)
+        metrics = self._metrics(sim, dist, height, jnp.zeros((), bool), jnp.zeros((), bool))
+        return State(sim, reading, zero, zero, metrics, {"truncation": zero})
+
+    def reset_with(self, rng: jax.Array, episode: EpisodeParams) -> State:
+        """A fresh episode with the given per-episode parameters."""
+        return self.reset_from_seed(random.seed_from_key(rng), episode)
+
+    def action_to_velocity(self, action: jax.Array, obs: jax.Array) -> jax.Array:
+        """[-1, 1] action to a velocity command (m/s, our frame). Non-finite values act as 0
+        (NaN) or the bound (inf), so they never reach the state."""
+        p = self.params
+        action = jnp.clip(jnp.nan_to_num(action, nan=0.0, posinf=1.0, neginf=-1.0), -1.0, 1.0)
+        vxy = action[:2] * p.uav_vxy_max
+        if p.mode == "tracking":
+            vz = jnp.zeros((), jnp.float32)  # altitude held (§4.2)
+        elif p.action_dims == 3:
+            low, high = p.vz_up_limits
+            vz = low + (action[2] + 1.0) * 0.5 * (high - low)
+        else:
+            vz = landing_vz(*observed_height_dist(obs), p)
+        return jnp.concatenate([vxy, vz[None]])
+
+    def velocity_to_action(self, velocity: jax.Array) -> jax.Array:
+        """Inverse of action_to_velocity for a physical command (m/s): (vx, vy[, vz])."""
+        p = self.params
+        action = velocity[:2] / p.uav_vxy_max
+        if p.action_dims == 3:
+            low, high = p.vz_up_limits
+            action = jnp.concatenate([action, (2.0 * (velocity[2] - low) / (high - low) - 1.0)[None]])
+        return jnp.clip(action, -1.0, 1.0)
+
+    def _trajectory_step(self, sim, u):
+        p = self.params
+        branches = [lambda a, x, v, r, t=t: t.step(a, x, v, r, p) for t in self._trajectories]
+        return _switch(sim.episode.trajectory, branches, sim.traj_aux, sim.plat_pos[:2], sim.plat_vel[:2], u)
+
+    def _metrics(self, sim, dist, height, success, crash):
+        err = sim.uav_pos[:2] - sim.plat_pos[:2]
+        f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+        return {
+            "dist": f(dist), "height": f(height), "success": f(success), "crash": f(crash),
+            "tracked": f(dist < self.params.track_dist), "err_x": f(err[0]), "err_y": f(err[1]),
+        }
+
+
+def observed_height_dist(obs: jax.Array):
+    """Height (Zu - Zt) and horizontal distance as the observation gives them."""
+    return obs[..., 2] - obs[..., 8], horizontal_dist(obs[..., 0:3], obs[..., 6:9])
+
+
+def _switch(index, branches, *args):
+    return branches[0](*args) if len(branches) == 1 else jax.lax.switch(index, branches, *args)
+
+
+def _on_ground(xy):
+    return jnp.concatenate([xy, jnp.zeros(1, jnp.float32)])
+
+
+def _as_episode(episode: EpisodeParams) -> EpisodeParams:
+    return EpisodeParams(
+        jnp.asarray(episode.trajectory, jnp.int32), jnp.asarray(episode.noise_std, jnp.float32),
+        jnp.asarray(episode.window_len, jnp.int32), jnp.asarray(episode.window_start, jnp.int32),
+    )

@@ -1,0 +1,1 @@
+"""Metrics and protocols of the paper's evaluation."""

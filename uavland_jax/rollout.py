@@ -1,0 +1,49 @@
+"""Run a controller over a batch of envs with `lax.scan`, recording chosen per-step values."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+
+from uavland_jax.control.base import Controller
+from uavland_jax.env.uav_landing import EpisodeParams, UAVLanding
+
+
+def record_metrics(state, action):
+    """The default record: the env's metrics and done flag (true state only)."""
+    return dict(state.metrics, done=state.done)
+
+
+def record_everything(state, action):
+    """Per-step true state, observation, action and flags, for dumps and plots."""
+    sim = state.pipeline_state
+    return dict(
+        state.metrics, done=state.done, reward=state.reward, obs=state.obs, action=action,
+        uav_pos=sim.uav_pos, uav_vel=sim.uav_vel, plat_pos=sim.plat_pos, plat_vel=sim.plat_vel,
+    )
+
+
+def rollout(env: UAVLanding, controller: Controller, key: jax.Array, num_envs: int, num_steps: int,
+            episodes: EpisodeParams | None = None, record: Callable = record_metrics):
+    """Runs num_envs episodes of num_steps steps (no reset: steps after `done` are to be masked,
+    see evaluation.metrics.alive_mask). `episodes`, batched over envs, fixes the per-episode
+    parameters; otherwise each env draws them from the env's mix. Returns records stacked as
+    (num_steps, num_envs, ...), with the initial state's record first (num_steps + 1 rows)."""
+    keys = jax.random.split(key, num_envs)
+    if episodes is None:
+        states = jax.vmap(env.reset)(keys)
+    else:
+        states = jax.vmap(env.reset_with)(keys, episodes)
+    carry = jax.vmap(controller.init)(states.obs, states.pipeline_state.episode)
+    first = jax.vmap(record)(states, jnp.zeros((num_envs, env.action_size), jnp.float32))
+
+    def body(c, _):
+        state, ctrl = c
+        ctrl, action = jax.vmap(controller.act)(ctrl, state.obs)
+        state = jax.vmap(env.step)(state, action)
+        return (state, ctrl), jax.vmap(record)(state, action)
+
+    (_, _), rows = jax.lax.scan(body, (states, carry), None, length=num_steps)
+    return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rows)
