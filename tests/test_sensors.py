@@ -73,3 +73,14 @@ def test_latency_delays_the_observation_by_k_steps(key):
     np.testing.assert_array_equal(np.asarray(steps.obs)[k:], truth[:-k])
     # Before k readings exist, the sensor repeats its first one.
     np.testing.assert_array_equal(np.asarray(steps.obs)[:k], np.broadcast_to(state.obs, (k, 12)))
+
+
+def test_one_jit_sweeps_sigma_through_traced_episode_params(key):
+    env = UAVLanding(trajectory="linear")
+    sigmas = jnp.repeat(jnp.array([0.0, 1.0, 3.0]), 1000)
+    episodes = jax.vmap(lambda s: episode(noise_std=s))(sigmas)
+    states = jax.jit(jax.vmap(env.reset_with))(jax.random.split(key, sigmas.shape[0]), episodes)
+    sim = states.pipeline_state
+    truth = jnp.concatenate([sim.uav_pos, sim.uav_vel, sim.plat_pos, sim.plat_vel], axis=-1)
+    err = np.asarray(states.obs - truth).reshape(3, 1000 * 12)
+    np.testing.assert_allclose(err.std(axis=1), [0.0, 1.0, 3.0], atol=0.05)
