@@ -21,18 +21,19 @@ from uavland_jax.evaluation.metrics import episode_metrics
 from uavland_jax.rollout import rollout
 
 TRAJECTORIES = ("linear", "circular", "random1", "random2")
+CONTROLLERS = {"pid": pid_controller}
 
 
 def evaluate(controller_name: str, trajectory: str, mode: str, episodes: int, seed: int, **env_kwargs) -> dict:
     env = UAVLanding(mode=mode, trajectory=trajectory, **env_kwargs)
-    controller = pid_controller(env)
+    controller = CONTROLLERS[controller_name](env)
     run = jax.jit(lambda key: episode_metrics(rollout(env, controller, key, episodes, env.params.max_steps)))
     return {name: np.asarray(value) for name, value in run(jax.random.key(seed)).items()}
 
 
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--controller", choices=["pid"], default="pid", help="controller to evaluate")
+    parser.add_argument("--controller", choices=sorted(CONTROLLERS), default="pid", help="controller to evaluate")
     parser.add_argument("--episodes", type=int, default=1000, help="episodes per table cell")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise-std", type=float, default=0.0, help="sensor noise sigma (m, m/s)")

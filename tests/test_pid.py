@@ -10,8 +10,8 @@ from uavland_jax.evaluation.metrics import episode_metrics
 from uavland_jax.rollout import record_everything, rollout
 
 
-def straight_line(env, n):
-    """The Fig. 10 setting: a straight line at 3 m/s."""
+def straight_line(n):
+    """n episodes of the env's first trajectory (the Fig. 10 setting with linear_speed 3 m/s)."""
     return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), episode())
 
 
@@ -20,7 +20,7 @@ OPEN_FIELD = dict(arena_size=(2000.0, 2000.0), spawn_margin=100.0)  # no wall wi
 
 def test_pid_follows_a_3mps_straight_line_within_the_landing_radius():
     env = UAVLanding(mode="tracking", trajectory="linear", linear_speed=(3.0, 3.0), **OPEN_FIELD)
-    records = rollout(env, pid_controller(env), jax.random.key(0), 64, 600, straight_line(env, 64), record_everything)
+    records = rollout(env, pid_controller(env), jax.random.key(0), 64, 600, straight_line(64), record_everything)
     dist = np.asarray(records["dist"])
     assert dist[200:].max() < env.params.land_dist  # after 10 s, always inside 0.8 m
 
@@ -29,14 +29,14 @@ def test_literal_reading_lags_by_v_over_ki():
     """Documents why we add feed-forward: the literal law trails at v / kI = 3 / 3.5 m."""
     env = UAVLanding(mode="tracking", trajectory="linear", linear_speed=(3.0, 3.0), **OPEN_FIELD)
     controller = pid_controller(env, feedforward=False)
-    records = rollout(env, controller, jax.random.key(0), 16, 600, straight_line(env, 16))
+    records = rollout(env, controller, jax.random.key(0), 16, 600, straight_line(16))
     lag = np.asarray(records["dist"])[300:]  # steady state
     np.testing.assert_allclose(np.median(lag), 3.0 / TABLE_A1["linear"][2], rtol=0.05)
 
 
 def test_pid_lands_on_the_straight_line_at_sigma_0():
     env = UAVLanding(trajectory="linear", linear_speed=(3.0, 3.0))
-    m = episode_metrics(rollout(env, pid_controller(env), jax.random.key(1), 200, 600, straight_line(env, 200)))
+    m = episode_metrics(rollout(env, pid_controller(env), jax.random.key(1), 200, 600, straight_line(200)))
     assert float(m["landed"].mean()) > 0.95
 
 
@@ -57,6 +57,6 @@ def test_pid_actions_are_finite_under_noise_and_dropout(action_dims):
 def test_default_derivative_filter_does_not_ring():
     """At sigma 0 on a linear platform the UAV's acceleration stays small (no Nyquist ringing)."""
     env = UAVLanding(mode="tracking", trajectory="linear", linear_speed=(3.0, 3.0), **OPEN_FIELD)
-    records = rollout(env, pid_controller(env), jax.random.key(0), 16, 600, straight_line(env, 16), record_everything)
+    records = rollout(env, pid_controller(env), jax.random.key(0), 16, 600, straight_line(16), record_everything)
     accel = np.abs(np.diff(np.asarray(records["uav_vel"])[300:, :, :2], axis=0)) / env.params.dt
     assert accel.mean() < 0.5

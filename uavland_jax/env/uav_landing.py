@@ -141,6 +141,7 @@ class UAVLanding(Env):
     def reset_from_seed(self, seed: jax.Array, episode: EpisodeParams | None = None) -> State:
         """A fresh episode from a uint32 seed; `episode` overrides the mix (for sweeps)."""
         p = self.params
+        # Draws: 4 for the episode mix, 2 for the spawn point, the trajectory's, 2 for the UAV offset.
         u = random.uniforms(seed, _RESET_COUNTER, 4 + 2 + INIT_RANDOMS + 2)
         episode = self.sample_episode(u[:4]) if episode is None else _as_episode(episode)
         half = jnp.asarray(p.half_arena, jnp.float32)
