@@ -16,3 +16,8 @@ def run(env, state, actions):
         s = env.step(s, a)
         return s, s
     return jax.lax.scan(body, state, actions)[1]
+
+
+def truth(sim):
+    """The true 12-value state in Eq. 1 order, written out here rather than taken from the package."""
+    return jnp.concatenate([sim.uav_pos, sim.uav_vel, sim.plat_pos, sim.plat_vel], axis=-1)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from brax.envs.wrappers import training as brax_training
 
-from helpers import episode, run
+from helpers import episode, run, truth
 from uavland_jax.env import EnvParams, UAVLanding
 
 MIX = dict(trajectory=("linear", "circular", "random1", "random2"), noise_std=(0.0, 2.0), window_len=(0, 40),
@@ -59,8 +59,7 @@ def _state_with(env, key, uav_pos, uav_vel=(0.0, 0.0, 0.0), plat_pos=(0.0, 0.0, 
         uav_pos=jnp.array(uav_pos, jnp.float32), uav_vel=jnp.array(uav_vel, jnp.float32),
         plat_pos=jnp.array(plat_pos, jnp.float32), plat_vel=jnp.zeros(3, jnp.float32),
     )
-    obs = jnp.concatenate([sim.uav_pos, sim.uav_vel, sim.plat_pos, sim.plat_vel])
-    return state.replace(pipeline_state=sim, obs=obs)
+    return state.replace(pipeline_state=sim, obs=truth(sim))
 
 
 def test_success_terminates_a_landing_episode(key):
@@ -98,9 +97,7 @@ def test_rules_read_the_observation_not_the_truth(key):
     clean = UAVLanding()
     state = env.reset(key)
     noisy_vz = env.action_to_velocity(jnp.zeros(2), state.obs)[2]
-    true_obs = jnp.concatenate([state.pipeline_state.uav_pos, state.pipeline_state.uav_vel,
-                                state.pipeline_state.plat_pos, state.pipeline_state.plat_vel])
-    assert float(noisy_vz) != float(clean.action_to_velocity(jnp.zeros(2), true_obs)[2])
+    assert float(noisy_vz) != float(clean.action_to_velocity(jnp.zeros(2), truth(state.pipeline_state))[2])
 
 
 def test_brax_training_wrappers_run_the_env():

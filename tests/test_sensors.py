@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from helpers import episode, run
+from helpers import episode, run, truth
 from uavland_jax.env import UAVLanding
 
 STEPS = 200
@@ -36,10 +36,7 @@ def test_empirical_noise_sigma(key, sigma):
     env = UAVLanding(trajectory="linear", noise_std=sigma)
     states = jax.vmap(env.reset)(jax.random.split(key, 2000))
     steps = jax.vmap(lambda s: run(env, s, hover_actions(50)))(states)
-    truth = jnp.concatenate(
-        [steps.pipeline_state.uav_pos, steps.pipeline_state.uav_vel, steps.pipeline_state.plat_pos,
-         steps.pipeline_state.plat_vel], axis=-1)
-    err = np.asarray(steps.obs - truth).reshape(-1, 12)
+    err = np.asarray(steps.obs - truth(steps.pipeline_state)).reshape(-1, 12)
     assert np.abs(err.mean(0)).max() < 0.02 * sigma
     np.testing.assert_allclose(err.std(0), sigma, rtol=0.03)
     # Gaussian, not merely the right variance: about 4.55 % beyond 2 sigma.
@@ -68,9 +65,7 @@ def test_latency_delays_the_observation_by_k_steps(key):
     env = UAVLanding(trajectory="circular", latency_steps=k)
     state = env.reset(key)
     steps = run(env, state, jnp.tile(jnp.array([[0.3, -0.2]]), (40, 1)))
-    sim = steps.pipeline_state
-    truth = np.concatenate([sim.uav_pos, sim.uav_vel, sim.plat_pos, sim.plat_vel], axis=-1)
-    np.testing.assert_array_equal(np.asarray(steps.obs)[k:], truth[:-k])
+    np.testing.assert_array_equal(np.asarray(steps.obs)[k:], np.asarray(truth(steps.pipeline_state))[:-k])
     # Before k readings exist, the sensor repeats its first one.
     np.testing.assert_array_equal(np.asarray(steps.obs)[:k], np.broadcast_to(state.obs, (k, 12)))
 
@@ -80,7 +75,5 @@ def test_one_jit_sweeps_sigma_through_traced_episode_params(key):
     sigmas = jnp.repeat(jnp.array([0.0, 1.0, 3.0]), 1000)
     episodes = jax.vmap(lambda s: episode(noise_std=s))(sigmas)
     states = jax.jit(jax.vmap(env.reset_with))(jax.random.split(key, sigmas.shape[0]), episodes)
-    sim = states.pipeline_state
-    truth = jnp.concatenate([sim.uav_pos, sim.uav_vel, sim.plat_pos, sim.plat_vel], axis=-1)
-    err = np.asarray(states.obs - truth).reshape(3, 1000 * 12)
+    err = np.asarray(states.obs - truth(states.pipeline_state)).reshape(3, 1000 * 12)
     np.testing.assert_allclose(err.std(axis=1), [0.0, 1.0, 3.0], atol=0.05)
