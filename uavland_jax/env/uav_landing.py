@@ -60,7 +60,7 @@ class SimState:
     episode: EpisodeParams
     seed: jax.Array  # uint32, seed of this episode's counter-based random stream
     step: jax.Array  # int32, index of the current observation
-    queue: jax.Array  # (latency_steps, 12) readings not yet released by the sensor
+    queue: jax.Array  # (max(latency_steps, 1), 12) readings not yet released (unused without latency)
 
 
 class UAVLanding(Env):
@@ -159,7 +159,8 @@ class UAVLanding(Env):
         truth = true_observation(uav_pos, uav_vel, plat_pos, plat_vel)
         gauss = random.normal(random.uniforms(seed, 0, OBS_SIZE))
         reading = noisy_reading(truth, gauss, episode.noise_std, p)
-        queue = jnp.broadcast_to(reading, (p.latency_steps, OBS_SIZE))  # the sensor's past readings
+        # The sensor's past readings; one row even without latency, since checkpoints cannot hold empty arrays.
+        queue = jnp.broadcast_to(reading, (max(p.latency_steps, 1), OBS_SIZE))
         sim = SimState(
             uav_pos=uav_pos, uav_vel=uav_vel, plat_pos=plat_pos, plat_vel=plat_vel, traj_aux=traj_aux,
             episode=episode, seed=jnp.asarray(seed, jnp.uint32), step=jnp.zeros((), jnp.int32), queue=queue,

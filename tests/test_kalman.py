@@ -1,0 +1,99 @@
+"""The Kalman filter: it beats the raw sensor on a noisy track, follows it at sigma 0, and does
+not reuse held observations."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from uavland_jax import UAVLanding
+from uavland_jax.control.hybrid import HybridPolicy, hybrid_controller
+from uavland_jax.control.kalman import KalmanConfig, kalman_init, kalman_step
+from uavland_jax.rollout import rollout
+
+from helpers import episode, truth
+
+
+def constant_velocity_track(sigma, steps=400, seed=0):
+    """UAV hovering (zero command), platform at constant velocity: true and observed states."""
+    env = UAVLanding(mode="tracking", trajectory="linear", action_dims=3)
+    state = env.reset_with(jax.random.key(seed), episode(0, sigma))
+    zero = env.velocity_to_action(jnp.zeros(3))
+
+    def body(s, _):
+        s = env.step(s, zero)
+        return s, (truth(s.pipeline_state), s.obs)
+
+    first = (truth(state.pipeline_state), state.obs)
+    _, (true, obs) = jax.lax.scan(body, state, None, length=steps)
+    return env, first, true, obs
+
+
+def filtered(env, first_obs, obs, sigma, config=KalmanConfig()):
+    def body(kf, o):
+        kf = kalman_step(kf, jnp.zeros(3), o, sigma, env.params, config)
+        return kf, kf.mean
+    return jax.lax.scan(body, kalman_init(first_obs, sigma, env.params, config), obs)[1]
+
+
+def test_filter_reduces_the_error_of_a_noisy_constant_velocity_track():
+    sigma = 2.0
+    env, (_, first_obs), true, obs = constant_velocity_track(sigma)
+    est = filtered(env, first_obs, obs, sigma)
+    late = slice(100, None)
+    rel = lambda x: x[:, 6:8] - x[:, 0:2]  # noqa: E731
+    raw_err = np.sqrt(np.mean((rel(obs) - rel(true))[late] ** 2))
+    kf_err = np.sqrt(np.mean((rel(est) - rel(true))[late] ** 2))
+    assert raw_err > 2.0  # sqrt(2) * sigma per axis
+    assert kf_err < 0.5 * raw_err
+    vel_err = np.sqrt(np.mean((est[:, 9:11] - true[:, 9:11])[late] ** 2))
+    assert vel_err < 0.5 * sigma
+
+
+def test_filter_follows_the_sensor_at_sigma_zero():
+    env, (_, first_obs), true, obs = constant_velocity_track(0.0, steps=50)
+    est = filtered(env, first_obs, obs, 0.0)
+    np.testing.assert_allclose(est, true, atol=0.02)
+
+
+def test_held_observations_are_not_fused_twice():
+    env, (_, first_obs), _, obs = constant_velocity_track(3.0, steps=2)
+    p = env.params
+    kf = kalman_step(kalman_init(first_obs, 3.0, p), jnp.zeros(3), obs[0], 3.0, p)
+    again = kalman_step(kf, jnp.zeros(3), obs[0], 3.0, p)  # the sensor held its reading
+    # Held: only the prediction, so every variance grows instead of shrinking.
+    assert (again.cov[:, 0] > kf.cov[:, 0]).all()
+
+
+def test_hybrid_without_filter_matches_the_env_rules():
+    """The 'none' perception reads the raw observation: with the same actor it flies exactly the
+    vz that the env's own Table 2 (action_dims=2) flies."""
+    kwargs = dict(mode="landing", trajectory="random1", noise_std=1.0)
+    env3, env2 = UAVLanding(action_dims=3, **kwargs), UAVLanding(action_dims=2, **kwargs)
+    policy = HybridPolicy(env3.params, filter="none")
+    actor = lambda x: jnp.tanh(x[..., 6:8] - x[..., 0:2])  # noqa: E731  any fixed function of the input
+    hybrid = hybrid_controller(env3, policy, actor)
+    key = jax.random.key(3)
+    records3 = rollout(env3, hybrid, key, 8, 200)
+
+    def act2(carry, obs):
+        carry, action = hybrid.act(carry, obs)
+        return carry, action[:2]
+
+    records2 = rollout(env2, hybrid._replace(act=act2), key, 8, 200)
+    np.testing.assert_allclose(records3["height"], records2["height"], atol=1e-4)
+    np.testing.assert_allclose(records3["dist"], records2["dist"], atol=1e-4)
+
+
+def test_vertical_priority_leaves_the_descent_its_acceleration():
+    env = UAVLanding(mode="landing", action_dims=3)
+    known_height = KalmanConfig(known_start=False)  # take the height from the observation below
+    policy = HybridPolicy(env.params, kalman=known_height)
+    p = env.params
+    belief = policy.perceive_first(jnp.zeros(12).at[2].set(0.5).at[5].set(-1.5), 0.0)  # descending at 1.5 m/s
+    command = policy.command(jnp.array([1.0, -1.0]), belief)  # a hard horizontal demand
+    gain = (1.0 - np.exp(-p.dt / p.tau)) / p.dt
+    accel = gain * (np.asarray(command) - np.asarray(belief.mean[3:6]))
+    assert np.linalg.norm(accel) <= p.accel_max * (1 + 1e-5)
+    np.testing.assert_allclose(command[2], -0.25, rtol=1e-5)  # Table 2's 0.5 h, untouched
+    free = HybridPolicy(env.params, kalman=known_height, vertical_priority=False).command(jnp.array([1.0, -1.0]), belief)
+    np.testing.assert_allclose(free[:2], [10.0, -10.0])

@@ -1,0 +1,101 @@
+"""train.py end to end on tiny runs: bad input, checkpoints, resume, non-finite losses; eval.py
+on the checkpoint."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import eval as eval_script
+import train as train_script
+from uavland_jax.agents.ddpg.saved import load_run
+from uavland_jax.checkpoint import latest_step
+
+TINY = ["--num-envs", "8", "--steps-per-epoch", "10", "--total-steps", "320", "--eval-every", "2",
+        "--checkpoint-every", "1", "--eval-episodes", "2", "--buffer-size", "1000", "--batch-size", "32",
+        "--warmup", "64", "--updates-per-step", "2", "--trajectory", "linear"]
+
+
+def one_error_line(capsys):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: "), err
+    return err[0]
+
+
+@pytest.mark.parametrize("argv", [["--trajectory", "figure8"], ["--num-envs", "0"], ["--num-envs", "many"],
+                                  ["--no-such-flag"], ["--noise-std", "-1"]])
+def test_bad_flags_give_one_line_and_exit_2(argv, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        train_script.main(argv + ["--run-dir", str(tmp_path / "run")])
+    assert exit_.value.code == 2
+    one_error_line(capsys)
+    assert not (tmp_path / "run").exists()
+
+
+def test_run_dir_that_is_a_file(tmp_path, capsys):
+    path = tmp_path / "file"
+    path.write_text("keep me")
+    with pytest.raises(SystemExit) as exit_:
+        train_script.main(TINY + ["--run-dir", str(path)])
+    assert exit_.value.code == 2 and "is a file" in one_error_line(capsys)
+    assert path.read_text() == "keep me"
+
+
+def test_resume_from_an_unreadable_checkpoint(tmp_path, capsys):
+    broken = tmp_path / "run" / "checkpoints" / "320"
+    broken.mkdir(parents=True)
+    (broken / "garbage").write_text("not a checkpoint")
+    with pytest.raises(SystemExit) as exit_:
+        train_script.main(["--run-dir", str(tmp_path / "run"), "--resume"])
+    assert exit_.value.code == 2 and "cannot resume" in one_error_line(capsys)
+
+
+def final_actor(run_dir):
+    return load_run(run_dir)[1].actor_params
+
+
+def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, capsys):
+    whole, split = tmp_path / "whole", tmp_path / "split"
+    assert train_script.main(TINY + ["--run-dir", str(whole)]) == 0
+    assert "final checkpoint" in capsys.readouterr().out
+    # A time budget stops the second run after its first epoch; --resume continues it.
+    assert train_script.main(TINY + ["--run-dir", str(split), "--time-budget", "1e-9"]) == 0
+    assert latest_step(split / "checkpoints") == 80
+    assert train_script.main(["--run-dir", str(split), "--resume"]) == 0
+    assert latest_step(split / "checkpoints") == 320
+    for a, b in zip(jax.tree.leaves(final_actor(whole)), jax.tree.leaves(final_actor(split))):
+        np.testing.assert_array_equal(a, b)
+    lines = (split / "metrics.jsonl").read_text().splitlines()
+    assert len(lines) == 4  # one record an epoch, across both invocations
+    # An existing run is never overwritten.
+    with pytest.raises(SystemExit):
+        train_script.main(TINY + ["--run-dir", str(whole)])
+
+
+def test_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, capsys):
+    args = train_script.parse(train_script.TrainArgs, TINY + ["--run-dir", str(tmp_path / "run")])
+    trainer, eval_env = train_script.build(args)
+    good_epoch = trainer.epoch
+
+    def poisoned(ts):  # the third epoch's loss is NaN
+        ts, stats = good_epoch(ts)
+        return ts, dict(stats, critic_loss=jnp.where(ts.env_steps > 160, jnp.nan, stats["critic_loss"]))
+
+    trainer.epoch = poisoned
+    assert train_script.train(args, trainer, eval_env, None) == 1
+    assert "non-finite loss" in capsys.readouterr().err
+    assert latest_step(tmp_path / "run" / "checkpoints") == 160
+    load_run(tmp_path / "run")  # still readable
+
+
+def test_num_seeds_trains_several_agents_and_eval_reads_the_checkpoint(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert train_script.main(TINY + ["--run-dir", str(run), "--num-seeds", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "± " in out  # the spread over seeds
+    kernel = final_actor(run)["params"]["fc1"]["kernel"]
+    assert kernel.shape[0] == 2 and not np.allclose(kernel[0], kernel[1])
+    assert eval_script.main(["--checkpoint", str(run), "--agent", "1", "--episodes", "4", "--trajectories", "linear"]) == 0
+    assert "| linear |" in capsys.readouterr().out
+    assert eval_script.main(["--checkpoint", str(tmp_path / "nowhere"), "--episodes", "4"]) == 2
+    one_error_line(capsys)

@@ -1,0 +1,120 @@
+"""The paper's hybrid strategy (§3.1): a learned actor gives the horizontal velocity, Table 2's
+rules give the vertical. Both read only the sensors, through one of two perceptions:
+
+- "kalman": the Kalman filter of `kalman.py` (noise-robust; the default),
+- "none": the raw observation, memoryless, as in the paper (`--faithful`).
+
+The actor's input is made here too, so training and evaluation feed it the same numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+
+from uavland_jax.control.base import Controller
+from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step, position_var
+from uavland_jax.env.landing_rules import landing_vz
+from uavland_jax.env.params import EnvParams
+from uavland_jax.env.uav_landing import SimState, UAVLanding, observed_height_dist
+
+FILTERS = ("kalman", "none")
+_SCALE = 5.0  # m and m/s: typical relative distances and speeds, to keep network inputs near 1
+
+
+@dataclasses.dataclass(frozen=True)
+class HybridPolicy:
+    """How the actor and the landing rules perceive the observations, and what the actor sees."""
+
+    params: EnvParams
+    filter: str = "kalman"
+    kalman: KalmanConfig = KalmanConfig()
+    vertical_priority: bool = True  # keep the vertical command flyable within the accel bound
+
+    def __post_init__(self):
+        if self.filter not in FILTERS:
+            raise ValueError(f"filter must be one of {FILTERS}, got {self.filter!r}")
+
+    @property
+    def actor_input_size(self) -> int:
+        return 10 if self.filter == "kalman" else 12
+
+    def perceive_first(self, obs, noise_std) -> KalmanState:
+        belief = kalman_init(obs, noise_std, self.params, self.kalman)
+        return belief.replace(mean=obs) if self.filter == "none" else belief
+
+    def perceive(self, belief: KalmanState, command, obs, noise_std) -> KalmanState:
+        """The belief after `command` was flown and `obs` came back."""
+        if self.filter == "none":
+            return belief.replace(mean=obs, last_obs=obs)
+        return kalman_step(belief, command, obs, noise_std, self.params, self.kalman)
+
+    def actor_input(self, belief: KalmanState) -> jax.Array:
+        m = belief.mean
+        if self.filter == "none":  # the paper's 12 observed values, scaled to about [-1, 1]
+            half_x, half_y = self.params.half_arena
+            scale = jnp.array([half_x, half_y, self.params.start_altitude] + [_SCALE] * 3
+                              + [half_x, half_y, self.params.start_altitude] + [_SCALE] * 3, jnp.float32)
+            return m / scale
+        pos_var = position_var(belief)
+        rel_std = jnp.sqrt(pos_var[0:2] + pos_var[3:5])  # how far to trust the relative position
+        return jnp.concatenate([m[6:8] - m[0:2], m[2:3] - m[8:9], m[3:6], m[9:11], rel_std]) / _SCALE
+
+    def command(self, action, belief: KalmanState) -> jax.Array:
+        """Velocity command (m/s, our frame): actor's (vx, vy) in [-1, 1], Table 2's vz."""
+        p = self.params
+        action = jnp.clip(jnp.nan_to_num(action), -1.0, 1.0)
+        vz = landing_vz(*observed_height_dist(belief.mean), p)
+        vxy = action * p.uav_vxy_max
+        if self.vertical_priority:
+            vxy = self._leave_room_for_vz(vxy, vz, belief.mean[3:6])
+        return jnp.concatenate([vxy, vz[None]])
+
+    def _leave_room_for_vz(self, vxy, vz, velocity):
+        """Shortens the horizontal command so that the acceleration it asks for leaves the
+        vertical command its share of the UAV's acceleration bound (the bound is on the norm, so
+        a hard horizontal manoeuvre would otherwise stop the UAV from braking its descent)."""
+        p = self.params
+        gain = (1.0 - jnp.exp(-p.dt / p.tau)) / p.dt  # the lag's acceleration per m/s of error
+        accel_z = gain * (vz - velocity[2])
+        room = jnp.sqrt(jnp.maximum(p.accel_max**2 - accel_z**2, 0.0))
+        accel_xy = gain * (vxy - velocity[:2])
+        norm = jnp.sqrt(jnp.sum(accel_xy**2))
+        accel_xy = accel_xy * jnp.minimum(1.0, room / jnp.maximum(norm, 1e-9))
+        return velocity[:2] + accel_xy / gain
+
+    def executed_action(self, command) -> jax.Array:
+        """The horizontal action in [-1, 1] that `command` flies (what the replay buffer stores)."""
+        return jnp.clip(command[:2] / self.params.uav_vxy_max, -1.0, 1.0)
+
+
+def critic_state_input(sim: SimState) -> jax.Array:
+    """The true relative state, for an asymmetric critic (training only)."""
+    rel = sim.plat_pos[:2] - sim.uav_pos[:2]
+    height = sim.uav_pos[2:3] - sim.plat_pos[2:3]
+    return jnp.concatenate([rel, height, sim.uav_vel, sim.plat_vel[:2]]) / _SCALE
+
+
+CRITIC_STATE_SIZE = 8
+
+
+def hybrid_controller(env: UAVLanding, policy: HybridPolicy, actor: Callable) -> Controller:
+    """A Controller for rollouts: `actor(actor_input) -> action in [-1, 1]^2`. The env must take
+    3-D actions (action_dims=3), since the vertical comes from the rules here."""
+    if env.params.action_dims != 3:
+        raise ValueError("the hybrid controller needs an env with action_dims=3")
+
+    def init(obs, episode):
+        return policy.perceive_first(obs, episode.noise_std), jnp.zeros(3, jnp.float32), episode.noise_std, jnp.bool_(False)
+
+    def act(carry, obs):
+        belief, last_command, noise_std, started = carry
+        updated = policy.perceive(belief, last_command, obs, noise_std)
+        belief = jax.tree.map(lambda a, b: jnp.where(started, a, b), updated, belief)
+        command = policy.command(actor(policy.actor_input(belief)), belief)
+        return (belief, command, noise_std, jnp.bool_(True)), env.velocity_to_action(command)
+
+    return Controller(init, act)
