@@ -260,7 +260,7 @@ def summary(evaluation: dict, trajectory_names, num_seeds: int) -> str:
     if not evaluation:
         return ""
     spread = num_seeds > 1
-    lines = ["", f"landing success (%) of the greedy policy, in-training evaluation"
+    lines = ["", f"landing success (%) of the last actor (greedy), in-training evaluation"
              + (f", mean ± std over {num_seeds} seeds" if spread else ""),
              "| trajectory | " + " | ".join(f"sigma {s:g}" for s in EVAL_SIGMAS) + " |",
              "|---|" + "---:|" * len(EVAL_SIGMAS)]
