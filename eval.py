@@ -1,10 +1,12 @@
-"""Evaluate a controller on the paper's protocols and print its tables.
+"""The paper's result tables for a trained policy and the PID baseline, side by side with the
+paper's published numbers:
 
-    python eval.py --controller pid --episodes 1000
-    python eval.py --checkpoint runs/ddpg --noise-std 2
+    python eval.py --checkpoint runs/ddpg                # Tables 3, 4, 5, A2-A4, landing under noise
+    python eval.py --checkpoint runs/ddpg --out results  # also results.json, CSVs and PNG figures
+    python eval.py --controller pid                      # the PID baseline alone
 
-Tracking (§4.2: altitude held at 5 m, RMSE x/y and TSR) and landing (§4.3: success rate) per
-trajectory, every episode of a cell in one vectorised, jitted rollout.
+Every condition (tracking or landing; sigma; intermittent window) runs all its episodes, of all
+trajectories, in one vectorised, jitted rollout, and every controller sees the same episodes.
 """
 
 from __future__ import annotations
@@ -17,84 +19,159 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from uavland_jax import UAVLanding
-from uavland_jax.agents.ddpg.saved import load_run
+import uavland_jax
+from uavland_jax.agents.ddpg.saved import load_run, resolve
 from uavland_jax.checkpoint import CheckpointError
 from uavland_jax.control import pid_controller
-from uavland_jax.evaluation.metrics import episode_metrics
-from uavland_jax.rollout import rollout
+from uavland_jax.env import EnvParams
+from uavland_jax.evaluation import plots
+from uavland_jax.evaluation.protocols import TRAJECTORIES, Condition, Evaluator, landing_summary, tracking_summary
+from uavland_jax.evaluation.report import all_tables, write_results
 
-TRAJECTORIES = ("linear", "circular", "random1", "random2")
-CONTROLLERS = {"pid": pid_controller}
-
-
-def evaluate(make_controller, trajectory: str, mode: str, episodes: int, seed: int, **env_kwargs) -> dict:
-    """Per-episode metrics of `make_controller(env)` on fresh episodes of one trajectory."""
-    env = UAVLanding(mode=mode, trajectory=trajectory, **env_kwargs)
-    controller = make_controller(env)
-    run = jax.jit(lambda key: episode_metrics(rollout(env, controller, key, episodes, env.params.max_steps)))
-    return {name: np.asarray(value) for name, value in run(jax.random.key(seed)).items()}
+DEFAULT_WINDOW = 50  # steps (2.5 s) of the intermittent window; the paper does not give its L
 
 
-def hybrid_from_checkpoint(path: Path, agent: int, policy: str):
-    """(name, controller factory) of agent `agent` of a train.py checkpoint: its best-evaluated
-    actor ("best") or the one at the checkpoint's last step ("last")."""
+def policy_from_checkpoint(path: Path, agent: int, which: str):
+    """(make_controller, env params, hidden width, run folder) of one agent of a train.py checkpoint."""
     trainer, state, meta = load_run(path)
     seeds = meta["args"]["num_seeds"]
     if not 0 <= agent < seeds:
         raise ValueError(f"--agent must be in [0, {seeds}), got {agent}")
-    params = state.best_actor_params if policy == "best" else state.actor_params
+    params = state.best_actor_params if which == "best" else state.actor_params
     actor_params = jax.tree.map(lambda x: x[agent], params)
-    name = (f"hybrid DDPG ({trainer.config.filter} filter) from {path}, agent {agent}, "
-            f"{policy} actor of {meta['env_steps']} env steps")
-    return name, lambda env: trainer.controller(actor_params, env)
+    directory, _ = resolve(path)
+    return (lambda env: trainer.controller(actor_params, env)), trainer.env.params, trainer.config.hidden, directory.parent
 
 
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--controller", choices=sorted(CONTROLLERS), default="pid", help="controller to evaluate")
-    parser.add_argument("--checkpoint", type=Path, help="a train.py run folder or checkpoint: evaluate its hybrid policy")
+    parser.add_argument("--checkpoint", type=Path, nargs="+",
+                        help="train.py run folder(s) or checkpoint(s); more than one adds Table A5 (one row each)")
+    parser.add_argument("--controller", choices=["pid"], default=None, help="without --checkpoint: the PID alone")
     parser.add_argument("--agent", type=int, default=0, help="which of a --num-seeds run's agents to evaluate")
     parser.add_argument("--policy", choices=("best", "last"), default="best",
                         help="the checkpoint's best-evaluated actor or its last one")
-    parser.add_argument("--episodes", type=int, default=1000, help="episodes per table cell")
+    parser.add_argument("--episodes", type=int, default=1000, help="episodes per trajectory and condition")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--noise-std", type=float, default=0.0, help="sensor noise sigma (m, m/s)")
-    parser.add_argument("--window-len", type=int, default=0, help="intermittent window length L (steps)")
+    parser.add_argument("--sigmas", type=float, nargs="+", default=[0.0, 1.0, 2.0, 3.0, 4.0], help="noise sweep")
+    parser.add_argument("--window-len", type=int, default=DEFAULT_WINDOW, help="intermittent window L (steps)")
     parser.add_argument("--trajectories", nargs="+", default=list(TRAJECTORIES))
+    parser.add_argument("--out", type=Path, help="write results.json, one CSV per table and PNG figures here")
+    parser.add_argument("--dump", type=Path, help="save every episode's per-step records here (npz, ~60 kB an episode)")
     return parser.parse_args(argv)
+
+
+def fail(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
     if args.episodes < 1:
-        print(f"error: --episodes must be positive, got {args.episodes}", file=sys.stderr)
-        return 2
-    env_kwargs = dict(noise_std=args.noise_std, window_len=args.window_len)
+        return fail(f"--episodes must be positive, got {args.episodes}")
+    for name, path in (("--out", args.out), ("--dump", args.dump)):
+        if path is not None and path.exists() and not path.is_dir():
+            return fail(f"{name} {path} is a file, not a folder")
+    sigmas = sorted(set(args.sigmas) | {0.0})
     try:
-        for trajectory in args.trajectories:
-            UAVLanding(trajectory=trajectory, **env_kwargs)  # validates before any compilation
-        if args.checkpoint is None:
-            name, make_controller = args.controller, CONTROLLERS[args.controller]
-        else:
-            name, make_controller = hybrid_from_checkpoint(args.checkpoint, args.agent, args.policy)
-            env_kwargs["action_dims"] = 3  # the rules give vz outside the env
+        EnvParams(trajectory=tuple(args.trajectories), noise_std=tuple(sigmas), window_len=args.window_len)
+        controllers, widths, env_params, run_dir = {}, {}, EnvParams(), None
+        if args.checkpoint:
+            for i, path in enumerate(args.checkpoint):
+                make, params, hidden, folder = policy_from_checkpoint(path, args.agent, args.policy)
+                if i == 0:
+                    controllers["policy"], env_params, run_dir = make, params, folder
+                widths[f"hidden {hidden}: {path}"] = make
+        elif args.controller is None:
+            return fail("give --checkpoint RUN (a train.py run) or --controller pid")
+        controllers["pid"] = pid_controller
     except (ValueError, CheckpointError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+        return fail(str(error))
 
     start = time.perf_counter()
-    print(f"{name}, sigma {args.noise_std:g}, window L = {args.window_len}, "
-          f"{args.episodes} episodes a cell, seed {args.seed}\n")
-    print("| trajectory | RMSE x (m) | RMSE y (m) | TSR (%) | landing success (%) |")
-    print("|---|---:|---:|---:|---:|")
-    for trajectory in args.trajectories:
-        tracking = evaluate(make_controller, trajectory, "tracking", args.episodes, args.seed, **env_kwargs)
-        landing = evaluate(make_controller, trajectory, "landing", args.episodes, args.seed, **env_kwargs)
-        print(f"| {trajectory} | {tracking['rmse_x'].mean():.3f} | {tracking['rmse_y'].mean():.3f} "
-              f"| {tracking['tsr'].mean():.1f} | {100 * landing['landed'].mean():.1f} |")
-    print(f"\n{time.perf_counter() - start:.1f} s on {jax.default_backend()}, compilation included")
+    results = evaluate(controllers, widths if len(widths) > 1 else {}, env_params, sigmas, args)
+    tables = all_tables(results)
+    print(f"{', '.join(controllers)}: {args.episodes} episodes per trajectory and condition, seed {args.seed}; "
+          f"ours in this simulator, the paper's rows from MORSE\n")
+    for table in tables:
+        print(table.markdown() + "\n")
+    if args.out is not None:
+        write_results(args.out, results, tables)
+        write_figures(controllers, env_params, args, results, run_dir)
+        print(f"wrote {args.out / 'results.json'}, {len(tables)} CSVs and the figures")
+    print(f"{time.perf_counter() - start:.1f} s on {jax.default_backend()}, compilation included")
     return 0
+
+
+def evaluate(controllers: dict, widths: dict, env_params: EnvParams, sigmas, args) -> dict:
+    """Every table's numbers, in the shape of results.json."""
+    evaluator = Evaluator(dict(controllers, **{f"width/{k}": v for k, v in widths.items()}),
+                          args.episodes, args.seed, args.trajectories, env_params)
+    results = {
+        "meta": dict(package_version=uavland_jax.__version__, episodes=args.episodes, seed=args.seed,
+                     sigmas=sigmas, window_len=args.window_len, trajectories=list(args.trajectories),
+                     checkpoints=[str(p) for p in args.checkpoint or []], agent=args.agent, policy=args.policy,
+                     rates_in="percent", intervals="99.7 %: mean +- 3 standard errors; Wilson (z = 3) for rates"),
+        "tracking": {}, "intermittent": {}, "landing": {}, "noise": {}, "landing_noise": {}, "landing_intermittent": {},
+    }
+    for name in controllers:
+        for sigma in sigmas:
+            key = str(float(sigma))
+            tracking = run_split(evaluator, name, Condition("tracking", sigma), args)
+            landing = run_split(evaluator, name, Condition("landing", sigma), args)
+            for trajectory in args.trajectories:
+                results["noise"].setdefault(name, {}).setdefault(trajectory, {})[key] = tracking_summary(tracking[trajectory])
+                results["landing_noise"].setdefault(name, {}).setdefault(trajectory, {})[key] = landing_summary(landing[trajectory])
+        results["tracking"][name] = {t: cells["0.0"] for t, cells in results["noise"][name].items()}
+        results["landing"][name] = {t: cells["0.0"] for t, cells in results["landing_noise"][name].items()}
+        tracking = run_split(evaluator, name, Condition("tracking", 0.0, args.window_len), args)
+        landing = run_split(evaluator, name, Condition("landing", 0.0, args.window_len), args)
+        results["intermittent"][name] = {t: tracking_summary(m) for t, m in tracking.items()}
+        results["landing_intermittent"][name] = {t: landing_summary(m) for t, m in landing.items()}
+    if widths:
+        results["width"] = {}
+        for label, make in widths.items():
+            if make is controllers.get("policy"):  # the first checkpoint's sweep is already done
+                results["width"][label] = results["noise"]["policy"]
+                continue
+            for sigma in sigmas:
+                tracking = run_split(evaluator, f"width/{label}", Condition("tracking", sigma), args)
+                for trajectory, m in tracking.items():
+                    results["width"].setdefault(label, {}).setdefault(trajectory, {})[str(float(sigma))] = tracking_summary(m)
+    return results
+
+
+def run_split(evaluator: Evaluator, name: str, condition: Condition, args) -> dict:
+    """One condition for one controller, split by trajectory; with --dump its records saved too."""
+    metrics, records = evaluator.run(name, condition, dump=args.dump is not None)
+    if records is not None:
+        args.dump.mkdir(parents=True, exist_ok=True)
+        stem = f"{name.replace('/', '_').replace(' ', '_').replace(':', '')}_{condition.mode}_sigma{condition.sigma:g}_L{condition.window_len}"
+        path = args.dump / f"{stem}.npz"
+        tmp = args.dump / f".{stem}.tmp.npz"
+        np.savez_compressed(tmp, **records, trajectory_names=np.array(evaluator.trajectories))
+        tmp.replace(path)
+    return evaluator.per_trajectory(metrics)
+
+
+def write_figures(controllers: dict, env_params: EnvParams, args, results: dict, run_dir: Path | None) -> None:
+    """Fig. 7 and 9 from one sigma-0 episode per trajectory, Fig. 8, and the run's learning curve."""
+    single = Evaluator(controllers, 1, args.seed, args.trajectories, env_params)
+    tracking, landing = {}, {}
+    for name in controllers:
+        for mode, paths in (("tracking", tracking), ("landing", landing)):
+            _, records = single.run(name, Condition(mode, 0.0), dump=True)
+            done = records["done"]
+            for i, trajectory in enumerate(args.trajectories):
+                end = int(np.argmax(done[1:, i] > 0)) + 2 if done[1:, i].any() else len(done)
+                uav, plat = records["uav_pos"][:end, i], records["plat_pos"][:end, i]
+                paths.setdefault(name, {})[trajectory] = (uav, plat) if mode == "landing" else (uav[:, :2], plat[:, :2])
+    plots.tracking_paths(tracking, args.out)
+    plots.landing_paths(landing, args.out)
+    plots.noise_curves(results, args.out)
+    if run_dir is not None and (run_dir / "metrics.jsonl").is_file():
+        plots.learning_curve(run_dir / "metrics.jsonl", args.out)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,88 @@
+"""PNG figures in the manner of the paper's Fig. 7 (tracking paths), Fig. 8 (noise curves) and
+Fig. 9 (landing paths), and the training run's learning curve."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only, no screen
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def _save(fig, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    tmp.replace(path)
+
+
+def tracking_paths(paths: dict, out: Path) -> None:
+    """paths[controller][trajectory] = (uav_xy (T, 2), platform_xy (T, 2)), one episode each."""
+    trajectories = list(next(iter(paths.values())))
+    fig, axes = plt.subplots(1, len(trajectories), figsize=(4 * len(trajectories), 4), squeeze=False)
+    axes = axes[0]
+    for ax, trajectory in zip(axes, trajectories):
+        uav, plat = next(iter(paths.values()))[trajectory]
+        ax.plot(plat[:, 0], plat[:, 1], "k-", lw=2, label="platform")
+        for controller, per_traj in paths.items():
+            ax.plot(per_traj[trajectory][0][:, 0], per_traj[trajectory][0][:, 1], lw=1, label=f"UAV, {controller}")
+        ax.set(title=trajectory, xlabel="x (m)", ylabel="y (m)", aspect="equal")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Tracking at 5 m, sigma 0 (as Fig. 7)")
+    _save(fig, out / "fig7_tracking_paths.png")
+
+
+def landing_paths(paths: dict, out: Path) -> None:
+    """paths[controller][trajectory] = (uav_xyz (T, 3), platform_xyz (T, 3)) up to the episode's end."""
+    trajectories = list(next(iter(paths.values())))
+    fig = plt.figure(figsize=(4 * len(trajectories), 4))
+    for i, trajectory in enumerate(trajectories):
+        ax = fig.add_subplot(1, len(trajectories), i + 1, projection="3d")
+        uav, plat = next(iter(paths.values()))[trajectory]
+        ax.plot(plat[:, 0], plat[:, 1], plat[:, 2], "k-", lw=2, label="platform")
+        for controller, per_traj in paths.items():
+            u = per_traj[trajectory][0]
+            ax.plot(u[:, 0], u[:, 1], u[:, 2], lw=1, label=f"UAV, {controller}")
+        ax.set(title=trajectory, xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
+    fig.axes[0].legend(fontsize=8)
+    fig.suptitle("Landing from 5 m, sigma 0 (as Fig. 9)")
+    _save(fig, out / "fig9_landing_paths.png")
+
+
+def noise_curves(results: dict, out: Path) -> None:
+    """RMSE x, RMSE y and TSR against sigma, per trajectory and controller (as Fig. 8)."""
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    for ax, (metric, label) in zip(axes, [("rmse_x", "RMSE x (m)"), ("rmse_y", "RMSE y (m)"), ("tsr", "TSR (%)")]):
+        for controller, per_traj in results["noise"].items():
+            for trajectory, cells in per_traj.items():
+                sigmas = sorted(cells, key=float)
+                ax.errorbar([float(s) for s in sigmas], [cells[s][metric] for s in sigmas],
+                            yerr=[(cells[s][f"{metric}_ci_high"] - cells[s][f"{metric}_ci_low"]) / 2 for s in sigmas],
+                            marker="o", ms=3, capsize=2, label=f"{controller}, {trajectory}")
+        ax.set(xlabel="sensor noise sigma", ylabel=label)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Tracking under sensor noise, 99.7 % intervals (as Fig. 8)")
+    _save(fig, out / "fig8_noise_curves.png")
+
+
+def learning_curve(metrics_jsonl: Path, out: Path) -> bool:
+    """Greedy landing success (in-training evaluation) against env steps, one line per sigma."""
+    records = [json.loads(line) for line in Path(metrics_jsonl).read_text().splitlines() if line.strip()]
+    evals = [r for r in records if any(k.startswith("eval/landing_") for k in r)]
+    if not evals:
+        return False
+    keys = [k for k in evals[0] if k.startswith("eval/landing_") and not k.endswith("_std")]
+    sigmas = sorted({k.rsplit("_sigma", 1)[1] for k in keys}, key=float)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    steps = [r["env_steps"] for r in evals]
+    for sigma in sigmas:
+        cells = [k for k in keys if k.endswith(f"_sigma{sigma}")]
+        ax.plot(steps, [sum(r[k] for k in cells) / len(cells) for r in evals], marker=".", label=f"sigma {sigma}")
+    ax.set(xlabel="env steps", ylabel="landing success (%), mean over trajectories", ylim=(0, 101))
+    ax.legend()
+    ax.set_title("Learning curve (in-training evaluation)")
+    _save(fig, out / "learning_curve.png")
+    return True

@@ -1,0 +1,108 @@
+"""The paper's evaluation protocols, vectorised: every episode of one condition (mode, sigma,
+intermittent window) for all trajectories runs in one jitted rollout, and every controller sees
+the same episodes (same seeds, so the same starts, platform motion, noise and windows)."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from uavland_jax.env import EnvParams, EpisodeParams, UAVLanding
+from uavland_jax.evaluation.intervals import mean_interval, wilson_interval
+from uavland_jax.evaluation.metrics import episode_metrics
+from uavland_jax.rollout import record_everything, record_metrics, rollout
+
+TRAJECTORIES = ("linear", "circular", "random1", "random2")
+
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    mode: str  # "tracking" (§4.2, altitude held at 5 m) or "landing" (§4.3)
+    sigma: float  # sensor noise, m and m/s
+    window_len: int = 0  # intermittent window L, steps
+
+    @property
+    def key_index(self) -> int:
+        """The same index, so the same episodes, for every controller and mode."""
+        return int(round(self.sigma * 1000)) * 10_000 + self.window_len
+
+
+class Evaluator:
+    """Runs conditions for named controllers over `episodes` episodes per trajectory.
+
+    `controllers` maps a name to `make(env) -> Controller`; the envs take 3-D actions, so the
+    hybrid policy's rules and the PID's Table 2 both run outside the env."""
+
+    def __init__(self, controllers: dict[str, Callable], episodes: int, seed: int = 0,
+                 trajectories=TRAJECTORIES, env_params: EnvParams | None = None):
+        self.controllers, self.episodes, self.seed = controllers, episodes, seed
+        self.trajectories = tuple(trajectories)
+        base = (env_params or EnvParams()).replace(action_dims=3, trajectory=self.trajectories, noise_std=0.0, window_len=0)
+        self.envs = {mode: UAVLanding(base.replace(mode=mode)) for mode in ("tracking", "landing")}
+        self._compiled = {}
+
+    def episodes_of(self, condition: Condition) -> tuple[jax.Array, EpisodeParams]:
+        """The key and per-episode parameters of a condition (all trajectories, `episodes` each)."""
+        key = jax.random.fold_in(jax.random.key(self.seed), condition.key_index)
+        key_reset, key_window = jax.random.split(key)
+        n = len(self.trajectories) * self.episodes
+        max_steps = self.envs["tracking"].params.max_steps
+        slots = max_steps - condition.window_len  # window start uniform in [1, N - L]
+        start = 1 + jax.random.randint(key_window, (n,), 0, slots)
+        return key_reset, EpisodeParams(
+            trajectory=jnp.repeat(jnp.arange(len(self.trajectories), dtype=jnp.int32), self.episodes),
+            noise_std=jnp.full(n, condition.sigma, jnp.float32),
+            window_len=jnp.full(n, condition.window_len, jnp.int32), window_start=start.astype(jnp.int32))
+
+    def _run(self, name: str, mode: str, dump: bool):
+        cache_key = (name, mode, dump)
+        if cache_key not in self._compiled:
+            env = self.envs[mode]
+            controller = self.controllers[name](env)
+            n = len(self.trajectories) * self.episodes
+            record = record_everything if dump else record_metrics
+
+            def run(key, episodes):
+                records = rollout(env, controller, key, n, env.params.max_steps, episodes, record)
+                return episode_metrics(records), (records if dump else None)
+
+            self._compiled[cache_key] = jax.jit(run)
+        return self._compiled[cache_key]
+
+    def run(self, name: str, condition: Condition, dump: bool = False):
+        """Per-episode metrics (numpy, trajectory-major) and, with `dump`, every per-step record."""
+        key, episodes = self.episodes_of(condition)
+        metrics, records = self._run(name, condition.mode, dump)(key, episodes)
+        metrics = {k: np.asarray(v) for k, v in metrics.items()}
+        if records is not None:
+            records = {k: np.asarray(v) for k, v in records.items()}
+            records["trajectory"] = np.asarray(episodes.trajectory)
+            records["window_start"] = np.asarray(episodes.window_start)
+        return metrics, records
+
+    def per_trajectory(self, metrics: dict) -> dict:
+        """Splits trajectory-major per-episode metrics into {trajectory: metrics}."""
+        e = self.episodes
+        return {name: {k: v[i * e:(i + 1) * e] for k, v in metrics.items()} for i, name in enumerate(self.trajectories)}
+
+
+def tracking_summary(m: dict) -> dict:
+    """RMSE x, RMSE y (m) and TSR (%) over episodes, each with its 99.7 % interval (mean +- 3 SE)."""
+    out = {"episodes": int(len(m["tsr"]))}
+    for name in ("rmse_x", "rmse_y", "tsr"):
+        mean, low, high = mean_interval(m[name])
+        out.update({name: mean, f"{name}_ci_low": low, f"{name}_ci_high": high})
+    return out
+
+
+def landing_summary(m: dict) -> dict:
+    """Landing success and crash rates (%), success with its 99.7 % Wilson interval."""
+    n = int(len(m["landed"]))
+    successes = int(np.sum(m["landed"] > 0))
+    low, high = wilson_interval(successes, n)
+    return {"success_rate": 100.0 * successes / n, "ci_low": 100.0 * low, "ci_high": 100.0 * high,
+            "crash_rate": 100.0 * float(np.mean(m["crashed"] > 0)), "episodes": n}

@@ -1,0 +1,162 @@
+"""Tables of an evaluation (markdown on the terminal, CSV on disk) beside the paper's numbers,
+and the atomic writing of results files."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from uavland_jax.evaluation.paper import paper_results
+
+PAPER = "paper (MORSE)"
+_PAPER_NAME = {"policy": "proposed", "pid": "PID"}
+
+
+@dataclasses.dataclass
+class Table:
+    name: str  # file stem of its CSV
+    title: str
+    header: list
+    rows: list
+
+    def markdown(self) -> str:
+        lines = [f"### {self.title}", "", "| " + " | ".join(self.header) + " |",
+                 "|" + "|".join("---" if i < 2 else "---:" for i in range(len(self.header))) + "|"]
+        lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in self.rows]
+        return "\n".join(lines)
+
+    def csv(self) -> str:
+        out = io.StringIO()
+        writer = csv.writer(out)
+        writer.writerow(self.header)
+        writer.writerows(self.rows)
+        return out.getvalue()
+
+
+def _ci(s, name):
+    return f"{s[name]:.2f} ± {(s[f'{name}_ci_high'] - s[f'{name}_ci_low']) / 2:.2f}"
+
+
+def _rate(s):
+    return f"{s['success_rate']:.1f} [{s['ci_low']:.1f}, {s['ci_high']:.1f}]"
+
+
+def _paper_pm(pair):
+    return f"{pair[0]:g} ± {pair[1]:g}"
+
+
+def tracking_table(results: dict, section: str, paper_table: str | None, name: str, title: str) -> Table:
+    header = ["trajectory", "controller", "RMSE x (m)", "RMSE y (m)", "TSR (%)", "episodes"]
+    paper = paper_results()
+    rows = []
+    for controller, per_traj in results[section].items():
+        for trajectory, s in per_traj.items():
+            rows.append([trajectory, controller, _ci(s, "rmse_x"), _ci(s, "rmse_y"), _ci(s, "tsr"), s["episodes"]])
+            if paper_table and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
+                t = paper["trajectories"].index(trajectory)
+                p = paper[paper_table][controller]
+                rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}", f"{p['rmse_x'][t]:g}",
+                             f"{p['rmse_y'][t]:g}", f"{p['tsr'][t]:g}", ""])
+    return Table(name, title, header, rows)
+
+
+def landing_table(results: dict, section: str, name: str, title: str, with_paper: bool) -> Table:
+    header = ["trajectory", "controller", "landing success (%) [99.7 % Wilson]", "crashes (%)", "episodes"]
+    paper = paper_results()
+    rows = []
+    for controller, per_traj in results[section].items():
+        for trajectory, s in per_traj.items():
+            rows.append([trajectory, controller, _rate(s), f"{s['crash_rate']:.1f}", s["episodes"]])
+            if with_paper and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
+                t = paper["trajectories"].index(trajectory)
+                rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}",
+                             f"{paper['table5_landing'][controller][t]:g}", "", paper["table5_landing"]["episodes"]])
+    return Table(name, title, header, rows)
+
+
+def noise_table(results: dict, metric: str, paper_table: str | None, name: str, title: str, section: str = "noise") -> Table:
+    paper = paper_results()
+    sigmas = sorted({s for per_traj in results[section].values() for cells in per_traj.values() for s in cells}, key=float)
+    header = ["trajectory", "controller"] + [f"sigma {float(s):g}" for s in sigmas]
+    rows = []
+    for controller, per_traj in results[section].items():
+        for trajectory, cells in per_traj.items():
+            rows.append([trajectory, controller] + [_ci(cells[s], metric) for s in sigmas])
+            if paper_table and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
+                published = paper[paper_table][controller][trajectory]
+                row = []
+                for s in sigmas:
+                    index = paper["sigmas"].index(float(s)) if float(s) in paper["sigmas"] else None
+                    row.append(_paper_pm(published[index]) if index is not None else "")
+                rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}"] + row)
+    return Table(name, title, header, rows)
+
+
+def landing_noise_table(results: dict, name: str, title: str) -> Table:
+    sigmas = sorted({s for per_traj in results["landing_noise"].values() for cells in per_traj.values() for s in cells}, key=float)
+    header = ["trajectory", "controller"] + [f"sigma {float(s):g}" for s in sigmas]
+    rows = [[trajectory, controller] + [_rate(cells[s]) for s in sigmas]
+            for controller, per_traj in results["landing_noise"].items() for trajectory, cells in per_traj.items()]
+    return Table(name, title, header, rows)
+
+
+def all_tables(results: dict) -> list[Table]:
+    window = results["meta"]["window_len"]
+    tables = [
+        tracking_table(results, "tracking", "table3_tracking", "table3_tracking",
+                       "Table 3: tracking at sigma 0 (altitude held at 5 m), mean ± 99.7 % interval"),
+        tracking_table(results, "intermittent", "table4_intermittent", "table4_intermittent",
+                       f"Table 4: tracking with an intermittent window of L = {window} steps, sigma 0"),
+        landing_table(results, "landing", "table5_landing", "Table 5: landing success at sigma 0", True),
+        noise_table(results, "rmse_x", "tableA2_rmse_x", "tableA2_rmse_x", "Table A2 / Fig. 8a: tracking RMSE x (m) under sensor noise"),
+        noise_table(results, "rmse_y", "tableA3_rmse_y", "tableA3_rmse_y", "Table A3 / Fig. 8b: tracking RMSE y (m) under sensor noise"),
+        noise_table(results, "tsr", "tableA4_tsr", "tableA4_tsr", "Table A4 / Fig. 8c: TSR (%) under sensor noise"),
+        landing_noise_table(results, "landing_noise", "Beyond the paper: landing success (%) under sensor noise [99.7 % Wilson]"),
+        landing_table(results, "landing_intermittent", "landing_intermittent",
+                      f"Beyond the paper: landing success with an intermittent window of L = {window} steps, sigma 0", False),
+    ]
+    if results.get("width"):
+        tables.append(width_table(results))
+    return tables
+
+
+def width_table(results: dict) -> Table:
+    """Table A5: the TSR noise sweep per checkpoint; the paper's rows (random2) for its widths."""
+    table = noise_table({"width": results["width"]}, "tsr", None, "tableA5_width",
+                        "Table A5: TSR (%) under sensor noise, one row per checkpoint", section="width")
+    paper = paper_results()
+    sigmas = [float(h.split()[1]) for h in table.header[2:]]
+    widths = {label.split(":")[0].split()[-1] for label in results["width"]}  # labels read "hidden H: path"
+    for width in sorted(widths & set(paper["tableA5_width"]), key=int):
+        published = paper["tableA5_width"][width]["tsr"]
+        row = [_paper_pm(published[paper["sigmas"].index(s)]) if s in paper["sigmas"] else "" for s in sigmas]
+        table.rows.append(["random2", f"{PAPER}, proposed, width {width}"] + row)
+    return table
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Writes `text` to `path` through a temporary file in the same folder, renamed when complete."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; a result file is not
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_results(out: Path, results: dict, tables: list[Table]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    for table in tables:
+        write_atomically(out / f"{table.name}.csv", table.csv())
+    write_atomically(out / "results.json", json.dumps(results, indent=1))
