@@ -42,6 +42,7 @@ class TrainArgs:
     time_budget: float | None = None
     """seconds: stop at the first epoch past this (the run is then not step-reproducible)"""
     seed: int = 0
+    """seed of the networks, the envs and the exploration"""
     num_seeds: int = 1
     """independent agents trained at once in one vmapped jit"""
     trajectory: Literal["all", "linear", "circular", "random1", "random2"] = "all"
@@ -59,11 +60,17 @@ class TrainArgs:
     hidden: int = 30
     """width of FC1 and FC3 (Table 1)"""
     gamma: float = 0.95
+    """discount per 0.05 s step"""
     tau: float = 0.005
+    """soft target update (Eq. 9)"""
     actor_lr: float = 1e-3
+    """Adam learning rate of the actor"""
     critic_lr: float = 1e-3
+    """Adam learning rate of the critic"""
     batch_size: int = 256
+    """uniform minibatch from the replay buffer"""
     buffer_size: int = 200_000
+    """replay capacity, transitions"""
     explore_std: tuple[float, float] = (0.3, 0.05)
     """Eq. 6: Gaussian action noise (units of the [-1, 1] action) at the start and the end of its decay"""
     explore_decay: float = 1.0
@@ -71,8 +78,7 @@ class TrainArgs:
     updates_per_step: int = 8
     """gradient updates per vectorised env step"""
     terminal: Literal["none", "crash", "both"] = "crash"
-    """episode ends that stop bootstrapping: a crash ends all future reward; a landing may count as
-    continued tracking"""
+    """episode ends that stop bootstrapping (a crash ends all future reward; a landing may count as continued tracking)"""
     warmup: int = 10_000
     """transitions in the replay buffer before the first update"""
     steps_per_epoch: int = 100
