@@ -17,6 +17,7 @@ import jax.numpy as jnp
 
 from uavland_jax.control.base import Controller
 from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step, position_var
+from uavland_jax.env.dynamics import lag_gain
 from uavland_jax.env.landing_rules import landing_vz
 from uavland_jax.env.params import EnvParams
 from uavland_jax.env.uav_landing import SimState, UAVLanding, observed_height_dist
@@ -78,7 +79,7 @@ class HybridPolicy:
         vertical command its share of the UAV's acceleration bound (the bound is on the norm, so
         a hard horizontal manoeuvre would otherwise stop the UAV from braking its descent)."""
         p = self.params
-        gain = (1.0 - jnp.exp(-p.dt / p.tau)) / p.dt  # the lag's acceleration per m/s of error
+        gain = lag_gain(p)
         accel_z = gain * (vz - velocity[2])
         room = jnp.sqrt(jnp.maximum(p.accel_max**2 - accel_z**2, 0.0))
         accel_xy = gain * (vxy - velocity[:2])

@@ -13,14 +13,18 @@ def velocity_limits(params: EnvParams):
     return jnp.array([-v, -v, vz_low], jnp.float32), jnp.array([v, v, vz_high], jnp.float32)
 
 
+def lag_gain(params: EnvParams) -> float:
+    """Acceleration per m/s of command error (1/s) of the exactly discretised first-order lag."""
+    return (1.0 - jnp.exp(-params.dt / params.tau)) / params.dt
+
+
 def uav_step(pos, vel, command, params: EnvParams):
     """One dt of the UAV: the velocity follows the (clipped) command through a first-order lag
     of time constant tau, exactly discretised, with the acceleration norm bounded by accel_max;
     then the velocity limits; then semi-implicit Euler for the position. The ground is z = 0."""
     low, high = velocity_limits(params)
     command = jnp.clip(command, low, high)
-    gain = (1.0 - jnp.exp(-params.dt / params.tau)) / params.dt
-    accel = gain * (command - vel)
+    accel = lag_gain(params) * (command - vel)
     norm = jnp.sqrt(jnp.sum(accel**2))
     accel = accel * jnp.minimum(1.0, params.accel_max / jnp.maximum(norm, 1e-9))
     vel = jnp.clip(vel + accel * params.dt, low, high)

@@ -223,13 +223,11 @@ class Trainer:
             buffer=self.buffer.add(ts.buffer, transition), env_steps=ts.env_steps + self.num_envs)
 
         def updates(ts):
-            def one(ts, k):
-                return self._update(ts, k)
-            ts, losses = jax.lax.scan(one, ts, jax.random.split(key_update, self.config.updates_per_step))
-            return ts, jax.tree.map(jnp.mean, losses)
+            ts, losses = jax.lax.scan(self._update, ts, jax.random.split(key_update, self.config.updates_per_step))
+            return ts, dict(jax.tree.map(jnp.mean, losses), updated=jnp.float32(1))
 
         def no_update(ts):
-            return ts, dict(critic_loss=jnp.float32(0), actor_loss=jnp.float32(0), q=jnp.float32(0))
+            return ts, dict(critic_loss=jnp.float32(0), actor_loss=jnp.float32(0), q=jnp.float32(0), updated=jnp.float32(0))
 
         ts, losses = jax.lax.cond(self.buffer.can_sample(ts.buffer) & (self.config.updates_per_step > 0),
                                   updates, no_update, ts)
@@ -239,9 +237,8 @@ class Trainer:
         """steps_per_epoch training steps. Returns the state and the epoch's summed/averaged stats."""
         ts, stats = jax.lax.scan(self._train_step, ts, None, length=self.steps_per_epoch)
         summed = {k: stats[k].sum() for k in ("episodes", "landed", "crashed", "return_sum")}
-        updating = stats["critic_loss"] != 0
-        n = jnp.maximum(updating.sum(), 1)
-        averaged = {k: jnp.where(updating, stats[k], 0.0).sum() / n for k in ("critic_loss", "actor_loss", "q")}
+        n = jnp.maximum(stats["updated"].sum(), 1.0)  # average the losses over steps that updated
+        averaged = {k: (stats["updated"] * stats[k]).sum() / n for k in ("critic_loss", "actor_loss", "q")}
         return ts, dict(summed, **averaged, reward=stats["reward"].mean())
 
     @staticmethod
