@@ -33,9 +33,14 @@ def machine() -> dict:
             "uavland_jax": uavland_jax.__version__}
 
 
-def measure(num_envs: int, steps: int, repeats: int = 3) -> dict:
-    env = UAVLanding(trajectory=("linear", "circular", "random1", "random2"), noise_std=2.0,
-                     dropout_prob=0.1, window_len=50)
+# The benchmarks' env: the four-trajectory mix with noise, dropout and an intermittent window on.
+BENCH_ENV = dict(trajectory=("linear", "circular", "random1", "random2"), noise_std=2.0, dropout_prob=0.1, window_len=50)
+
+
+def measure(num_envs: int, steps: int, repeats: int = 3, **env_kwargs) -> dict:
+    """Best-of-`repeats` env steps/s of jitted vmap(env.step) under lax.scan (the first call,
+    compilation included, timed apart). `env_kwargs` override BENCH_ENV."""
+    env = UAVLanding(**dict(BENCH_ENV, **env_kwargs))
     actions = jax.random.uniform(jax.random.key(1), (steps, num_envs, env.action_size), minval=-1, maxval=1)
     step = jax.vmap(env.step)
 
@@ -48,16 +53,22 @@ def measure(num_envs: int, steps: int, repeats: int = 3) -> dict:
         return state, rewards.sum()
 
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(0), num_envs))
+    best, first = best_time(lambda: run(state, actions), repeats)
+    return {"num_envs": num_envs, "steps": steps, "seconds": best, "first_call_s": first,
+            "steps_per_s": num_envs * steps / best}
+
+
+def best_time(fn, repeats: int = 3) -> tuple[float, float]:
+    """(best of `repeats` seconds, first call seconds) of a jitted `fn()`."""
     t0 = time.perf_counter()
-    jax.block_until_ready(run(state, actions))
-    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - t0
     best = float("inf")
     for _ in range(repeats):
         t0 = time.perf_counter()
-        jax.block_until_ready(run(state, actions))
+        jax.block_until_ready(fn())
         best = min(best, time.perf_counter() - t0)
-    return {"num_envs": num_envs, "steps": steps, "seconds": best, "first_call_s": compile_s,
-            "steps_per_s": num_envs * steps / best}
+    return best, first
 
 
 def main() -> None:

@@ -29,9 +29,9 @@ def hash32(x):
 
 
 def uniforms(seed, counter, n):
-    """(envs, n) U(0, 1) draws, as uavland_jax.env.random.uniforms."""
+    """(envs, n) U(0, 1) draws, as uavland_jax.env.random.uniforms; `counter` is one or per env."""
     with np.errstate(over="ignore"):
-        base = hash32(seed ^ (np.uint32(counter) * _GOLDEN))
+        base = hash32(seed ^ (np.asarray(counter, np.uint32) * _GOLDEN))
         bits = hash32(base[:, None] + np.arange(n, dtype=np.uint32))
     return ((bits >> np.uint32(9)).astype(F) + F(0.5)) * F(2.0**-23)
 
@@ -117,7 +117,7 @@ class NumpyEnvs:
         command = np.concatenate([action[:, :2] * F(p.uav_vxy_max), self._landing_vz(height, dist)[:, None]], -1)
         self._uav_step(command)
         self.step_index = self.step_index + 1
-        u = uniforms(self.seed, self.step_index[0], 16) if _same(self.step_index) else _per_env_uniforms(self.seed, self.step_index, 16)
+        u = uniforms(self.seed, self.step_index, 16)
         plat_v2 = self._trajectory_step(u[:, 12:15])
         self._platform_step(plat_v2)
         hold = ((self.step_index >= self.window_start) & (self.step_index < self.window_start + self.window_len)) | (
@@ -202,14 +202,6 @@ class GymStyleEnv:
     def step(self, action):
         obs, reward, done = self._env.step(np.asarray(action, F)[None])
         return obs[0], float(reward[0]), bool(done[0])
-
-
-def _same(steps):
-    return bool((steps == steps[0]).all())
-
-
-def _per_env_uniforms(seed, steps, n):
-    return np.concatenate([uniforms(seed[i:i + 1], steps[i], n) for i in range(len(seed))])
 
 
 def _lerp(u, bounds):

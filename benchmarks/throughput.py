@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from env_throughput import machine  # noqa: E402
+from env_throughput import BENCH_ENV, best_time, machine, measure  # noqa: E402
 from numpy_env import GymStyleEnv, NumpyEnvs  # noqa: E402
 
 from uavland_jax import UAVLanding  # noqa: E402
@@ -34,27 +34,16 @@ from uavland_jax.agents.ddpg import DDPGConfig, Trainer  # noqa: E402
 from uavland_jax.control import pid_controller  # noqa: E402
 from uavland_jax.rollout import rollout  # noqa: E402
 
-KW = dict(trajectory=("linear", "circular", "random1", "random2"), noise_std=2.0, dropout_prob=0.1, window_len=50)
-
 
 def jax_env(num_envs: int, steps: int, repeats: int) -> tuple[float, float]:
     """(steps/s, first call s) of vmap(env.step) under lax.scan."""
-    env = UAVLanding(**KW)
-    actions = jax.random.uniform(jax.random.key(1), (steps, num_envs, 2), minval=-1, maxval=1)
-    step = jax.vmap(env.step)
-
-    @jax.jit
-    def run(state, actions):
-        state, rewards = jax.lax.scan(lambda s, a: (lambda s2: (s2, s2.reward.sum()))(step(s, a)), state, actions)
-        return rewards.sum()
-
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(0), num_envs))
-    return _best(lambda: run(state, actions), repeats, num_envs * steps)
+    result = measure(num_envs, steps, repeats)
+    return result["steps_per_s"], result["first_call_s"]
 
 
 def jax_controller(num_envs: int, steps: int, repeats: int, which: str) -> tuple[float, float]:
     """(steps/s, first call s) of a rollout with the PID or the hybrid DDPG policy deciding."""
-    env = UAVLanding(action_dims=3, **KW)
+    env = UAVLanding(action_dims=3, **BENCH_ENV)
     if which == "pid":
         controller = pid_controller(env)
     else:
@@ -62,23 +51,12 @@ def jax_controller(num_envs: int, steps: int, repeats: int, which: str) -> tuple
         params = trainer.actor.init(jax.random.key(2), jnp.zeros(trainer.policy.actor_input_size))
         controller = trainer.controller(params, env)
     run = jax.jit(lambda key: rollout(env, controller, key, num_envs, steps)["dist"].sum())
-    return _best(lambda: run(jax.random.key(0)), repeats, num_envs * steps)
-
-
-def _best(fn, repeats, work):
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn())
-    first = time.perf_counter() - t0
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        best = min(best, time.perf_counter() - t0)
-    return work / best, first
+    best, first = best_time(lambda: run(jax.random.key(0)), repeats)
+    return num_envs * steps / best, first
 
 
 def numpy_envs(num_envs: int, min_seconds: float) -> float:
-    envs = NumpyEnvs(UAVLanding(**KW).params)
+    envs = NumpyEnvs(UAVLanding(**BENCH_ENV).params)
     envs.reset(np.random.default_rng(0).integers(0, 2**32, num_envs, dtype=np.uint32))
     actions = np.random.default_rng(1).uniform(-1, 1, (64, num_envs, 2)).astype(np.float32)
     steps, t0 = 0, time.perf_counter()
@@ -89,7 +67,7 @@ def numpy_envs(num_envs: int, min_seconds: float) -> float:
 
 
 def python_loop(num_envs: int, min_seconds: float) -> float:
-    params = UAVLanding(**KW).params
+    params = UAVLanding(**BENCH_ENV).params
     envs = [GymStyleEnv(params) for _ in range(num_envs)]
     for i, env in enumerate(envs):
         env.reset(i)
@@ -127,7 +105,7 @@ def main() -> None:
         print(f"| {n} | {row['jax']:.3g} | {row['numpy']:.3g} | {row['python']:.3g} | {row['jax'] / row['numpy']:.0f}x "
               f"| {row['jax'] / row['python']:.0f}x | {row['jax_pid']:.3g} | {row['jax_ddpg']:.3g} |", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"machine": machine(), "settings": {k: str(v) for k, v in KW.items()},
+    args.out.write_text(json.dumps({"machine": machine(), "settings": {k: str(v) for k, v in BENCH_ENV.items()},
                                     "results": rows}, indent=2))
     plot(rows, args.out.with_suffix(".png"))
     print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
