@@ -27,6 +27,7 @@ from uavland_jax.env import EnvParams
 from uavland_jax.evaluation import plots
 from uavland_jax.evaluation.protocols import TRAJECTORIES, Condition, Evaluator, landing_summary, tracking_summary
 from uavland_jax.evaluation.report import all_tables, write_results
+from uavland_jax.parallel import make_mesh
 
 DEFAULT_WINDOW = 50  # steps (2.5 s) of the intermittent window; the paper does not give its L
 
@@ -58,6 +59,8 @@ def parse_args(argv=None):
     parser.add_argument("--trajectories", nargs="+", default=list(TRAJECTORIES))
     parser.add_argument("--out", type=Path, help="write results.json, one CSV per table and PNG figures here")
     parser.add_argument("--dump", type=Path, help="save every episode's per-step records here (npz, ~60 kB an episode)")
+    parser.add_argument("--devices", type=int, default=None,
+                        help="devices to split each condition's episodes over (default: all of jax.devices())")
     return parser.parse_args(argv)
 
 
@@ -86,11 +89,12 @@ def main(argv=None) -> int:
         elif args.controller is None:
             return fail("give --checkpoint RUN (a train.py run) or --controller pid")
         controllers["pid"] = pid_controller
+        mesh = make_mesh(args.devices)
     except (ValueError, CheckpointError) as error:
         return fail(str(error))
 
     start = time.perf_counter()
-    results = evaluate(controllers, widths if len(widths) > 1 else {}, env_params, sigmas, args)
+    results = evaluate(controllers, widths if len(widths) > 1 else {}, env_params, sigmas, args, mesh)
     tables = all_tables(results)
     print(f"{', '.join(controllers)}: {args.episodes} episodes per trajectory and condition, seed {args.seed}; "
           f"ours in this simulator, the paper's rows from MORSE\n")
@@ -100,14 +104,14 @@ def main(argv=None) -> int:
         write_results(args.out, results, tables)
         write_figures(controllers, env_params, args, results, run_dir)
         print(f"wrote {args.out / 'results.json'}, {len(tables)} CSVs and the figures")
-    print(f"{time.perf_counter() - start:.1f} s on {jax.default_backend()}, compilation included")
+    print(f"{time.perf_counter() - start:.1f} s on {mesh.size} {jax.default_backend()} device(s), compilation included")
     return 0
 
 
-def evaluate(controllers: dict, widths: dict, env_params: EnvParams, sigmas, args) -> dict:
+def evaluate(controllers: dict, widths: dict, env_params: EnvParams, sigmas, args, mesh=None) -> dict:
     """Every table's numbers, in the shape of results.json."""
     evaluator = Evaluator(dict(controllers, **{f"width/{k}": v for k, v in widths.items()}),
-                          args.episodes, args.seed, args.trajectories, env_params)
+                          args.episodes, args.seed, args.trajectories, env_params, mesh)
     results = {
         "meta": dict(package_version=uavland_jax.__version__, episodes=args.episodes, seed=args.seed,
                      sigmas=sigmas, window_len=args.window_len, trajectories=list(args.trajectories),

@@ -25,6 +25,7 @@ from uavland_jax.checkpoint import CheckpointError, latest_step, load_meta, load
 from uavland_jax.cli import fail, parse
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env import EnvParams, UAVLanding
+from uavland_jax.parallel import make_mesh
 from uavland_jax.run_log import RunLog, progress_bar
 
 TRAJECTORIES = ("linear", "circular", "random1", "random2")
@@ -83,6 +84,8 @@ class TrainArgs:
     """transitions in the replay buffer before the first update"""
     steps_per_epoch: int = 100
     """vectorised env steps per jitted epoch"""
+    devices: int | None = None
+    """devices to split the envs and minibatches over (default: all of jax.devices())"""
     eval_every: int = 20
     """epochs between landing evaluations"""
     eval_episodes: int = 64
@@ -108,7 +111,7 @@ def build(args: TrainArgs) -> tuple[Trainer, UAVLanding]:
         terminal=args.terminal, filter="none" if args.faithful else "kalman", asymmetric=not args.faithful,
         vertical_priority=not args.faithful)
     kalman = KalmanConfig() if args.filter_priors else KalmanConfig(known_start=False, platform_top=None)
-    trainer = Trainer(UAVLanding(params), ddpg, args.num_envs, args.steps_per_epoch, kalman)
+    trainer = Trainer(UAVLanding(params), ddpg, args.num_envs, args.steps_per_epoch, kalman, make_mesh(args.devices))
     return trainer, UAVLanding(params.replace(mode="landing"))
 
 
@@ -147,12 +150,12 @@ def main(argv=None) -> int:
             resume = load_meta(checkpoints)
         except CheckpointError as error:
             fail(f"cannot resume: {error}")
-        # The saved settings win, except where this invocation's time budget differs.
+        # The saved settings win, except this invocation's time budget and devices.
         try:
             saved = args_from_meta(resume[1])
         except (KeyError, TypeError) as error:
             fail(f"cannot resume: the checkpoint's settings do not fit this version of train.py ({error})")
-        args = dataclasses.replace(saved, run_dir=run_dir, time_budget=args.time_budget)
+        args = dataclasses.replace(saved, run_dir=run_dir, time_budget=args.time_budget, devices=args.devices)
     elif latest_step(checkpoints) is not None:
         fail(f"{run_dir} already holds a run; pass --resume to continue it or choose another --run-dir")
     try:

@@ -1,6 +1,7 @@
 """Where the env step's time goes: the full step against versions with parts taken away.
 
     python benchmarks/compute_floor.py --num-envs 4096 --steps 1000
+    python benchmarks/compute_floor.py --quick      # 300 steps (CI)
 
 - full: the four-trajectory mix, noise sigma 2, 10 % dropout, window L = 50 (as throughput.py);
 - no randomness: the same reset and step with every counter-based draw replaced by the constant
@@ -9,11 +10,13 @@
 - UAV dynamics only: the lag, acceleration bound and limits on (envs, 3) arrays, the arithmetic
   floor of a point-mass step.
 Jitted `lax.scan` over `vmap`, random actions drawn before timing, best of 5, compilation apart.
+Prints a table, writes JSON (with the machine) and a PNG plot.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from unittest import mock
@@ -22,7 +25,7 @@ import jax
 import jax.numpy as jnp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from env_throughput import best_time, measure  # noqa: E402
+from env_throughput import best_time, machine, measure  # noqa: E402
 
 from uavland_jax import UAVLanding  # noqa: E402
 from uavland_jax.env import random as env_random  # noqa: E402
@@ -54,7 +57,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--num-envs", type=int, default=4096)
     parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--quick", action="store_true", help="300 steps (CI)")
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/compute_floor.json"))
     args = parser.parse_args()
+    if args.quick:
+        args.steps = 300
     if args.num_envs < 1 or args.steps < 1:
         parser.error("--num-envs and --steps must be positive")
     rows = [
@@ -67,6 +74,26 @@ def main() -> None:
     print(f"{args.num_envs} envs, {args.steps} steps\n\n| step | env steps/s | vs full |\n|---|---:|---:|")
     for name, rate in rows:
         print(f"| {name} | {rate:.3g} | {rate / full:.1f}x |")
+    results = [dict(step=name, steps_per_s=rate, vs_full=rate / full) for name, rate in rows]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(dict(machine=machine(), num_envs=args.num_envs, steps=args.steps,
+                                        results=results), indent=2))
+    plot(results, args.num_envs, args.out.with_suffix(".png"))
+    print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
+
+
+def plot(results, num_envs: int, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.barh([r["step"] for r in results][::-1], [r["steps_per_s"] for r in results][::-1])
+    ax.set_xscale("log")
+    ax.set(xlabel="env steps per second", title=f"Where the step's time goes ({num_envs} envs)")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
 
 
 if __name__ == "__main__":

@@ -1,10 +1,11 @@
 """Env steps per second of the jitted JAX env under `lax.scan`, random actions.
 
     python benchmarks/env_throughput.py --num-envs 4096 --steps 1000
+    python benchmarks/env_throughput.py --quick     # 256 and 4096 envs, 200 steps (CI)
 
 Noise (sigma 2), dropout (10 %), an intermittent window (L = 50) and the four-trajectory mix are
 on. Actions are drawn in bulk before timing (uniform in [-1, 1]) and streamed through the scan.
-Prints a table and writes JSON with the machine.
+Prints a table, writes JSON (with the machine) and a PNG plot.
 """
 
 from __future__ import annotations
@@ -75,8 +76,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--num-envs", type=int, nargs="+", default=[4096])
     parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--quick", action="store_true", help="256 and 4096 envs, 200 steps (CI)")
     parser.add_argument("--out", default="benchmarks/results/env_throughput.json")
     args = parser.parse_args()
+    if args.quick:
+        args.num_envs, args.steps = [256, 4096], 200
     if min(args.num_envs) < 1 or args.steps < 1:
         parser.error("--num-envs and --steps must be positive")
     rows = [measure(n, args.steps) for n in args.num_envs]
@@ -86,6 +90,22 @@ def main() -> None:
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as f:
         json.dump({"machine": machine(), "results": rows}, f, indent=2)
+    png = os.path.splitext(args.out)[0] + ".png"
+    plot(rows, png)
+    print(f"wrote {args.out} and {png}")
+
+
+def plot(rows, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.loglog([r["num_envs"] for r in rows], [r["steps_per_s"] for r in rows], marker="o")
+    ax.set(xlabel="parallel envs", ylabel="env steps per second", title=f"JAX env ({os.cpu_count()} CPU cores)")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 
 from uavland_jax.control.base import Controller
 from uavland_jax.env.uav_landing import EpisodeParams, UAVLanding
+from uavland_jax.parallel import shard_batch
 
 
 def record_metrics(state, action):
@@ -26,17 +27,19 @@ def record_everything(state, action):
 
 
 def rollout(env: UAVLanding, controller: Controller, key: jax.Array, num_envs: int, num_steps: int,
-            episodes: EpisodeParams | None = None, record: Callable = record_metrics):
+            episodes: EpisodeParams | None = None, record: Callable = record_metrics, mesh=None):
     """Runs num_envs episodes of num_steps steps (no reset: steps after `done` are to be masked,
     see evaluation.metrics.alive_mask). `episodes`, batched over envs, fixes the per-episode
     parameters; otherwise each env draws them from the env's mix. Returns records stacked as
-    (num_steps, num_envs, ...), with the initial state's record first (num_steps + 1 rows)."""
+    (num_steps, num_envs, ...), with the initial state's record first (num_steps + 1 rows).
+    With a `mesh` (parallel.make_mesh), the envs are split over its devices."""
     keys = jax.random.split(key, num_envs)
     if episodes is None:
         states = jax.vmap(env.reset)(keys)
     else:
         states = jax.vmap(env.reset_with)(keys, episodes)
-    carry = jax.vmap(controller.init)(states.obs, states.pipeline_state.episode)
+    states = shard_batch(states, mesh)
+    carry = shard_batch(jax.vmap(controller.init)(states.obs, states.pipeline_state.episode), mesh)
     first = jax.vmap(record)(states, jnp.zeros((num_envs, env.action_size), jnp.float32))
 
     def body(c, _):

@@ -124,7 +124,9 @@ class UAVLanding(Env):
         reward = tracking_reward(dist, p)
         done = (terminated | truncated).astype(jnp.float32)
         info = dict(state.info, truncation=truncated.astype(jnp.float32))
-        return State(sim, obs, reward, done, self._metrics(sim, dist, height, success, crash), info)
+        # Keys that wrappers added to the metrics are kept (Brax's EvalWrapper scans over them).
+        metrics = dict(state.metrics, **self._metrics(sim, dist, height, success, crash))
+        return State(sim, obs, reward, done, metrics, info)
 
     # Beyond the Brax interface.
     def sample_episode(self, u: jax.Array) -> EpisodeParams:

@@ -38,8 +38,10 @@ class Evaluator:
     hybrid policy's rules and the PID's Table 2 both run outside the env."""
 
     def __init__(self, controllers: dict[str, Callable], episodes: int, seed: int = 0,
-                 trajectories=TRAJECTORIES, env_params: EnvParams | None = None):
+                 trajectories=TRAJECTORIES, env_params: EnvParams | None = None, mesh=None):
         self.controllers, self.episodes, self.seed = controllers, episodes, seed
+        # Split the episodes over the mesh's devices when they divide evenly (else one device).
+        self.mesh = mesh if mesh is not None and (len(trajectories) * episodes) % mesh.size == 0 else None
         self.trajectories = tuple(trajectories)
         base = (env_params or EnvParams()).replace(action_dims=3, trajectory=self.trajectories, noise_std=0.0, window_len=0)
         self.envs = {mode: UAVLanding(base.replace(mode=mode)) for mode in ("tracking", "landing")}
@@ -67,7 +69,7 @@ class Evaluator:
             record = record_everything if dump else record_metrics
 
             def run(key, episodes):
-                records = rollout(env, controller, key, n, env.params.max_steps, episodes, record)
+                records = rollout(env, controller, key, n, env.params.max_steps, episodes, record, self.mesh)
                 return episode_metrics(records), (records if dump else None)
 
             self._compiled[cache_key] = jax.jit(run)

@@ -3,7 +3,9 @@
 `Trainer.epoch` is a `lax.scan` over vectorised env steps; each step acts (actor plus Eq. 6's
 decaying Gaussian noise, Table 2 for the vertical), steps the envs, resets finished ones, writes
 the transitions into a flashbax replay buffer and runs `updates_per_step` DDPG updates. Every
-function here is pure over a `TrainState`, so `jax.vmap` trains several seeds at once.
+function here is pure over a `TrainState`, so `jax.vmap` trains several seeds at once. With a
+`mesh`, the envs and each minibatch are split over its devices (gradients all-reduced, see
+parallel.py); the replay buffer and the networks are replicated.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env import random
 from uavland_jax.env.uav_landing import EpisodeParams, UAVLanding
 from uavland_jax.evaluation.metrics import episode_metrics
+from uavland_jax.parallel import require_divisible, shard_batch
 from uavland_jax.rollout import rollout
 
 
@@ -104,13 +107,16 @@ class Trainer:
     """DDPG over `num_envs` parallel envs of `env` (landing or tracking mode, action_dims=3)."""
 
     def __init__(self, env: UAVLanding, config: DDPGConfig, num_envs: int, steps_per_epoch: int,
-                 kalman: KalmanConfig = KalmanConfig()):
+                 kalman: KalmanConfig = KalmanConfig(), mesh=None):
         if env.params.action_dims != 3:
             raise ValueError("the trainer needs an env with action_dims=3 (the rules give vz outside the env)")
         if num_envs < 1 or steps_per_epoch < 1:
             raise ValueError("num_envs and steps_per_epoch must be positive")
         config.validate(num_envs)
+        require_divisible(num_envs, mesh, "num_envs")
+        require_divisible(config.batch_size, mesh, "batch_size")
         self.env, self.config, self.num_envs, self.steps_per_epoch = env, config, num_envs, steps_per_epoch
+        self.mesh = mesh
         self.policy = HybridPolicy(env.params, filter=config.filter, kalman=kalman, vertical_priority=config.vertical_priority)
         self.actor = Actor(hidden=config.hidden)
         self.critic = Critic(hidden=config.hidden)
@@ -130,9 +136,9 @@ class Trainer:
         return jnp.concatenate([jax.vmap(critic_state_input)(env_state.pipeline_state), actor_inputs], axis=-1)
 
     def _reset(self, seeds):
-        state = jax.vmap(self.env.reset_from_seed)(seeds)
+        state = shard_batch(jax.vmap(self.env.reset_from_seed)(shard_batch(seeds, self.mesh)), self.mesh)
         noise = state.pipeline_state.episode.noise_std
-        return state, jax.vmap(self.policy.perceive_first)(state.obs, noise)
+        return state, shard_batch(jax.vmap(self.policy.perceive_first)(state.obs, noise), self.mesh)
 
     def init(self, key) -> TrainState:
         key_actor, key_critic, key_env, key = jax.random.split(key, 4)
@@ -149,7 +155,7 @@ class Trainer:
             target_actor_params=actor_params, target_critic_params=critic_params,
             actor_opt_state=self.actor_opt.init(actor_params), critic_opt_state=self.critic_opt.init(critic_params),
             buffer=self.buffer.init(example), env_state=env_state, belief=belief,
-            episode_return=jnp.zeros(self.num_envs), key=key,
+            episode_return=shard_batch(jnp.zeros(self.num_envs), self.mesh), key=key,
             env_steps=jnp.zeros((), jnp.int32), updates=jnp.zeros((), jnp.int32),
             best_actor_params=actor_params, best_score=jnp.float32(-1.0))
 
@@ -185,8 +191,8 @@ class Trainer:
         # Auto-reset from a fresh seed (Brax's AutoResetWrapper would replay the same episode).
         fresh_state, fresh_belief = self._reset(random.hash32(stepped.pipeline_state.seed + jnp.uint32(0x9E3779B9)))
         pick = lambda new, old: jnp.where(ended.reshape(ended.shape + (1,) * (old.ndim - 1)), new, old)  # noqa: E731
-        env_state = jax.tree.map(pick, fresh_state, stepped)
-        belief = jax.tree.map(pick, fresh_belief, next_belief)
+        env_state = shard_batch(jax.tree.map(pick, fresh_state, stepped), self.mesh)
+        belief = shard_batch(jax.tree.map(pick, fresh_belief, next_belief), self.mesh)
 
         episode_return = ts.episode_return + stepped.reward
         stats = dict(
@@ -198,7 +204,7 @@ class Trainer:
     def _update(self, ts: TrainState, key):
         """One DDPG update from a uniform minibatch: critic (Eq. 7), actor (Eq. 8), targets (Eq. 9)."""
         c = self.config
-        batch = self.buffer.sample(ts.buffer, key).experience
+        batch = shard_batch(self.buffer.sample(ts.buffer, key).experience, self.mesh)
         (c_loss, q), c_grads = jax.value_and_grad(critic_loss, has_aux=True)(
             ts.critic_params, ts.target_critic_params, ts.target_actor_params, batch,
             actor_apply=self.actor.apply, critic_apply=self.critic.apply, gamma=c.gamma)
@@ -265,5 +271,6 @@ class Trainer:
             trajectory=jnp.repeat(traj.reshape(-1), episodes).astype(jnp.int32),
             noise_std=jnp.repeat(sig.reshape(-1), episodes),
             window_len=jnp.zeros(n, jnp.int32), window_start=jnp.ones(n, jnp.int32))
-        records = rollout(env, self.controller(actor_params, env), key, n, env.params.max_steps, episodes_batch)
+        mesh = self.mesh if self.mesh is not None and n % self.mesh.size == 0 else None
+        records = rollout(env, self.controller(actor_params, env), key, n, env.params.max_steps, episodes_batch, mesh=mesh)
         return episode_metrics(records)["landed"].reshape(num_t, num_s, episodes).mean(-1)

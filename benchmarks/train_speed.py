@@ -1,0 +1,174 @@
+"""DDPG updates per second, and wall time from a cold start to 90 % landing on every trajectory
+for our trainer, Brax's SAC and Brax's PPO on the same registered environment.
+
+    python benchmarks/train_speed.py            # all three, up to --budget s of training each
+    python benchmarks/train_speed.py --quick    # updates/s and our trainer only (CI, under a minute)
+
+All three train on the four-trajectory mix in landing mode and are timed to 90 % landing at
+sigma 0. Ours is `python train.py`'s default trainer and training mix (Kalman filter + actor for
+vx, vy; Table 2 for vz; sigma 0-4 and windows mixed per episode: trained on sigma 0 alone, it
+learned and then collapsed). Brax's peers learn vx, vy on the raw observation, with Table 2
+inside the env (agents/brax_peers.py), at sigma 0 only: a memoryless policy on raw readings
+gains nothing from noisy episodes. Every run is evaluated on fresh greedy sigma-0 episodes
+(256 per trajectory: ours exactly, Brax's evaluator 1024 from the mix)
+and the clock excludes evaluation but counts everything else, compilation included. Compilation
+and start-up are also reported apart, estimated the same way for all three: the time to the
+first evaluation beyond what its env steps cost at the median rate of the later intervals.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
+from env_throughput import best_time, machine  # noqa: E402
+from train import TRAJECTORIES, TrainArgs, build  # noqa: E402
+
+from uavland_jax import UAVLanding  # noqa: E402
+from uavland_jax.agents import brax_peers  # noqa: E402
+
+TARGET = 0.9
+EVAL_EPISODES = 256  # per trajectory
+
+
+def updates_per_second(num_updates: int) -> dict:
+    """DDPG updates/s at batch 256 with Table 1's widths (30), sampling from a filled buffer."""
+    trainer, _ = build(TrainArgs(updates_per_step=0, steps_per_epoch=50))
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    state, _ = jax.jit(trainer.epoch)(state)  # 12 800 transitions, past the 10 000 warm-up
+    keys = jax.random.split(jax.random.PRNGKey(1), num_updates)
+    run = jax.jit(lambda s, k: jax.lax.scan(trainer._update, s, k)[1]["critic_loss"].sum())
+    best, first = best_time(lambda: run(state, keys), 3)
+    return {"batch_size": trainer.config.batch_size, "hidden": trainer.config.hidden, "updates": num_updates,
+            "updates_per_s": num_updates / best, "first_call_s": first}
+
+
+def ours(budget_s: float, eval_every: int) -> dict:
+    """train.py's trainer until every trajectory lands >= TARGET at sigma 0 (or the budget)."""
+    start = time.perf_counter()
+    trainer, eval_env = build(TrainArgs())
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+    epoch = jax.jit(trainer.epoch, donate_argnums=0)
+    grid = jax.jit(lambda p, k: trainer.landing_grid(p, k, eval_env, (0.0,), EVAL_EPISODES))
+    evals, eval_s, epoch_index = [], 0.0, 0
+    while True:
+        state, stats = epoch(state)
+        epoch_index += 1
+        if epoch_index % eval_every:
+            continue
+        jax.block_until_ready(stats)
+        tick = time.perf_counter()
+        landing = np.asarray(grid(state.actor_params, jax.random.PRNGKey(epoch_index)))[:, 0]
+        eval_s += time.perf_counter() - tick
+        train_s = time.perf_counter() - start - eval_s
+        evals.append(dict(step=int(state.env_steps), train_s=train_s, eval_s=eval_s,
+                          landing=dict(zip(eval_env.trajectory_names, map(float, landing)))))
+        if landing.min() >= TARGET or train_s > budget_s:
+            return dict(evals=evals, eval_every_steps=eval_every * trainer.num_envs * trainer.steps_per_epoch)
+
+
+def brax(algo: str, budget_s: float, num_timesteps: int, num_evals: int) -> dict:
+    env = UAVLanding(trajectory=TRAJECTORIES, action_dims=2)
+    evals = []
+    brax_peers.train(algo, env, num_timesteps, num_evals, num_eval_envs=4 * EVAL_EPISODES,
+                     progress=brax_peers.timed_progress(env.trajectory_names, TARGET, budget_s, evals.append))
+    return dict(evals=evals, eval_every_steps=num_timesteps // max(num_evals - 1, 1))
+
+
+def summarize(run: dict) -> dict:
+    """Time to target, the start-up estimate and the final landing of one run's evaluations."""
+    evals = run["evals"]
+    reached = next((e for e in evals if min(e["landing"].values()) >= TARGET), None)
+    # Start-up (compilation, buffer prefill): the first trained evaluation's time beyond what
+    # its env steps cost at the median steady-state rate of the later intervals.
+    trained = [e for e in evals if e["step"] > 0]
+    startup_s = None
+    if len(trained) >= 3:
+        per_step = statistics.median((b["train_s"] - a["train_s"]) / (b["step"] - a["step"])
+                                     for a, b in zip(trained, trained[1:]))
+        startup_s = max(trained[0]["train_s"] - per_step * trained[0]["step"], 0.0)
+    return dict(run, time_to_target_s=reached["train_s"] if reached else None,
+                steps_to_target=reached["step"] if reached else None, startup_s=startup_s,
+                last_landing=evals[-1]["landing"] if evals else {}, train_s=evals[-1]["train_s"] if evals else 0.0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="updates/s and our trainer only, 30 s budget (CI)")
+    parser.add_argument("--budget", type=float, default=300.0, help="seconds of training per algorithm at most")
+    parser.add_argument("--updates", type=int, default=4000, help="updates timed for the updates/s figure")
+    parser.add_argument("--algos", nargs="*", default=["ours", "brax-sac", "brax-ppo"],
+                        choices=["ours", "brax-sac", "brax-ppo"], help="none: updates/s only")
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/train_speed.json"))
+    args = parser.parse_args()
+    if args.quick:
+        args.budget, args.updates = 30.0, 1000
+        args.algos = [a for a in args.algos if a == "ours"]
+    if args.budget <= 0 or args.updates < 1:
+        parser.error("--budget and --updates must be positive")
+
+    updates = updates_per_second(args.updates)
+    print(f"DDPG updates: {updates['updates_per_s']:.0f} per s (batch {updates['batch_size']}, "
+          f"hidden {updates['hidden']}; first call {updates['first_call_s']:.1f} s)", flush=True)
+    runs = {}
+    for algo in args.algos:
+        if algo == "ours":
+            run = ours(args.budget, eval_every=2)
+        elif algo == "brax-sac":
+            run = brax(algo, args.budget, num_timesteps=4_000_000, num_evals=200)
+        else:
+            run = brax(algo, args.budget, num_timesteps=100_000_000, num_evals=200)
+        runs[algo] = summarize(run)
+        r = runs[algo]
+        reached = f"{r['time_to_target_s']:.1f} s" if r["time_to_target_s"] is not None else f"not in {r['train_s']:.0f} s"
+        print(f"{algo}: {int(100 * TARGET)} % landing on every trajectory after {reached}", flush=True)
+
+    print(f"\n| algorithm | time to {int(100 * TARGET)} % (s) | env steps | compilation and start-up (s, est.) | "
+          f"evaluated every (env steps) | last landing (%) |\n|---|---:|---:|---:|---:|---|")
+    for algo, r in runs.items():
+        t = f"{r['time_to_target_s']:.1f}" if r["time_to_target_s"] is not None else f"> {r['train_s']:.0f}"
+        steps = f"{r['steps_to_target']}" if r["steps_to_target"] is not None else "-"
+        comp = f"{r['startup_s']:.1f}" if r["startup_s"] is not None else "-"
+        last = " / ".join(f"{100 * v:.0f}" for v in r["last_landing"].values())
+        print(f"| {algo} | {t} | {steps} | {comp} | {r['eval_every_steps']} | {last} |")
+    ours_t = runs.get("ours", {}).get("time_to_target_s")
+    for algo in ("brax-sac", "brax-ppo"):
+        other = runs.get(algo, {}).get("time_to_target_s")
+        if ours_t and other:
+            print(f"{algo} / ours: {other / ours_t:.1f}x")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(dict(machine=machine(), target=TARGET, eval_episodes=EVAL_EPISODES,
+                                        updates=updates, runs=runs), indent=2))
+    plot(runs, args.out.with_suffix(".png"))
+    print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
+
+
+def plot(runs: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for algo, r in runs.items():
+        ax.plot([e["train_s"] for e in r["evals"]], [100 * min(e["landing"].values()) for e in r["evals"]],
+                marker=".", label=algo)
+    ax.axhline(100 * TARGET, color="grey", lw=0.8, ls="--")
+    ax.set(xlabel="training wall time, evaluation excluded (s)", ylabel="landing, worst trajectory (%)",
+           title="Time to solve, sigma 0, four-trajectory mix")
+    ax.legend()
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()

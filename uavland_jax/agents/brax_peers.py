@@ -1,0 +1,109 @@
+"""Brax's own PPO and SAC (`brax.training.agents`), unchanged, on our registered environment.
+
+The env gives the horizontal velocity to the agent and flies Table 2's vertical itself
+(action_dims=2), so these peers learn the same module as our DDPG, from the raw observation.
+`TrajectoryMetrics` adds per-trajectory episode counts to the env's metrics, so Brax's own
+evaluator reports landing success on each trajectory (`landing_by_trajectory`).
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from typing import Callable
+
+import jax.numpy as jnp
+from brax.envs.base import State, Wrapper
+from brax.training.agents.ppo import networks as ppo_networks
+from brax.training.agents.ppo import train as ppo
+from brax.training.agents.sac import networks as sac_networks
+from brax.training.agents.sac import train as sac
+
+from uavland_jax.env.uav_landing import UAVLanding
+
+# Settings chosen on the four-trajectory mix at sigma 0 (benchmarks/train_speed.py), a few tries
+# each: 64-unit layers (Brax's 256-wide SAC ran ~5x slower per update here); PPO starts with
+# exploration noise 0.3 like our DDPG, and learned once observation normalisation was off and
+# gradients clipped (changed together; with normalisation on, at noise 1.0 or 0.3, its greedy
+# policy flew off and stayed lost for 20 M steps).
+SAC_SETTINGS = dict(
+    num_envs=128, batch_size=256, learning_rate=1e-3, discounting=0.95, reward_scaling=1.0, tau=0.005,
+    min_replay_size=10_000, max_replay_size=200_000, grad_updates_per_step=8, normalize_observations=True,
+    network_factory=functools.partial(sac_networks.make_sac_networks, hidden_layer_sizes=(64, 64)))
+PPO_SETTINGS = dict(
+    num_envs=1024, unroll_length=20, batch_size=512, num_minibatches=16, num_updates_per_batch=4,
+    learning_rate=3e-4, entropy_cost=1e-3, discounting=0.95, gae_lambda=0.95, reward_scaling=1.0,
+    normalize_observations=False, clipping_epsilon=0.2, max_grad_norm=1.0,
+    network_factory=functools.partial(ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=(64, 64),
+                                      value_hidden_layer_sizes=(64, 64), noise_std_type="log", init_noise_std=0.3))
+TRAINERS = {"brax-sac": (sac.train, SAC_SETTINGS), "brax-ppo": (ppo.train, PPO_SETTINGS)}
+
+
+class TrajectoryMetrics(Wrapper):
+    """Adds `ended_<name>` and `landed_<name>` (1 on the step an episode of that trajectory
+    ends, or lands) to the metrics; summed over an episode by Brax's evaluator."""
+
+    def __init__(self, env: UAVLanding):
+        super().__init__(env)
+        self.names = env.trajectory_names
+
+    def _with_counts(self, state: State) -> State:
+        trajectory = state.pipeline_state.episode.trajectory
+        metrics = dict(state.metrics)
+        for i, name in enumerate(self.names):
+            on = (trajectory == i).astype(jnp.float32)
+            metrics[f"ended_{name}"] = on * state.done
+            metrics[f"landed_{name}"] = on * state.metrics["success"]
+        return state.replace(metrics=metrics)
+
+    def reset(self, rng):
+        return self._with_counts(self.env.reset(rng))
+
+    def step(self, state, action):
+        return self._with_counts(self.env.step(state, action))
+
+
+def landing_by_trajectory(metrics: dict, names) -> dict:
+    """{trajectory: landing success fraction} from Brax evaluation metrics of TrajectoryMetrics."""
+    return {name: float(metrics[f"eval/episode_landed_{name}"]) / max(float(metrics[f"eval/episode_ended_{name}"]), 1e-9)
+            for name in names}
+
+
+class Stop(Exception):
+    """Raised from a progress callback to end a Brax training run early."""
+
+
+def train(algo: str, env: UAVLanding, num_timesteps: int, num_evals: int, seed: int = 0,
+          num_eval_envs: int = 1024, progress: Callable[[int, dict], None] = lambda step, metrics: None,
+          **overrides):
+    """Runs Brax's `algo` ("brax-sac" or "brax-ppo") on `env` (action_dims=2). `progress(step,
+    metrics)` is Brax's progress_fn; it may raise `Stop` to end the run. Returns Brax's
+    (make_policy, params, metrics), or None when stopped."""
+    if env.params.action_dims != 2:
+        raise ValueError("Brax's peers fly the horizontal only: give an env with action_dims=2")
+    fn, settings = TRAINERS[algo]
+    wrapped = TrajectoryMetrics(env)
+    run = functools.partial(
+        fn, environment=wrapped, eval_env=wrapped, num_timesteps=num_timesteps, num_evals=num_evals,
+        episode_length=env.params.max_steps, num_eval_envs=num_eval_envs, seed=seed, deterministic_eval=True,
+        progress_fn=progress, **dict(settings, **overrides))
+    try:
+        return run()
+    except Stop:
+        return None
+
+
+def timed_progress(names, target: float, budget_s: float, on_eval: Callable[[dict], None]):
+    """A progress callback that times training apart from Brax's evaluations and stops the run
+    once every trajectory lands at least `target` (fraction) or `budget_s` of training passed.
+    Calls `on_eval(record)` with {step, train_s, landing} at every evaluation."""
+    start = time.perf_counter()
+
+    def progress(step, metrics):
+        train_s = time.perf_counter() - start - float(metrics.get("eval/walltime", 0.0))
+        landing = landing_by_trajectory(metrics, names)
+        on_eval(dict(step=int(step), train_s=train_s, landing=landing))
+        if min(landing.values()) >= target or train_s > budget_s:
+            raise Stop
+
+    return progress
