@@ -4,6 +4,7 @@ paper's published numbers:
     python eval.py --checkpoint runs/ddpg                # Tables 3, 4, 5, A2-A4, landing under noise
     python eval.py --checkpoint runs/ddpg --out results  # also results.json, CSVs and PNG figures
     python eval.py --controller pid                      # the PID baseline alone
+    python eval.py --compare runs/ddpg runs/td3 ...      # Fig. 10 and Table 5 for every controller
 
 Every condition (tracking or landing; sigma; intermittent window) runs all its episodes, of all
 trajectories, in one vectorised, jitted rollout, and every controller sees the same episodes.
@@ -12,6 +13,7 @@ trajectories, in one vectorised, jitted rollout, and every controller sees the s
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -20,35 +22,52 @@ import jax
 import numpy as np
 
 import uavland_jax
+from uavland_jax.agents import brax_peers
 from uavland_jax.agents.ddpg.saved import load_run, resolve
-from uavland_jax.checkpoint import CheckpointError
-from uavland_jax.control import pid_controller
-from uavland_jax.env import EnvParams
+from uavland_jax.checkpoint import CheckpointError, load_meta, load_state
+from uavland_jax.control import pid_controller, pid_kf_controller
+from uavland_jax.env import EnvParams, UAVLanding
 from uavland_jax.evaluation import plots
+from uavland_jax.evaluation.compare import compare, comparison_table
 from uavland_jax.evaluation.protocols import TRAJECTORIES, Condition, Evaluator, landing_summary, tracking_summary
 from uavland_jax.evaluation.report import all_tables, write_results
 from uavland_jax.parallel import make_mesh
 
 DEFAULT_WINDOW = 50  # steps (2.5 s) of the intermittent window; the paper does not give its L
+CLASSICAL = {"pid": pid_controller, "pid-kf": pid_kf_controller}  # Appendix A's PID; the same on the Kalman estimate
 
 
 def policy_from_checkpoint(path: Path, agent: int, which: str):
-    """(make_controller, env params, hidden width, run folder) of one agent of a train.py checkpoint."""
+    """(make_controller, env params, hidden width, run folder, meta) of one agent of a train.py checkpoint."""
+    directory, step = resolve(path)
+    step, meta = load_meta(directory, step)
+    algo = meta.get("args", {}).get("algo", "ddpg")
+    if algo in brax_peers.TRAINERS:  # Brax's policy: one agent, its final parameters
+        try:
+            env_params = EnvParams(**meta["env"])
+        except (KeyError, TypeError, ValueError) as error:
+            raise CheckpointError(f"the checkpoint in {directory} does not describe a run of this version: {error}") from None
+        template = brax_peers.policy_template(algo, UAVLanding(env_params).observation_size)
+        state = load_state(directory, step, jax.eval_shape(lambda: template))
+        return (lambda env: brax_peers.brax_controller(algo, state, env)), env_params, algo, directory.parent, meta
     trainer, state, meta = load_run(path)
     seeds = meta["args"]["num_seeds"]
     if not 0 <= agent < seeds:
         raise ValueError(f"--agent must be in [0, {seeds}), got {agent}")
     params = state.best_actor_params if which == "best" else state.actor_params
     actor_params = jax.tree.map(lambda x: x[agent], params)
-    directory, _ = resolve(path)
-    return (lambda env: trainer.controller(actor_params, env)), trainer.env.params, trainer.config.hidden, directory.parent
+    return (lambda env: trainer.controller(actor_params, env)), trainer.env.params, trainer.config.hidden, directory.parent, meta
 
 
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", type=Path, nargs="+",
                         help="train.py run folder(s) or checkpoint(s); more than one adds Table A5 (one row each)")
-    parser.add_argument("--controller", choices=["pid"], default=None, help="without --checkpoint: the PID alone")
+    parser.add_argument("--controller", choices=list(CLASSICAL), nargs="+", default=None,
+                        help="classical controllers: alone, or beside --checkpoint (default there: pid)")
+    parser.add_argument("--compare", type=Path, nargs="+",
+                        help="train.py runs: Fig. 10 (line at 3 m/s) and Table 5 landing at sigma 0 and 2 for each "
+                             "run, the PID and the filtered PID, in one table and bar chart")
     parser.add_argument("--agent", type=int, default=0, help="which of a --num-seeds run's agents to evaluate")
     parser.add_argument("--policy", choices=("best", "last"), default="best",
                         help="the checkpoint's best-evaluated actor or its last one")
@@ -64,6 +83,41 @@ def parse_args(argv=None):
     return parser.parse_args(argv)
 
 
+def compare_runs(args) -> int:
+    """Fig. 10 and Table 5's landing for every --compare run, the PID and the filtered PID."""
+    controllers, seconds = {}, {}
+    try:
+        mesh = make_mesh(args.devices)
+        for path in args.compare:
+            make, _, _, folder, meta = policy_from_checkpoint(path, args.agent, args.policy)
+            name = meta["args"].get("algo", "ddpg")
+            name = name if name not in controllers else f"{name} ({path})"
+            controllers[name], seconds[name] = make, training_seconds(folder)
+    except (ValueError, CheckpointError) as error:
+        return fail(str(error))
+    controllers.update(CLASSICAL)
+    start = time.perf_counter()
+    results = compare(controllers, args.episodes, args.seed, mesh=mesh)
+    results["training_seconds"] = seconds
+    table = comparison_table(results, seconds)
+    print(table.markdown() + "\n")
+    if args.out is not None:
+        write_results(args.out, results, [table], "comparison.json")
+        plots.comparison_bars(results, args.out)
+        print(f"wrote {args.out / 'comparison.json'}, {table.name}.csv and comparison.png")
+    print(f"{time.perf_counter() - start:.1f} s on {mesh.size} {jax.default_backend()} device(s), compilation included")
+    return 0
+
+
+def training_seconds(run_dir: Path) -> float | None:
+    """The run's training wall time, from the last record of its metrics.jsonl."""
+    try:
+        lines = (run_dir / "metrics.jsonl").read_text().splitlines()
+        return float(json.loads(lines[-1])["wall_s"])
+    except (OSError, IndexError, KeyError, ValueError):
+        return None
+
+
 def fail(message: str) -> int:
     print(f"error: {message}", file=sys.stderr)
     return 2
@@ -76,19 +130,24 @@ def main(argv=None) -> int:
     for name, path in (("--out", args.out), ("--dump", args.dump)):
         if path is not None and path.exists() and not path.is_dir():
             return fail(f"{name} {path} is a file, not a folder")
+    if args.compare:
+        if args.checkpoint or args.controller:
+            return fail("--compare takes the runs itself (and adds pid and pid-kf); drop --checkpoint/--controller")
+        return compare_runs(args)
     sigmas = sorted(set(args.sigmas) | {0.0})
     try:
         EnvParams(trajectory=tuple(args.trajectories), noise_std=tuple(sigmas), window_len=args.window_len)
         controllers, widths, env_params, run_dir = {}, {}, EnvParams(), None
         if args.checkpoint:
             for i, path in enumerate(args.checkpoint):
-                make, params, hidden, folder = policy_from_checkpoint(path, args.agent, args.policy)
+                make, params, hidden, folder, _ = policy_from_checkpoint(path, args.agent, args.policy)
                 if i == 0:
                     controllers["policy"], env_params, run_dir = make, params, folder
                 widths[f"hidden {hidden}: {path}"] = make
         elif args.controller is None:
-            return fail("give --checkpoint RUN (a train.py run) or --controller pid")
-        controllers["pid"] = pid_controller
+            return fail("give --checkpoint RUN (a train.py run), --controller pid or --compare RUN ...")
+        for name in args.controller or ["pid"]:
+            controllers[name] = CLASSICAL[name]
         mesh = make_mesh(args.devices)
     except (ValueError, CheckpointError) as error:
         return fail(str(error))

@@ -20,6 +20,7 @@ import jax
 import numpy as np
 
 import uavland_jax
+from uavland_jax.agents import brax_peers
 from uavland_jax.agents.ddpg import DDPGConfig, Trainer
 from uavland_jax.checkpoint import CheckpointError, latest_step, load_meta, load_state, save
 from uavland_jax.cli import fail, parse
@@ -29,6 +30,13 @@ from uavland_jax.parallel import make_mesh
 from uavland_jax.run_log import RunLog, progress_bar
 
 TRAJECTORIES = ("linear", "circular", "random1", "random2")
+# The continuous-action family: what each --algo changes in DDPGConfig (see the README's comparison).
+ALGOS = {
+    "ddpg": dict(terminal="crash"),  # the paper's hybrid: DDPG for vx, vy, Table 2 for vz
+    "ddpg-2d": dict(terminal="crash", vertical="fixed"),  # DDPG for vx, vy, a fixed-rate descent while aligned
+    "ddpg-3d": dict(vertical="actor", reward="landing", terminal="both"),  # DDPG flies vz too, no rules
+    "td3": dict(terminal="crash", twin_critics=True, policy_delay=2, target_noise=0.2),  # the hybrid, learned by TD3
+}
 EVAL_SIGMAS = (0.0, 1.0, 2.0, 4.0)
 
 
@@ -36,6 +44,8 @@ EVAL_SIGMAS = (0.0, 1.0, 2.0, 4.0)
 class TrainArgs:
     """Train the hybrid DDPG policy (§3): the actor flies vx, vy; Table 2 flies vz."""
 
+    algo: Literal["ddpg", "ddpg-2d", "ddpg-3d", "td3", "brax-sac", "brax-ppo"] = "ddpg"
+    """ddpg: the paper's hybrid; ddpg-2d: fixed-rate descent instead of Table 2; ddpg-3d: the actor flies vz too; td3: the hybrid by TD3; brax-sac, brax-ppo: Brax's own agents on the raw observation, Table 2 in the env"""
     num_envs: int = 256
     """parallel environments per agent"""
     total_steps: int = 4_000_000
@@ -78,8 +88,8 @@ class TrainArgs:
     """fraction of --total-steps over which the noise decays linearly"""
     updates_per_step: int = 8
     """gradient updates per vectorised env step"""
-    terminal: Literal["none", "crash", "both"] = "crash"
-    """episode ends that stop bootstrapping (a crash ends all future reward; a landing may count as continued tracking)"""
+    terminal: Literal["none", "crash", "both"] | None = None
+    """episode ends that stop bootstrapping (a crash ends all future reward; a landing may count as continued tracking); default: crash, both for ddpg-3d"""
     warmup: int = 10_000
     """transitions in the replay buffer before the first update"""
     steps_per_epoch: int = 100
@@ -108,8 +118,11 @@ def build(args: TrainArgs) -> tuple[Trainer, UAVLanding]:
         explore_std_start=args.explore_std[0], explore_std_end=args.explore_std[1],
         explore_decay_steps=max(int(args.explore_decay * args.total_steps), 1),
         warmup=args.warmup,
-        terminal=args.terminal, filter="none" if args.faithful else "kalman", asymmetric=not args.faithful,
+        filter="none" if args.faithful else "kalman", asymmetric=not args.faithful,
         vertical_priority=not args.faithful)
+    ddpg = dataclasses.replace(ddpg, **ALGOS[args.algo])
+    if args.terminal is not None:
+        ddpg = dataclasses.replace(ddpg, terminal=args.terminal)
     kalman = KalmanConfig() if args.filter_priors else KalmanConfig(known_start=False, platform_top=None)
     trainer = Trainer(UAVLanding(params), ddpg, args.num_envs, args.steps_per_epoch, kalman, make_mesh(args.devices))
     return trainer, UAVLanding(params.replace(mode="landing"))
@@ -158,12 +171,47 @@ def main(argv=None) -> int:
         args = dataclasses.replace(saved, run_dir=run_dir, time_budget=args.time_budget, devices=args.devices)
     elif latest_step(checkpoints) is not None:
         fail(f"{run_dir} already holds a run; pass --resume to continue it or choose another --run-dir")
+    if args.algo in brax_peers.TRAINERS:
+        return train_brax(args)
     try:
         validate(args)
         trainer, eval_env = build(args)
     except ValueError as error:
         fail(str(error))
     return train(args, trainer, eval_env, resume)
+
+
+def train_brax(args: TrainArgs) -> int:
+    """Brax's SAC or PPO, unchanged (agents/brax_peers.py), on the same env mix; the final policy
+    is saved as a checkpoint that eval.py reads like any other run."""
+    if args.resume or args.num_seeds != 1 or args.time_budget is not None:
+        fail(f"--algo {args.algo} runs Brax's own loop: no --resume, --num-seeds or --time-budget")
+    try:
+        validate(args)
+        trajectory = TRAJECTORIES if args.trajectory == "all" else (args.trajectory,)
+        env = UAVLanding(EnvParams(mode=args.task, action_dims=2, trajectory=trajectory,
+                                   noise_std=args.noise_std, window_len=args.window_len))
+    except ValueError as error:
+        fail(str(error))
+    args.run_dir.mkdir(parents=True, exist_ok=True)
+    log, start = RunLog(args.run_dir), time.perf_counter()
+
+    def on_eval(record):  # Brax's evaluator, greedy, on the training mix
+        landing = {f"eval/landing_{t}": 100 * v for t, v in record["landing"].items()}
+        log.write(dict(env_steps=record["step"], wall_s=time.perf_counter() - start, train_s=record["train_s"], **landing))
+        print(f"{record['step']} env steps, {record['train_s']:.0f} s: landing (%) "
+              + " / ".join(f"{v:.0f}" for v in landing.values()), flush=True)
+
+    num_evals = max(2, min(50, args.total_steps // 100_000))
+    progress = brax_peers.timed_progress(env.trajectory_names, float("inf"), float("inf"), on_eval)
+    _, params, _ = brax_peers.train(args.algo, env, args.total_steps, num_evals, seed=args.seed, num_eval_envs=256,
+                                    progress=progress)
+    log.close()
+    meta = dict(package_version=uavland_jax.__version__, args=_jsonable(dataclasses.asdict(args)),
+                env=_jsonable(dataclasses.asdict(env.params)))
+    path = save(args.run_dir / "checkpoints", args.total_steps, brax_peers.policy_state(params), meta)
+    print(f"{time.perf_counter() - start:.1f} s in all; final checkpoint: {path}")
+    return 0
 
 
 def train(args: TrainArgs, trainer: Trainer, eval_env: UAVLanding, resume: tuple[int, dict] | None = None) -> int:

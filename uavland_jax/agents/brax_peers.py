@@ -12,14 +12,18 @@ import functools
 import time
 from typing import Callable
 
+import jax
 import jax.numpy as jnp
 from brax.envs.base import State, Wrapper
+from brax.training.acme import running_statistics, specs
 from brax.training.agents.ppo import networks as ppo_networks
 from brax.training.agents.ppo import train as ppo
 from brax.training.agents.sac import networks as sac_networks
 from brax.training.agents.sac import train as sac
 
-from uavland_jax.env.uav_landing import UAVLanding
+from uavland_jax.control.base import Controller
+from uavland_jax.env.landing_rules import landing_vz
+from uavland_jax.env.uav_landing import UAVLanding, observed_height_dist
 
 # Settings chosen on the four-trajectory mix at sigma 0 (benchmarks/train_speed.py), a few tries
 # each: 64-unit layers (Brax's 256-wide SAC ran ~5x slower per update here); PPO starts with
@@ -107,3 +111,41 @@ def timed_progress(names, target: float, budget_s: float, on_eval: Callable[[dic
             raise Stop
 
     return progress
+
+
+# Saving and using a trained Brax policy: {"normalizer": ..., "policy": ...} as a checkpoint.
+_NETWORKS = {"brax-sac": sac_networks, "brax-ppo": ppo_networks}
+
+
+def _networks(algo: str, observation_size: int, action_size: int):
+    settings = TRAINERS[algo][1]
+    normalize = running_statistics.normalize if settings["normalize_observations"] else (lambda x, y: x)
+    return settings["network_factory"](observation_size, action_size, preprocess_observations_fn=normalize)
+
+
+def policy_state(params) -> dict:
+    """The part of Brax's returned params that acting needs, as a checkpointable pytree."""
+    return {"normalizer": params[0], "policy": params[1]}
+
+
+def policy_template(algo: str, observation_size: int, action_size: int = 2) -> dict:
+    """A pytree shaped like `policy_state`'s, to restore a checkpoint into."""
+    networks = _networks(algo, observation_size, action_size)
+    normalizer = running_statistics.init_state(specs.Array((observation_size,), jnp.dtype("float32")))
+    return {"normalizer": normalizer, "policy": networks.policy_network.init(jax.random.PRNGKey(0))}
+
+
+def brax_controller(algo: str, state: dict, env: UAVLanding) -> Controller:
+    """The greedy Brax policy on the raw observation for vx, vy, Table 2 for vz (env action_dims=3)."""
+    if env.params.action_dims != 3:
+        raise ValueError("the Brax controller needs an env with action_dims=3 (it gives vz itself)")
+    networks = _networks(algo, env.observation_size, 2)
+    policy = _NETWORKS[algo].make_inference_fn(networks)((state["normalizer"], state["policy"]), deterministic=True)
+    p = env.params
+
+    def act(carry, obs):
+        action, _ = policy(obs, jax.random.PRNGKey(0))  # deterministic: the key is unused
+        vz = landing_vz(*observed_height_dist(obs), p)
+        return carry, env.velocity_to_action(jnp.concatenate([action * p.uav_vxy_max, vz[None]]))
+
+    return Controller(lambda obs, episode: jnp.zeros(()), act)

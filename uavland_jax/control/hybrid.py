@@ -4,6 +4,12 @@ rules give the vertical. Both read only the sensors, through one of two percepti
 - "kalman": the Kalman filter of `kalman.py` (noise-robust; the default),
 - "none": the raw observation, memoryless, as in the paper (`--faithful`).
 
+The vertical can also come from elsewhere, for the paper's comparisons (`VERTICALS`):
+- "rules": Table 2 (the paper's method),
+- "fixed": a fixed-rate descent while the estimate is aligned over the platform, altitude held
+  otherwise (DDPG two-dimensional, Rodriguez-Ramos et al.),
+- "actor": the actor's third output (the paper's future work: vz in the action space).
+
 The actor's input is made here too, so training and evaluation feed it the same numbers.
 """
 
@@ -23,6 +29,8 @@ from uavland_jax.env.params import EnvParams
 from uavland_jax.env.uav_landing import SimState, UAVLanding, observed_height_dist
 
 FILTERS = ("kalman", "none")
+VERTICALS = ("rules", "fixed", "actor")
+FIXED_DESCENT = 1.0  # m/s, the "fixed" vertical's descent while aligned (within land_dist)
 _SCALE = 5.0  # m and m/s: typical relative distances and speeds, to keep network inputs near 1
 
 
@@ -34,10 +42,18 @@ class HybridPolicy:
     filter: str = "kalman"
     kalman: KalmanConfig = KalmanConfig()
     vertical_priority: bool = True  # keep the vertical command flyable within the accel bound
+    vertical: str = "rules"
 
     def __post_init__(self):
         if self.filter not in FILTERS:
             raise ValueError(f"filter must be one of {FILTERS}, got {self.filter!r}")
+        if self.vertical not in VERTICALS:
+            raise ValueError(f"vertical must be one of {VERTICALS}, got {self.vertical!r}")
+
+    @property
+    def action_size(self) -> int:
+        """The actor's outputs: (vx, vy), and vz with the "actor" vertical."""
+        return 3 if self.vertical == "actor" else 2
 
     @property
     def actor_input_size(self) -> int:
@@ -65,11 +81,19 @@ class HybridPolicy:
         return jnp.concatenate([m[6:8] - m[0:2], m[2:3] - m[8:9], m[3:6], m[9:11], rel_std]) / _SCALE
 
     def command(self, action, belief: KalmanState) -> jax.Array:
-        """Velocity command (m/s, our frame): actor's (vx, vy) in [-1, 1], Table 2's vz."""
+        """Velocity command (m/s, our frame): actor's (vx, vy) in [-1, 1], vz from `vertical`."""
         p = self.params
         action = jnp.clip(jnp.nan_to_num(action), -1.0, 1.0)
-        vz = landing_vz(*observed_height_dist(belief.mean), p)
-        vxy = action * p.uav_vxy_max
+        height, dist = observed_height_dist(belief.mean)
+        low, high = p.vz_up_limits
+        if self.vertical == "actor":  # piecewise linear, so that the untrained actor's 0 hovers
+            vz = action[2] * jnp.where(action[2] > 0, high, -low)
+        elif self.vertical == "fixed":
+            climb_back = jnp.clip(p.start_altitude - height, -1.0, 1.0)  # as Table 2 does when lost
+            vz = jnp.where(dist < p.land_dist, -FIXED_DESCENT, jnp.where(dist > p.lost_dist, climb_back, 0.0))
+        else:
+            vz = landing_vz(height, dist, p)
+        vxy = action[:2] * p.uav_vxy_max
         if self.vertical_priority:
             vxy = self._leave_room_for_vz(vxy, vz, belief.mean[3:6])
         return jnp.concatenate([vxy, vz[None]])
@@ -88,8 +112,13 @@ class HybridPolicy:
         return velocity[:2] + accel_xy / gain
 
     def executed_action(self, command) -> jax.Array:
-        """The horizontal action in [-1, 1] that `command` flies (what the replay buffer stores)."""
-        return jnp.clip(command[:2] / self.params.uav_vxy_max, -1.0, 1.0)
+        """The actor's action in [-1, 1] that `command` flies (what the replay buffer stores)."""
+        p = self.params
+        action = command[:2] / p.uav_vxy_max
+        if self.vertical == "actor":
+            low, high = p.vz_up_limits
+            action = jnp.concatenate([action, (command[2] / jnp.where(command[2] > 0, high, -low))[None]])
+        return jnp.clip(action, -1.0, 1.0)
 
 
 def critic_state_input(sim: SimState) -> jax.Array:
@@ -103,7 +132,7 @@ CRITIC_STATE_SIZE = 8
 
 
 def hybrid_controller(env: UAVLanding, policy: HybridPolicy, actor: Callable) -> Controller:
-    """A Controller for rollouts: `actor(actor_input) -> action in [-1, 1]^2`. The env must take
+    """A Controller for rollouts: `actor(actor_input) -> action in [-1, 1]^action_size`. The env must take
     3-D actions (action_dims=3), since the vertical comes from the rules here."""
     if env.params.action_dims != 3:
         raise ValueError("the hybrid controller needs an env with action_dims=3")

@@ -86,3 +86,26 @@ def learning_curve(metrics_jsonl: Path, out: Path) -> bool:
     ax.set_title("Learning curve (in-training evaluation)")
     _save(fig, out / "learning_curve.png")
     return True
+
+
+def comparison_bars(results: dict, out: Path) -> None:
+    """Fig. 10 (line at 3 m/s) and Table 5's trajectories at each sigma: one bar per controller,
+    99.7 % intervals as error bars (results of evaluation.compare.compare)."""
+    names = list(results["fig10"])
+    groups = [("Fig. 10", {n: results["fig10"][n] for n in names})]
+    for sigma in results["sigmas"]:
+        for trajectory in next(iter(results["landing"].values())):
+            groups.append((f"{trajectory}\nsigma {sigma:g}",
+                           {n: results["landing"][n][trajectory][str(float(sigma))] for n in names}))
+    fig, ax = plt.subplots(figsize=(max(8, 1.1 * len(groups) * len(names) / 2), 4.5))
+    width = 0.8 / len(names)
+    for i, name in enumerate(names):
+        xs = [g + (i - (len(names) - 1) / 2) * width for g in range(len(groups))]
+        s = [cells[name] for _, cells in groups]
+        rate = [c["success_rate"] for c in s]
+        err = [[r - c["ci_low"] for r, c in zip(rate, s)], [c["ci_high"] - r for r, c in zip(rate, s)]]
+        ax.bar(xs, rate, width, yerr=err, capsize=2, label=name)
+    ax.set_xticks(range(len(groups)), [g for g, _ in groups], fontsize=8)
+    ax.set(ylabel="landing success (%)", ylim=(0, 105), title="Landing success of every controller (as Fig. 10)")
+    ax.legend(fontsize=7, ncol=2)
+    _save(fig, out / "comparison.png")

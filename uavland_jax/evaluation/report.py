@@ -155,8 +155,8 @@ def write_atomically(path: Path, text: str) -> None:
         raise
 
 
-def write_results(out: Path, results: dict, tables: list[Table]) -> None:
+def write_results(out: Path, results: dict, tables: list[Table], name: str = "results.json") -> None:
     out.mkdir(parents=True, exist_ok=True)
     for table in tables:
         write_atomically(out / f"{table.name}.csv", table.csv())
-    write_atomically(out / "results.json", json.dumps(results, indent=1))
+    write_atomically(out / name, json.dumps(results, indent=1))

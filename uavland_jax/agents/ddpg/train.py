@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from uavland_jax.agents.ddpg.losses import actor_loss, critic_loss, soft_update
+from uavland_jax.agents.ddpg.losses import actor_loss, critic_loss, soft_update, td3_critic_loss
 from uavland_jax.agents.ddpg.networks import Actor, Critic
 from uavland_jax.control.base import Controller
 from uavland_jax.control.hybrid import CRITIC_STATE_SIZE, HybridPolicy, critic_state_input, hybrid_controller
@@ -31,6 +31,11 @@ from uavland_jax.rollout import rollout
 
 
 TERMINALS = ("none", "crash", "both")
+REWARDS = ("env", "landing")
+# The "landing" reward (for a vertical the actor flies; see the README): Eq. 3, plus up to 10 a
+# step for being low while aligned, a landing bonus worth tracking at 20 a step for ever at
+# gamma 0.95, and a crash penalty.
+DESCENT_REWARD, LANDING_BONUS, CRASH_PENALTY = 10.0, 400.0, 100.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +58,12 @@ class DDPGConfig:
     asymmetric: bool = True  # the critic also sees the true state (training only)
     vertical_priority: bool = True  # horizontal commands leave Table 2's vz its acceleration (hybrid.py)
     terminal: str = "crash"  # which episode ends stop bootstrapping: "none", "crash", "both" (see the README)
+    vertical: str = "rules"  # who flies vz: Table 2 "rules", a "fixed" descent when aligned, the "actor" (hybrid.py)
+    reward: str = "env"  # "env" (Eq. 3) or "landing" (Eq. 3 with descent shaping, landing bonus, crash penalty)
+    twin_critics: bool = False  # TD3: two critics, the target takes their minimum
+    policy_delay: int = 1  # TD3: actor and target updates every policy_delay critic updates
+    target_noise: float = 0.0  # TD3: std of the clipped noise on the target action (policy smoothing)
+    target_noise_clip: float = 0.5
 
     def validate(self, num_envs: int) -> None:
         def require(ok, message):
@@ -60,6 +71,9 @@ class DDPGConfig:
                 raise ValueError(message)
 
         require(self.terminal in TERMINALS, f"terminal must be one of {TERMINALS}, got {self.terminal!r}")
+        require(self.reward in REWARDS, f"reward must be one of {REWARDS}, got {self.reward!r}")
+        require(self.policy_delay >= 1, f"policy_delay must be positive, got {self.policy_delay}")
+        require(self.target_noise >= 0 and self.target_noise_clip >= 0, "target noise must be >= 0")
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
         require(self.actor_lr > 0 and self.critic_lr > 0, "learning rates must be positive")
         require(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
@@ -117,8 +131,10 @@ class Trainer:
         require_divisible(config.batch_size, mesh, "batch_size")
         self.env, self.config, self.num_envs, self.steps_per_epoch = env, config, num_envs, steps_per_epoch
         self.mesh = mesh
-        self.policy = HybridPolicy(env.params, filter=config.filter, kalman=kalman, vertical_priority=config.vertical_priority)
-        self.actor = Actor(hidden=config.hidden)
+        self.policy = HybridPolicy(env.params, filter=config.filter, kalman=kalman,
+                                   vertical_priority=config.vertical_priority, vertical=config.vertical)
+        self.action_size = self.policy.action_size
+        self.actor = Actor(hidden=config.hidden, action_size=self.action_size)
         self.critic = Critic(hidden=config.hidden)
         self.actor_opt = optax.adam(config.actor_lr)
         self.critic_opt = optax.adam(config.critic_lr)
@@ -143,11 +159,12 @@ class Trainer:
     def init(self, key) -> TrainState:
         key_actor, key_critic, key_env, key = jax.random.split(key, 4)
         actor_params = self.actor.init(key_actor, jnp.zeros(self.policy.actor_input_size))
-        critic_params = self.critic.init(key_critic, jnp.zeros(self.critic_input_size), jnp.zeros(2))
+        init_critic = lambda k: self.critic.init(k, jnp.zeros(self.critic_input_size), jnp.zeros(self.action_size))  # noqa: E731
+        critic_params = jax.vmap(init_critic)(jax.random.split(key_critic)) if self.config.twin_critics else init_critic(key_critic)
         env_state, belief = self._reset(jax.random.bits(key_env, (self.num_envs,), jnp.uint32))
         n = self.policy.actor_input_size
         example = Transition(
-            actor_obs=jnp.zeros(n), critic_obs=jnp.zeros(self.critic_input_size), action=jnp.zeros(2),
+            actor_obs=jnp.zeros(n), critic_obs=jnp.zeros(self.critic_input_size), action=jnp.zeros(self.action_size),
             reward=jnp.zeros(()), discount=jnp.zeros(()), next_actor_obs=jnp.zeros(n),
             next_critic_obs=jnp.zeros(self.critic_input_size))
         return TrainState(
@@ -186,7 +203,8 @@ class Trainer:
         crash, landing = stepped.metrics["crash"], stepped.metrics["success"]
         terminal = {"none": 0.0 * crash, "crash": crash, "both": crash + landing}[self.config.terminal]
         discount = 1.0 - terminal
-        transition = Transition(actor_in, critic_in, action, stepped.reward, discount, next_actor_in, next_critic_in)
+        reward = self._reward(stepped)
+        transition = Transition(actor_in, critic_in, action, reward, discount, next_actor_in, next_critic_in)
 
         # Auto-reset from a fresh seed (Brax's AutoResetWrapper would replay the same episode).
         fresh_state, fresh_belief = self._reset(random.hash32(stepped.pipeline_state.seed + jnp.uint32(0x9E3779B9)))
@@ -194,31 +212,53 @@ class Trainer:
         env_state = shard_batch(jax.tree.map(pick, fresh_state, stepped), self.mesh)
         belief = shard_batch(jax.tree.map(pick, fresh_belief, next_belief), self.mesh)
 
-        episode_return = ts.episode_return + stepped.reward
+        episode_return = ts.episode_return + reward
         stats = dict(
-            reward=stepped.reward.mean(), episodes=ended.sum(), landed=stepped.metrics["success"].sum(),
+            reward=reward.mean(), episodes=ended.sum(), landed=stepped.metrics["success"].sum(),
             crashed=stepped.metrics["crash"].sum(), return_sum=jnp.where(ended, episode_return, 0.0).sum())
         episode_return = jnp.where(ended, 0.0, episode_return)
         return env_state, belief, episode_return, transition, stats
 
+    def _reward(self, stepped):
+        if self.config.reward == "env":
+            return stepped.reward
+        m, p = stepped.metrics, self.env.params
+        low = 1.0 - jnp.clip(m["height"] / p.start_altitude, 0.0, 1.0)
+        return (stepped.reward + DESCENT_REWARD * (m["dist"] < p.land_dist) * low
+                + LANDING_BONUS * m["success"] - CRASH_PENALTY * m["crash"])
+
     def _update(self, ts: TrainState, key):
-        """One DDPG update from a uniform minibatch: critic (Eq. 7), actor (Eq. 8), targets (Eq. 9)."""
+        """One update from a uniform minibatch: critic (Eq. 7; TD3's twin form), actor (Eq. 8),
+        targets (Eq. 9); with a policy delay the actor and targets move every policy_delay-th."""
         c = self.config
+        if c.twin_critics:  # DDPG keeps its single key use, so its runs stay bitwise as before
+            key, key_noise = jax.random.split(key)
         batch = shard_batch(self.buffer.sample(ts.buffer, key).experience, self.mesh)
-        (c_loss, q), c_grads = jax.value_and_grad(critic_loss, has_aux=True)(
-            ts.critic_params, ts.target_critic_params, ts.target_actor_params, batch,
-            actor_apply=self.actor.apply, critic_apply=self.critic.apply, gamma=c.gamma)
+        if c.twin_critics:
+            (c_loss, q), c_grads = jax.value_and_grad(td3_critic_loss, has_aux=True)(
+                ts.critic_params, ts.target_critic_params, ts.target_actor_params, batch, key_noise,
+                actor_apply=self.actor.apply, critic_apply=self.critic.apply, gamma=c.gamma,
+                noise=c.target_noise, noise_clip=c.target_noise_clip)
+            first_critic = lambda p, x, a: self.critic.apply(jax.tree.map(lambda t: t[0], p), x, a)  # noqa: E731
+        else:
+            (c_loss, q), c_grads = jax.value_and_grad(critic_loss, has_aux=True)(
+                ts.critic_params, ts.target_critic_params, ts.target_actor_params, batch,
+                actor_apply=self.actor.apply, critic_apply=self.critic.apply, gamma=c.gamma)
+            first_critic = self.critic.apply
         c_updates, critic_opt_state = self.critic_opt.update(c_grads, ts.critic_opt_state)
         critic_params = optax.apply_updates(ts.critic_params, c_updates)
         a_loss, a_grads = jax.value_and_grad(actor_loss)(
-            ts.actor_params, critic_params, batch, actor_apply=self.actor.apply, critic_apply=self.critic.apply)
+            ts.actor_params, critic_params, batch, actor_apply=self.actor.apply, critic_apply=first_critic)
         a_updates, actor_opt_state = self.actor_opt.update(a_grads, ts.actor_opt_state)
         actor_params = optax.apply_updates(ts.actor_params, a_updates)
-        ts = ts.replace(
-            actor_params=actor_params, critic_params=critic_params, actor_opt_state=actor_opt_state,
-            critic_opt_state=critic_opt_state, updates=ts.updates + 1,
-            target_actor_params=soft_update(ts.target_actor_params, actor_params, c.tau),
-            target_critic_params=soft_update(ts.target_critic_params, critic_params, c.tau))
+        delayed = dict(actor_params=actor_params, actor_opt_state=actor_opt_state,
+                       target_actor_params=soft_update(ts.target_actor_params, actor_params, c.tau),
+                       target_critic_params=soft_update(ts.target_critic_params, critic_params, c.tau))
+        if c.policy_delay > 1:
+            move = ts.updates % c.policy_delay == 0
+            delayed = jax.tree.map(lambda new, old: jnp.where(move, new, old), delayed,
+                                   {k: getattr(ts, k) for k in delayed})
+        ts = ts.replace(critic_params=critic_params, critic_opt_state=critic_opt_state, updates=ts.updates + 1, **delayed)
         return ts, dict(critic_loss=c_loss, actor_loss=a_loss, q=q)
 
     def _train_step(self, ts: TrainState, _):

@@ -1,0 +1,136 @@
+"""The comparison family: ddpg-2d's fixed descent, ddpg-3d's vertical action, TD3's losses and
+delay, the filtered PID, and eval.py --compare. Each learner is also trained briefly."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import eval as eval_script
+import train as train_script
+from uavland_jax import EnvParams, UAVLanding
+from uavland_jax.agents.ddpg import DDPGConfig, Trainer, Transition
+from uavland_jax.agents.ddpg.losses import td3_critic_loss
+from uavland_jax.control import HybridPolicy, KalmanConfig, pid_controller, pid_kf_controller
+from uavland_jax.control.kalman import kalman_init
+from uavland_jax.evaluation.protocols import Condition, Evaluator
+
+from test_eval import tiny_run  # noqa: F401  (fixture)
+from test_train_cli import TINY
+
+
+def belief_at(height, dist):
+    """A Kalman belief with the UAV `height` m above the platform and `dist` m away, at rest."""
+    obs = jnp.array([dist, 0.0, height, 0, 0, 0, 0, 0, 0, 0, 0, 0], jnp.float32)
+    return kalman_init(obs, jnp.float32(0.0), EnvParams(), KalmanConfig(known_start=False))
+
+
+def test_actor_vertical_maps_both_ways_and_zero_hovers():
+    policy = HybridPolicy(EnvParams(), vertical="actor", vertical_priority=False)
+    belief = belief_at(3.0, 2.0)
+    assert policy.action_size == 3
+    assert float(policy.command(jnp.zeros(3), belief)[2]) == 0.0
+    low, high = EnvParams().vz_up_limits
+    assert float(policy.command(jnp.array([0.0, 0.0, -1.0]), belief)[2]) == pytest.approx(low)
+    assert float(policy.command(jnp.array([0.0, 0.0, 1.0]), belief)[2]) == pytest.approx(high)
+    for a in ([0.2, -0.4, -0.7], [0.0, 0.5, 0.3]):
+        np.testing.assert_allclose(policy.executed_action(policy.command(jnp.array(a), belief)), a, atol=1e-6)
+
+
+def test_fixed_vertical_descends_only_when_aligned():
+    policy = HybridPolicy(EnvParams(), vertical="fixed", vertical_priority=False)
+    assert float(policy.command(jnp.zeros(2), belief_at(3.0, 0.3))[2]) == pytest.approx(-1.0)
+    assert float(policy.command(jnp.zeros(2), belief_at(3.0, 2.0))[2]) == 0.0
+    assert float(policy.command(jnp.zeros(2), belief_at(3.0, 8.0))[2]) > 0  # lost: climbs back as Table 2 does
+
+
+def test_td3_target_takes_the_smaller_critic():
+    batch = Transition(actor_obs=jnp.zeros((4, 1)), critic_obs=jnp.zeros((4, 1)), action=jnp.zeros((4, 2)),
+                       reward=jnp.arange(4.0), discount=jnp.array([1.0, 1.0, 0.0, 1.0]),
+                       next_actor_obs=jnp.zeros((4, 1)), next_critic_obs=jnp.zeros((4, 1)))
+    critic = lambda p, x, a: p["w"] * jnp.ones(x.shape[0])  # noqa: E731
+    actor = lambda p, x: jnp.zeros((x.shape[0], 2))  # noqa: E731
+    params, target = {"w": jnp.array([1.0, 3.0])}, {"w": jnp.array([2.0, 5.0])}
+    loss, q = td3_critic_loss(params, target, None, batch, jax.random.key(0), actor_apply=actor, critic_apply=critic,
+                              gamma=0.5, noise=0.0, noise_clip=0.5)
+    y = batch.reward + 0.5 * batch.discount * 2.0  # min(2, 5)
+    assert float(loss) == pytest.approx(float(jnp.mean((1 - y) ** 2 + (3 - y) ** 2)))
+    assert float(q) == 1.0
+
+
+def test_td3_moves_the_actor_every_second_update():
+    env = UAVLanding(mode="landing", action_dims=3, trajectory="linear")
+    config = DDPGConfig(buffer_size=4096, warmup=256, batch_size=64, updates_per_step=0, twin_critics=True,
+                        policy_delay=2, target_noise=0.2)
+    trainer = Trainer(env, config, num_envs=64, steps_per_epoch=8)
+    state, _ = jax.jit(trainer.epoch)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
+    update = jax.jit(trainer._update)
+    leaf = lambda p: np.asarray(jax.tree.leaves(p)[0])  # noqa: E731
+    one, _ = update(state, jax.random.key(1))
+    two, _ = update(one, jax.random.key(2))
+    assert not np.array_equal(leaf(one.actor_params), leaf(state.actor_params))  # update 0 moves it
+    np.testing.assert_array_equal(leaf(two.actor_params), leaf(one.actor_params))  # update 1 does not
+    assert not np.array_equal(leaf(two.critic_params), leaf(one.critic_params))  # the critics always move
+    assert leaf(state.critic_params).shape[0] == 2  # twin critics, stacked
+
+
+# An easy setting: the UAV starts within 1 m of a slow linear or circular platform, sigma 0 or 1.
+EASY = EnvParams(action_dims=3, trajectory=("linear", "circular"), noise_std=(0.0, 1.0), init_offset_max=1.0,
+                 linear_speed=(1.0, 2.0), circle_speed=(1.0, 2.0))
+
+
+@pytest.mark.parametrize("algo, setting, epochs, rise", [
+    ("ddpg-2d", "easy", 30, 0.5), ("td3", "easy", 30, 0.5),
+    ("ddpg-3d", "train mix", 20, 0.2),  # on the easy setting it learned to climb out of reach of crashes
+])
+def test_short_training_improves_landing(algo, setting, epochs, rise):
+    """Three seeds in one vmapped run of `epochs` x 25 600 env steps each: the best greedy landing
+    at sigma 0 (every 5 epochs) rises well above the untrained actors'. Best over seeds and
+    evaluations, since these learners rise and fall early in a run (train.py keeps its best
+    actor for that reason); "train mix" is train.py's trainer and training mix."""
+    if setting == "easy":
+        env = eval_env = UAVLanding(EASY)
+        config = DDPGConfig(gamma=0.95, updates_per_step=8, explore_decay_steps=1_000_000, **train_script.ALGOS[algo])
+        trainer = Trainer(env, config, num_envs=256, steps_per_epoch=100)
+    else:
+        trainer, eval_env = train_script.build(train_script.TrainArgs(algo=algo))
+    grid = jax.jit(jax.vmap(lambda p: trainer.landing_grid(p, jax.random.key(7), eval_env, (0.0,), 64).mean()))
+    state = jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.PRNGKey(0), 3))
+    before = float(grid(state.actor_params).max())
+    epoch, best = jax.jit(jax.vmap(trainer.epoch)), 0.0
+    for i in range(epochs):
+        state, _ = epoch(state)
+        if i % 5 == 4:
+            best = max(best, float(grid(state.actor_params).max()))
+    assert best > before + rise, (before, best)
+
+
+def test_filtered_pid_lands_far_more_often_under_noise():
+    evaluator = Evaluator({"pid": pid_controller, "pid-kf": pid_kf_controller}, 64, trajectories=("linear",))
+    rate = {name: float(np.mean(evaluator.run(name, Condition("landing", 2.0))[0]["landed"] > 0)) for name in ("pid", "pid-kf")}
+    assert rate["pid-kf"] > rate["pid"] + 0.4, rate
+
+
+def test_compare_table_and_files(tiny_run, tmp_path, capsys):  # noqa: F811
+    assert eval_script.main(["--compare", str(tiny_run), "--episodes", "4", "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "Fig. 10" in out and "| pid-kf | ours |" in out and "| DQN-single | paper (MORSE) | 85 |" in out
+    results = json.loads((tmp_path / "out" / "comparison.json").read_text())
+    assert set(results["fig10"]) == {"ddpg", "pid", "pid-kf"}
+    assert results["landing"]["ddpg"]["random2"]["2.0"]["episodes"] == 4
+    assert results["training_seconds"]["ddpg"] > 0
+    assert (tmp_path / "out" / "comparison.png").stat().st_size > 0
+
+
+def test_compare_refuses_mixed_flags(tiny_run, capsys):  # noqa: F811
+    assert eval_script.main(["--compare", str(tiny_run), "--controller", "pid"]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_train_algo_flag_reaches_the_checkpoint(tmp_path):
+    run = tmp_path / "td3"
+    assert train_script.main(TINY + ["--algo", "td3", "--run-dir", str(run)]) == 0
+    _, _, _, _, meta = eval_script.policy_from_checkpoint(run, 0, "best")
+    assert meta["ddpg"]["twin_critics"] and meta["ddpg"]["policy_delay"] == 2 and meta["args"]["algo"] == "td3"

@@ -1,0 +1,42 @@
+"""A stronger classical baseline: Appendix A's PID fed by the Kalman filter's estimate.
+
+Any claim that learning beats PID under noise must beat a filtered PID. This one reads the same
+perception as the hybrid policy (the constant-velocity platform filter of `kalman.py`, held
+readings skipped), flies Table 2's vertical from the same estimate and, like the hybrid policy,
+leaves the vertical command its share of the acceleration bound.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from uavland_jax.control.base import Controller
+from uavland_jax.control.hybrid import HybridPolicy
+from uavland_jax.control.kalman import KalmanConfig
+from uavland_jax.control.pid import gains_table, pid_init, pid_velocity
+from uavland_jax.env.uav_landing import UAVLanding
+
+
+def pid_kf_controller(env: UAVLanding, kalman: KalmanConfig = KalmanConfig(), derivative_tau: float = 2.0) -> Controller:
+    """Table A1's gains for the episode's trajectory, on the filtered 12-value estimate."""
+    if env.params.action_dims != 3:
+        raise ValueError("the filtered PID needs an env with action_dims=3 (it gives vz itself)")
+    p = env.params
+    policy = HybridPolicy(p, filter="kalman", kalman=kalman)
+    table = gains_table(env.trajectory_names)
+
+    def init(obs, episode):
+        gains = type(table)(*(g[episode.trajectory] for g in table))
+        belief = policy.perceive_first(obs, episode.noise_std)
+        return gains, pid_init(belief.mean), belief, jnp.zeros(3, jnp.float32), episode.noise_std, jnp.bool_(False)
+
+    def act(carry, obs):
+        gains, pid_state, belief, last_command, noise_std, started = carry
+        updated = policy.perceive(belief, last_command, obs, noise_std)
+        belief = jax.tree.map(lambda a, b: jnp.where(started, a, b), updated, belief)
+        pid_state, vxy = pid_velocity(pid_state, belief.mean, gains, p.dt, derivative_tau)
+        command = policy.command(vxy / p.uav_vxy_max, belief)
+        return (gains, pid_state, belief, command, noise_std, jnp.bool_(True)), env.velocity_to_action(command)
+
+    return Controller(init, act)
