@@ -9,6 +9,7 @@ one vmapped jit. `--resume` continues the run in --run-dir from its last checkpo
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import sys
@@ -22,6 +23,7 @@ import numpy as np
 import uavland_jax
 from uavland_jax.agents import brax_peers
 from uavland_jax.agents.ddpg import DDPGConfig, Trainer
+from uavland_jax.agents.dqn import HIERARCHIES, DQNTrainer
 from uavland_jax.checkpoint import CheckpointError, latest_step, load_meta, load_state, save
 from uavland_jax.cli import fail, parse
 from uavland_jax.control.kalman import KalmanConfig
@@ -36,6 +38,9 @@ ALGOS = {
     "ddpg-2d": dict(terminal="crash", vertical="fixed"),  # DDPG for vx, vy, a fixed-rate descent while aligned
     "ddpg-3d": dict(vertical="actor", reward="landing", terminal="both"),  # DDPG flies vz too, no rules
     "td3": dict(terminal="crash", twin_critics=True, policy_delay=2, target_noise=0.2),  # the hybrid, learned by TD3
+    # agents/dqn.py: discrete velocity commands; --explore-std becomes epsilon-greedy's 1.0 -> 0.05
+    "dqn-single": dict(reward="landing", explore_std_start=1.0, explore_std_end=0.05),
+    "dqn-multi": dict(reward="landing", explore_std_start=1.0, explore_std_end=0.05),
 }
 EVAL_SIGMAS = (0.0, 1.0, 2.0, 4.0)
 
@@ -44,8 +49,8 @@ EVAL_SIGMAS = (0.0, 1.0, 2.0, 4.0)
 class TrainArgs:
     """Train the hybrid DDPG policy (§3): the actor flies vx, vy; Table 2 flies vz."""
 
-    algo: Literal["ddpg", "ddpg-2d", "ddpg-3d", "td3", "brax-sac", "brax-ppo"] = "ddpg"
-    """ddpg: the paper's hybrid; ddpg-2d: fixed-rate descent instead of Table 2; ddpg-3d: the actor flies vz too; td3: the hybrid by TD3; brax-sac, brax-ppo: Brax's own agents on the raw observation, Table 2 in the env"""
+    algo: Literal["ddpg", "ddpg-2d", "ddpg-3d", "td3", "dqn-single", "dqn-multi", "brax-sac", "brax-ppo"] = "ddpg"
+    """ddpg: the paper's hybrid; ddpg-2d: fixed-rate descent instead of Table 2; ddpg-3d: the actor flies vz too; td3: the hybrid by TD3; dqn-single, dqn-multi: DQN over discrete velocity commands, one network or an align/descend pair; brax-sac, brax-ppo: Brax's own agents and settings (agents/brax_peers.py; a --num-envs other than 256 overrides theirs) on the raw observation, Table 2 in the env"""
     num_envs: int = 256
     """parallel environments per agent"""
     total_steps: int = 4_000_000
@@ -124,7 +129,8 @@ def build(args: TrainArgs) -> tuple[Trainer, UAVLanding]:
     if args.terminal is not None:
         ddpg = dataclasses.replace(ddpg, terminal=args.terminal)
     kalman = KalmanConfig() if args.filter_priors else KalmanConfig(known_start=False, platform_top=None)
-    trainer = Trainer(UAVLanding(params), ddpg, args.num_envs, args.steps_per_epoch, kalman, make_mesh(args.devices))
+    make = functools.partial(DQNTrainer, hierarchy=HIERARCHIES[args.algo]) if args.algo in HIERARCHIES else Trainer
+    trainer = make(UAVLanding(params), ddpg, args.num_envs, args.steps_per_epoch, kalman, make_mesh(args.devices))
     return trainer, UAVLanding(params.replace(mode="landing"))
 
 
@@ -204,8 +210,9 @@ def train_brax(args: TrainArgs) -> int:
 
     num_evals = max(2, min(50, args.total_steps // 100_000))
     progress = brax_peers.timed_progress(env.trajectory_names, float("inf"), float("inf"), on_eval)
+    overrides = {} if args.num_envs == TrainArgs.num_envs else dict(num_envs=args.num_envs)  # else Brax's settings'
     _, params, _ = brax_peers.train(args.algo, env, args.total_steps, num_evals, seed=args.seed, num_eval_envs=256,
-                                    progress=progress)
+                                    progress=progress, **overrides)
     log.close()
     meta = dict(package_version=uavland_jax.__version__, args=_jsonable(dataclasses.asdict(args)),
                 env=_jsonable(dataclasses.asdict(env.params)))

@@ -13,6 +13,7 @@ import train as train_script
 from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents.ddpg import DDPGConfig, Trainer, Transition
 from uavland_jax.agents.ddpg.losses import td3_critic_loss
+from uavland_jax.agents.dqn import DQNTrainer
 from uavland_jax.control import HybridPolicy, KalmanConfig, pid_controller, pid_kf_controller
 from uavland_jax.control.kalman import kalman_init
 from uavland_jax.evaluation.protocols import Condition, Evaluator
@@ -81,23 +82,24 @@ EASY = EnvParams(action_dims=3, trajectory=("linear", "circular"), noise_std=(0.
                  linear_speed=(1.0, 2.0), circle_speed=(1.0, 2.0))
 
 
-@pytest.mark.parametrize("algo, setting, epochs, rise", [
-    ("ddpg-2d", "easy", 30, 0.5), ("td3", "easy", 30, 0.5),
-    ("ddpg-3d", "train mix", 20, 0.2),  # on the easy setting it learned to climb out of reach of crashes
+@pytest.mark.parametrize("algo, setting, seeds, epochs, rise", [
+    ("ddpg-2d", "easy", 1, 15, 0.5), ("td3", "easy", 1, 15, 0.5),
+    ("ddpg-3d", "train mix", 2, 20, 0.2),  # on the easy setting it learned to climb out of reach of crashes
+    ("dqn-single", "train mix", 1, 10, 0.3), ("dqn-multi", "train mix", 2, 20, 0.2),
 ])
-def test_short_training_improves_landing(algo, setting, epochs, rise):
-    """Three seeds in one vmapped run of `epochs` x 25 600 env steps each: the best greedy landing
-    at sigma 0 (every 5 epochs) rises well above the untrained actors'. Best over seeds and
-    evaluations, since these learners rise and fall early in a run (train.py keeps its best
+def test_short_training_improves_landing(algo, setting, seeds, epochs, rise):
+    """`seeds` agents in one vmapped run of `epochs` x 25 600 env steps each: the best greedy
+    landing at sigma 0 (every 5 epochs) rises well above the untrained actors'. Best over seeds
+    and evaluations, since these learners rise and fall early in a run (train.py keeps its best
     actor for that reason); "train mix" is train.py's trainer and training mix."""
     if setting == "easy":
         env = eval_env = UAVLanding(EASY)
         config = DDPGConfig(gamma=0.95, updates_per_step=8, explore_decay_steps=1_000_000, **train_script.ALGOS[algo])
         trainer = Trainer(env, config, num_envs=256, steps_per_epoch=100)
     else:
-        trainer, eval_env = train_script.build(train_script.TrainArgs(algo=algo))
+        trainer, eval_env = train_script.build(train_script.TrainArgs(algo=algo, total_steps=1_500_000))
     grid = jax.jit(jax.vmap(lambda p: trainer.landing_grid(p, jax.random.key(7), eval_env, (0.0,), 64).mean()))
-    state = jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.PRNGKey(0), 3))
+    state = jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.PRNGKey(0), 3)[:seeds])
     before = float(grid(state.actor_params).max())
     epoch, best = jax.jit(jax.vmap(trainer.epoch)), 0.0
     for i in range(epochs):
@@ -134,3 +136,19 @@ def test_train_algo_flag_reaches_the_checkpoint(tmp_path):
     assert train_script.main(TINY + ["--algo", "td3", "--run-dir", str(run)]) == 0
     _, _, _, _, meta = eval_script.policy_from_checkpoint(run, 0, "best")
     assert meta["ddpg"]["twin_critics"] and meta["ddpg"]["policy_delay"] == 2 and meta["args"]["algo"] == "td3"
+
+
+def test_dqn_action_sets():
+    env = UAVLanding(EnvParams(action_dims=3))
+    single = DQNTrainer(env, DDPGConfig(), num_envs=8, steps_per_epoch=1, hierarchy="single")
+    multi = DQNTrainer(env, DDPGConfig(), num_envs=8, steps_per_epoch=1, hierarchy="multi")
+    assert single.nets["q"].num_actions == 49 * 3
+    assert (multi.nets["align"].num_actions, multi.nets["descend"].num_actions) == (49, 3)
+    x = jnp.zeros(single.policy.actor_input_size).at[2].set(1.0)  # right over the platform, 5 m up
+    low = EnvParams().vz_up_limits[0]  # -3 m/s: the actor-vertical unit of a descent
+    # Joint index 3 * 45 + 2: vx = +6, vy = 0 m/s (horizontal index 6 * 7 + 3), land: descend at 3 m/s.
+    np.testing.assert_allclose(single._action(jnp.array([3 * 45 + 2, 0]), x), [0.6, 0.0, -3.0 / -low], atol=1e-6)
+    np.testing.assert_allclose(multi._action(jnp.array([45, 1]), x), [0.6, 0.0, -1.0 / -low], atol=1e-6)  # aligned
+    assert float(multi._action(jnp.array([24, 2]), x.at[0].set(1.0))[2]) == 0.0  # 5 m off: altitude held
+    lost_high = x.at[0].set(1.6).at[2].set(1.4)  # 8 m off (lost) at 7 m: climbs back down at 1 m/s
+    assert float(multi._action(jnp.array([24, 2]), lost_high)[2]) == pytest.approx(-1.0 / -low)

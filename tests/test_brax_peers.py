@@ -1,11 +1,16 @@
 """Brax's own agents run on our env, with per-trajectory landing from Brax's evaluator."""
 
+import json
+
 import jax
 import numpy as np
 import pytest
+
+import eval as eval_script
+import train as train_script
 from brax.envs.wrappers.training import EpisodeWrapper, EvalWrapper, VmapWrapper
 
-from uavland_jax import UAVLanding
+from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import brax_peers
 
 TRAJECTORIES = ("linear", "circular", "random1", "random2")
@@ -33,18 +38,20 @@ def test_landing_by_trajectory():
     assert brax_peers.landing_by_trajectory(metrics, ("a", "b")) == {"a": 0.5, "b": 0.0}
 
 
-def test_brax_sac_trains_on_our_env():
-    env = UAVLanding(trajectory=TRAJECTORIES, action_dims=2)
-    records = []
-    progress = brax_peers.timed_progress(env.trajectory_names, target=1.0, budget_s=1e9, on_eval=records.append)
-    result = brax_peers.train("brax-sac", env, num_timesteps=4096, num_evals=3, num_eval_envs=16, num_envs=16,
-                              min_replay_size=256, batch_size=32, grad_updates_per_step=1, progress=progress)
-    make_policy, params, _ = result
-    assert [r["step"] for r in records][0] == 0 and records[-1]["step"] >= 4096
-    assert set(records[0]["landing"]) == set(TRAJECTORIES)
-    assert all(0.0 <= v <= 1.0 for r in records for v in r["landing"].values())
-    action, _ = make_policy(params, deterministic=True)(np.zeros(env.observation_size, np.float32), jax.random.PRNGKey(0))
-    assert action.shape == (2,)
+def test_train_py_runs_brax_sac_and_eval_py_reads_its_policy(tmp_path, capsys):
+    """train.py --algo brax-sac runs Brax's SAC on our env, logs per-trajectory landing and
+    saves a policy that eval.py evaluates beside the others."""
+    run = tmp_path / "sac"
+    argv = ["--algo", "brax-sac", "--total-steps", "4096", "--num-envs", "16", "--noise-std", "0", "--window-len", "0",
+            "--run-dir", str(run)]
+    with pytest.MonkeyPatch.context() as patch:  # a small replay for a short test run
+        patch.setitem(brax_peers.SAC_SETTINGS, "min_replay_size", 256)
+        assert train_script.main(argv) == 0
+    records = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert records[0]["env_steps"] == 0 and records[-1]["env_steps"] >= 4096
+    assert all(0.0 <= r[f"eval/landing_{t}"] <= 100.0 for r in records for t in TRAJECTORIES)
+    assert eval_script.main(["--compare", str(run), "--episodes", "2"]) == 0
+    assert "| brax-sac | ours |" in capsys.readouterr().out
 
 
 def test_progress_stops_at_the_target_or_the_budget():
@@ -57,3 +64,17 @@ def test_progress_stops_at_the_target_or_the_budget():
     assert [r["landing"]["a"] for r in seen] == [0.5, 0.95]
     with pytest.raises(brax_peers.Stop):
         brax_peers.timed_progress(("a",), target=0.9, budget_s=0.0, on_eval=seen.append)(0, metrics(0.0))
+
+
+def test_brax_sac_learns_an_easy_setting():
+    """Brax's SAC with our settings, 200 000 env steps on the UAV starting within 1 m of a slow
+    linear or circular platform: greedy landing rises from 0. (Brax's PPO learns the full task in
+    the benchmarks, after about 20 M env steps: too slow for a unit test.)"""
+    env = UAVLanding(EnvParams(action_dims=2, trajectory=("linear", "circular"), init_offset_max=1.0,
+                               linear_speed=(1.0, 2.0), circle_speed=(1.0, 2.0)))
+    records = []
+    progress = brax_peers.timed_progress(env.trajectory_names, target=1.0, budget_s=1e9, on_eval=records.append)
+    brax_peers.train("brax-sac", env, num_timesteps=200_000, num_evals=5, num_eval_envs=128, min_replay_size=2048,
+                     progress=progress)
+    landing = [np.mean(list(r["landing"].values())) for r in records]
+    assert max(landing) > landing[0] + 0.4, landing

@@ -31,7 +31,7 @@ from uavland_jax.env.uav_landing import SimState, UAVLanding, observed_height_di
 FILTERS = ("kalman", "none")
 VERTICALS = ("rules", "fixed", "actor")
 FIXED_DESCENT = 1.0  # m/s, the "fixed" vertical's descent while aligned (within land_dist)
-_SCALE = 5.0  # m and m/s: typical relative distances and speeds, to keep network inputs near 1
+INPUT_SCALE = 5.0  # m and m/s: typical relative distances and speeds, to keep network inputs near 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,12 +73,12 @@ class HybridPolicy:
         m = belief.mean
         if self.filter == "none":  # the paper's 12 observed values, scaled to about [-1, 1]
             half_x, half_y = self.params.half_arena
-            scale = jnp.array([half_x, half_y, self.params.start_altitude] + [_SCALE] * 3
-                              + [half_x, half_y, self.params.start_altitude] + [_SCALE] * 3, jnp.float32)
+            scale = jnp.array([half_x, half_y, self.params.start_altitude] + [INPUT_SCALE] * 3
+                              + [half_x, half_y, self.params.start_altitude] + [INPUT_SCALE] * 3, jnp.float32)
             return m / scale
         pos_var = position_var(belief)
         rel_std = jnp.sqrt(pos_var[0:2] + pos_var[3:5])  # how far to trust the relative position
-        return jnp.concatenate([m[6:8] - m[0:2], m[2:3] - m[8:9], m[3:6], m[9:11], rel_std]) / _SCALE
+        return jnp.concatenate([m[6:8] - m[0:2], m[2:3] - m[8:9], m[3:6], m[9:11], rel_std]) / INPUT_SCALE
 
     def command(self, action, belief: KalmanState) -> jax.Array:
         """Velocity command (m/s, our frame): actor's (vx, vy) in [-1, 1], vz from `vertical`."""
@@ -125,7 +125,7 @@ def critic_state_input(sim: SimState) -> jax.Array:
     """The true relative state, for an asymmetric critic (training only)."""
     rel = sim.plat_pos[:2] - sim.uav_pos[:2]
     height = sim.uav_pos[2:3] - sim.plat_pos[2:3]
-    return jnp.concatenate([rel, height, sim.uav_vel, sim.plat_vel[:2]]) / _SCALE
+    return jnp.concatenate([rel, height, sim.uav_vel, sim.plat_vel[:2]]) / INPUT_SCALE
 
 
 CRITIC_STATE_SIZE = 8

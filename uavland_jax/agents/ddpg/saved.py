@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import jax
@@ -26,9 +27,13 @@ def resolve(path: Path) -> tuple[Path, int | None]:
 
 
 def trainer_from_meta(meta: dict) -> Trainer:
+    from uavland_jax.agents.dqn import HIERARCHIES, DQNTrainer  # dqn builds on this package
+
     args = meta["args"]
     env = UAVLanding(EnvParams(**meta["env"]))
-    return Trainer(env, DDPGConfig(**meta["ddpg"]), args["num_envs"], args["steps_per_epoch"], KalmanConfig(**meta["kalman"]))
+    algo = args.get("algo", "ddpg")
+    make = functools.partial(DQNTrainer, hierarchy=HIERARCHIES[algo]) if algo in HIERARCHIES else Trainer
+    return make(env, DDPGConfig(**meta["ddpg"]), args["num_envs"], args["steps_per_epoch"], KalmanConfig(**meta["kalman"]))
 
 
 def load_run(path: Path) -> tuple[Trainer, TrainState, dict]:

@@ -156,16 +156,26 @@ class Trainer:
         noise = state.pipeline_state.episode.noise_std
         return state, shard_batch(jax.vmap(self.policy.perceive_first)(state.obs, noise), self.mesh)
 
+    # What a subclass with other networks or actions (agents/dqn.py) overrides.
+    stored_action_size = None  # the replay buffer's action width (None: the actor's action size)
+    reward_size = None  # the reward and discount width (None: scalars)
+
+    def _init_actor(self, key):
+        return self.actor.init(key, jnp.zeros(self.policy.actor_input_size))
+
+    def _init_critic(self, key):
+        init_critic = lambda k: self.critic.init(k, jnp.zeros(self.critic_input_size), jnp.zeros(self.action_size))  # noqa: E731
+        return jax.vmap(init_critic)(jax.random.split(key)) if self.config.twin_critics else init_critic(key)
+
     def init(self, key) -> TrainState:
         key_actor, key_critic, key_env, key = jax.random.split(key, 4)
-        actor_params = self.actor.init(key_actor, jnp.zeros(self.policy.actor_input_size))
-        init_critic = lambda k: self.critic.init(k, jnp.zeros(self.critic_input_size), jnp.zeros(self.action_size))  # noqa: E731
-        critic_params = jax.vmap(init_critic)(jax.random.split(key_critic)) if self.config.twin_critics else init_critic(key_critic)
+        actor_params, critic_params = self._init_actor(key_actor), self._init_critic(key_critic)
         env_state, belief = self._reset(jax.random.bits(key_env, (self.num_envs,), jnp.uint32))
-        n = self.policy.actor_input_size
+        n, reward_shape = self.policy.actor_input_size, () if self.reward_size is None else (self.reward_size,)
         example = Transition(
-            actor_obs=jnp.zeros(n), critic_obs=jnp.zeros(self.critic_input_size), action=jnp.zeros(self.action_size),
-            reward=jnp.zeros(()), discount=jnp.zeros(()), next_actor_obs=jnp.zeros(n),
+            actor_obs=jnp.zeros(n), critic_obs=jnp.zeros(self.critic_input_size),
+            action=jnp.zeros(self.stored_action_size or self.action_size),
+            reward=jnp.zeros(reward_shape), discount=jnp.zeros(reward_shape), next_actor_obs=jnp.zeros(n),
             next_critic_obs=jnp.zeros(self.critic_input_size))
         return TrainState(
             actor_params=actor_params, critic_params=critic_params,
@@ -181,16 +191,28 @@ class Trainer:
         frac = jnp.minimum(env_steps / c.explore_decay_steps, 1.0)
         return c.explore_std_start + frac * (c.explore_std_end - c.explore_std_start)
 
+    def _explore(self, ts: TrainState, actor_in, belief, key):
+        """(velocity commands, actions to store): Eq. 6's Gaussian noise on the actor's action."""
+        action = self.actor.apply(ts.actor_params, actor_in)
+        noise = self.explore_std(ts.env_steps) * jax.random.normal(key, action.shape)
+        action = jnp.clip(action + noise, -1.0, 1.0)
+        command = jax.vmap(self.policy.command)(action, belief)
+        return command, jax.vmap(self.policy.executed_action)(command)
+
+    def _reward_and_discount(self, stepped):
+        # The time limit never stops bootstrapping; a crash ends all future reward; a landing may
+        # count as continued tracking (the actor flies only the horizontal).
+        crash, landing = stepped.metrics["crash"], stepped.metrics["success"]
+        terminal = {"none": 0.0 * crash, "crash": crash, "both": crash + landing}[self.config.terminal]
+        reward = stepped.reward if self.config.reward == "env" else self._landing_reward(stepped)
+        return reward, 1.0 - terminal
+
     def _act_and_step(self, ts: TrainState, key):
         """One vectorised env step with exploration; returns the new state pieces, the transitions and stats."""
         env_state, belief = ts.env_state, ts.belief
         actor_in = self._actor_inputs(belief)
         critic_in = self._critic_inputs(env_state, actor_in)
-        action = self.actor.apply(ts.actor_params, actor_in)
-        noise = self.explore_std(ts.env_steps) * jax.random.normal(key, action.shape)
-        action = jnp.clip(action + noise, -1.0, 1.0)
-        command = jax.vmap(self.policy.command)(action, belief)
-        action = jax.vmap(self.policy.executed_action)(command)
+        command, action = self._explore(ts, actor_in, belief, key)
         stepped = jax.vmap(self.env.step)(env_state, jax.vmap(self.env.velocity_to_action)(command))
         noise_std = env_state.pipeline_state.episode.noise_std
         next_belief = jax.vmap(self.policy.perceive)(belief, command, stepped.obs, noise_std)
@@ -198,12 +220,7 @@ class Trainer:
         next_critic_in = self._critic_inputs(stepped, next_actor_in)
 
         ended = stepped.done > 0
-        # The time limit never stops bootstrapping; a crash ends all future reward; a landing may
-        # count as continued tracking (the actor flies only the horizontal).
-        crash, landing = stepped.metrics["crash"], stepped.metrics["success"]
-        terminal = {"none": 0.0 * crash, "crash": crash, "both": crash + landing}[self.config.terminal]
-        discount = 1.0 - terminal
-        reward = self._reward(stepped)
+        reward, discount = self._reward_and_discount(stepped)
         transition = Transition(actor_in, critic_in, action, reward, discount, next_actor_in, next_critic_in)
 
         # Auto-reset from a fresh seed (Brax's AutoResetWrapper would replay the same episode).
@@ -212,20 +229,22 @@ class Trainer:
         env_state = shard_batch(jax.tree.map(pick, fresh_state, stepped), self.mesh)
         belief = shard_batch(jax.tree.map(pick, fresh_belief, next_belief), self.mesh)
 
-        episode_return = ts.episode_return + reward
+        episode_return = ts.episode_return + stepped.reward  # Eq. 3's return, whatever the agent learns from
         stats = dict(
-            reward=reward.mean(), episodes=ended.sum(), landed=stepped.metrics["success"].sum(),
+            reward=stepped.reward.mean(), episodes=ended.sum(), landed=stepped.metrics["success"].sum(),
             crashed=stepped.metrics["crash"].sum(), return_sum=jnp.where(ended, episode_return, 0.0).sum())
         episode_return = jnp.where(ended, 0.0, episode_return)
         return env_state, belief, episode_return, transition, stats
 
-    def _reward(self, stepped):
-        if self.config.reward == "env":
-            return stepped.reward
+    def _landing_reward(self, stepped):
         m, p = stepped.metrics, self.env.params
         low = 1.0 - jnp.clip(m["height"] / p.start_altitude, 0.0, 1.0)
         return (stepped.reward + DESCENT_REWARD * (m["dist"] < p.land_dist) * low
                 + LANDING_BONUS * m["success"] - CRASH_PENALTY * m["crash"])
+
+    def _sample(self, ts: TrainState, key) -> Transition:
+        """A uniform minibatch, split over the mesh's devices."""
+        return shard_batch(self.buffer.sample(ts.buffer, key).experience, self.mesh)
 
     def _update(self, ts: TrainState, key):
         """One update from a uniform minibatch: critic (Eq. 7; TD3's twin form), actor (Eq. 8),
@@ -233,7 +252,7 @@ class Trainer:
         c = self.config
         if c.twin_critics:  # DDPG keeps its single key use, so its runs stay bitwise as before
             key, key_noise = jax.random.split(key)
-        batch = shard_batch(self.buffer.sample(ts.buffer, key).experience, self.mesh)
+        batch = self._sample(ts, key)
         if c.twin_critics:
             (c_loss, q), c_grads = jax.value_and_grad(td3_critic_loss, has_aux=True)(
                 ts.critic_params, ts.target_critic_params, ts.target_actor_params, batch, key_noise,
