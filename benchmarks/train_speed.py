@@ -165,7 +165,8 @@ def plot(runs: dict, path: Path) -> None:
     ax.axhline(100 * TARGET, color="grey", lw=0.8, ls="--")
     ax.set(xlabel="training wall time, evaluation excluded (s)", ylabel="landing, worst trajectory (%)",
            title="Time to solve, sigma 0, four-trajectory mix")
-    ax.legend()
+    if runs:  # updates/s only (--algos with none): an empty plot
+        ax.legend()
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
