@@ -27,8 +27,9 @@ import optax
 from uavland_jax.agents.ddpg.losses import soft_update
 from uavland_jax.agents.ddpg.train import DDPGConfig, Trainer, TrainState
 from uavland_jax.control.base import Controller
-from uavland_jax.control.hybrid import INPUT_SCALE, hybrid_controller
+from uavland_jax.control.hybrid import INPUT_SCALE, hybrid_controller, vz_to_actor
 from uavland_jax.control.kalman import KalmanConfig
+from uavland_jax.env.landing_rules import climb_back_vz
 from uavland_jax.env.uav_landing import UAVLanding
 
 HORIZONTAL_SPEEDS = (-6.0, -3.0, -1.0, 0.0, 1.0, 3.0, 6.0)  # m/s, per axis
@@ -61,11 +62,11 @@ class DQNTrainer(Trainer):
         super().__init__(env, config, num_envs, steps_per_epoch, kalman, mesh)
         self.hierarchy = hierarchy
         p = env.params
-        low, high = p.vz_up_limits
         grid = np.array([(vx, vy) for vx in HORIZONTAL_SPEEDS for vy in HORIZONTAL_SPEEDS], np.float32) / p.uav_vxy_max
-        vertical = np.array(VERTICAL_SPEEDS, np.float32) / -low  # actor-vertical units (descents only)
-        self.horizontal, self.vertical = jnp.asarray(grid), jnp.asarray(vertical)
-        sizes = {"single": {"q": len(grid) * len(vertical)}, "multi": {"align": len(grid), "descend": len(vertical)}}
+        self.horizontal = jnp.asarray(grid)
+        self.vertical = vz_to_actor(jnp.asarray(VERTICAL_SPEEDS, jnp.float32), p)  # in the actor-vertical's units
+        n_h, n_v = len(grid), len(VERTICAL_SPEEDS)
+        sizes = {"single": {"q": n_h * n_v}, "multi": {"align": n_h, "descend": n_v}}
         self.nets = {name: QNetwork(n) for name, n in sizes[hierarchy].items()}
         self.stored_action_size = 2  # (joint index, 0) or (alignment index, descent index)
         self.reward_size = 2  # (Eq. 3, landing reward)
@@ -90,9 +91,7 @@ class DQNTrainer(Trainer):
             return jnp.concatenate([h, v[None]])
         p = self.env.params
         height, dist = x[2] * INPUT_SCALE, jnp.sqrt(jnp.sum(x[:2] ** 2)) * INPUT_SCALE
-        low, high = p.vz_up_limits
-        climb_back = jnp.clip(p.start_altitude - height, -1.0, 1.0)  # Table 2's rule when lost
-        fallback = jnp.where(dist > p.lost_dist, climb_back / jnp.where(climb_back > 0, high, -low), 0.0)
+        fallback = vz_to_actor(jnp.where(dist > p.lost_dist, climb_back_vz(height, p), 0.0), p)  # as Table 2 when lost
         v = jnp.where(dist < p.land_dist, self.vertical[indices[1]], fallback)
         return jnp.concatenate([self.horizontal[indices[0]], v[None]])
 

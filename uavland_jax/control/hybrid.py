@@ -24,7 +24,7 @@ import jax.numpy as jnp
 from uavland_jax.control.base import Controller
 from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step, position_var
 from uavland_jax.env.dynamics import lag_gain
-from uavland_jax.env.landing_rules import landing_vz
+from uavland_jax.env.landing_rules import climb_back_vz, landing_vz
 from uavland_jax.env.params import EnvParams
 from uavland_jax.env.uav_landing import SimState, UAVLanding, observed_height_dist
 
@@ -85,12 +85,10 @@ class HybridPolicy:
         p = self.params
         action = jnp.clip(jnp.nan_to_num(action), -1.0, 1.0)
         height, dist = observed_height_dist(belief.mean)
-        low, high = p.vz_up_limits
-        if self.vertical == "actor":  # piecewise linear, so that the untrained actor's 0 hovers
-            vz = action[2] * jnp.where(action[2] > 0, high, -low)
-        elif self.vertical == "fixed":
-            climb_back = jnp.clip(p.start_altitude - height, -1.0, 1.0)  # as Table 2 does when lost
-            vz = jnp.where(dist < p.land_dist, -FIXED_DESCENT, jnp.where(dist > p.lost_dist, climb_back, 0.0))
+        if self.vertical == "actor":
+            vz = actor_to_vz(action[2], p)
+        elif self.vertical == "fixed":  # climbs back when lost, as Table 2 does
+            vz = jnp.where(dist < p.land_dist, -FIXED_DESCENT, jnp.where(dist > p.lost_dist, climb_back_vz(height, p), 0.0))
         else:
             vz = landing_vz(height, dist, p)
         vxy = action[:2] * p.uav_vxy_max
@@ -116,9 +114,21 @@ class HybridPolicy:
         p = self.params
         action = command[:2] / p.uav_vxy_max
         if self.vertical == "actor":
-            low, high = p.vz_up_limits
-            action = jnp.concatenate([action, (command[2] / jnp.where(command[2] > 0, high, -low))[None]])
+            action = jnp.concatenate([action, vz_to_actor(command[2], p)[None]])
         return jnp.clip(action, -1.0, 1.0)
+
+
+def actor_to_vz(a, params: EnvParams):
+    """The "actor" vertical's map of a in [-1, 1] onto the vz limits (m/s), piecewise linear so
+    that the untrained actor's 0 hovers."""
+    low, high = params.vz_up_limits
+    return a * jnp.where(a > 0, high, -low)
+
+
+def vz_to_actor(vz, params: EnvParams):
+    """The inverse of `actor_to_vz`."""
+    low, high = params.vz_up_limits
+    return vz / jnp.where(vz > 0, high, -low)
 
 
 def critic_state_input(sim: SimState) -> jax.Array:

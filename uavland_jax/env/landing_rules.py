@@ -20,11 +20,15 @@ def table2_vz_paper(height, dist, params: EnvParams):
     return jnp.where(low & near, 0.0, vz)
 
 
+def climb_back_vz(height, params: EnvParams):
+    """§4.1: a UAV that has lost the target returns gradually toward the start altitude (m/s)."""
+    return jnp.clip(params.start_altitude - height, -1.0, 1.0)
+
+
 def landing_vz(height, dist, params: EnvParams):
     """Table 2 in our frame (m/s, positive = climb), plus §4.1's rule that a UAV that has lost
     the target (dist > lost_dist) returns gradually toward the start altitude."""
     vz = paper_vz_to_up(table2_vz_paper(height, dist, params))
-    climb_back = jnp.clip(params.start_altitude - height, -1.0, 1.0)
-    vz = jnp.where(dist > params.lost_dist, climb_back, vz)
+    vz = jnp.where(dist > params.lost_dist, climb_back_vz(height, params), vz)
     low, high = params.vz_up_limits
     return jnp.clip(vz, low, high)
