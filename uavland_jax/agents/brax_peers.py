@@ -26,7 +26,7 @@ from uavland_jax.env.landing_rules import landing_vz
 from uavland_jax.env.uav_landing import UAVLanding, observed_height_dist
 
 # Settings chosen on the four-trajectory mix at sigma 0 (benchmarks/train_speed.py), a few tries
-# each: 64-unit layers (Brax's 256-wide SAC ran ~5x slower per update here); PPO starts with
+# each: 64-unit layers (Brax's 256-wide SAC ran ~3x slower per update here); PPO starts with
 # exploration noise 0.3 like our DDPG, and learned once observation normalisation was off and
 # gradients clipped (changed together; with normalisation on, at noise 1.0 or 0.3, its greedy
 # policy flew off and stayed lost for 20 M steps).
