@@ -174,6 +174,7 @@ def evaluate(controllers: dict, widths: dict, env_params: EnvParams, sigmas, arg
     results = {
         "meta": dict(package_version=uavland_jax.__version__, episodes=args.episodes, seed=args.seed,
                      sigmas=sigmas, window_len=args.window_len, trajectories=list(args.trajectories),
+                     landing_window_latest=evaluator.env.params.landing_window_latest,
                      checkpoints=[str(p) for p in args.checkpoint or []], agent=args.agent, policy=args.policy,
                      rates_in="percent", intervals="99.7 %: mean +- 3 standard errors; Wilson (z = 3) for rates"),
         "tracking": {}, "intermittent": {}, "landing": {}, "noise": {}, "landing_noise": {}, "landing_intermittent": {},
@@ -183,15 +184,16 @@ def evaluate(controllers: dict, widths: dict, env_params: EnvParams, sigmas, arg
             key = str(float(sigma))
             tracking = run_split(evaluator, name, Condition("tracking", sigma), args)
             landing = run_split(evaluator, name, Condition("landing", sigma), args)
+            windowed = run_split(evaluator, name, Condition("landing", sigma, args.window_len), args)
             for trajectory in args.trajectories:
                 results["noise"].setdefault(name, {}).setdefault(trajectory, {})[key] = tracking_summary(tracking[trajectory])
                 results["landing_noise"].setdefault(name, {}).setdefault(trajectory, {})[key] = landing_summary(landing[trajectory])
+                results["landing_intermittent"].setdefault(name, {}).setdefault(trajectory, {})[key] = \
+                    landing_summary(windowed[trajectory])
         results["tracking"][name] = {t: cells["0.0"] for t, cells in results["noise"][name].items()}
         results["landing"][name] = {t: cells["0.0"] for t, cells in results["landing_noise"][name].items()}
         tracking = run_split(evaluator, name, Condition("tracking", 0.0, args.window_len), args)
-        landing = run_split(evaluator, name, Condition("landing", 0.0, args.window_len), args)
         results["intermittent"][name] = {t: tracking_summary(m) for t, m in tracking.items()}
-        results["landing_intermittent"][name] = {t: landing_summary(m) for t, m in landing.items()}
     if widths:
         results["width"] = {}
         for label, make in widths.items():

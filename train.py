@@ -28,6 +28,7 @@ from uavland_jax.checkpoint import CheckpointError, latest_step, load_meta, load
 from uavland_jax.cli import fail, parse
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env import EnvParams, UAVLanding
+from uavland_jax.env.params import LANDING, TRACKING
 from uavland_jax.parallel import make_mesh
 from uavland_jax.run_log import RunLog, progress_bar
 
@@ -67,12 +68,14 @@ class TrainArgs:
     """sensor noise sigma (m, m/s), one drawn per episode"""
     window_len: tuple[int, ...] = (0, 20, 50)
     """intermittent-window length L (steps), one drawn per episode"""
-    task: Literal["landing", "tracking"] = "landing"
-    """train in landing episodes (from 5 m, Table 2 descending) or altitude-held tracking"""
+    task: tuple[Literal["landing", "tracking"], ...] = ("landing", "landing", "landing", "tracking")
+    """the task of each episode, drawn uniformly from this tuple per episode (repeat a name to weigh it): landing (from 5 m, descending) or tracking (altitude held at 5 m for 30 s)"""
     faithful: bool = False
     """the paper's variant: memoryless raw observations, symmetric critic, no vertical priority"""
     filter_priors: bool = True
     """the filter knows the UAV starts at rest at 5 m and the platform's top is at z = 0"""
+    noise_inflation: float = KalmanConfig.noise_inflation
+    """the filter's measurement sigma is this times its online estimate of the sensor's sigma"""
     hidden: int = 30
     """width of FC1 and FC3 (Table 1)"""
     gamma: float = 0.95
@@ -113,7 +116,7 @@ class TrainArgs:
 
 
 def build(args: TrainArgs) -> tuple[Trainer, UAVLanding]:
-    """The trainer and the landing env used for evaluation; ValueError on bad settings."""
+    """The trainer and the env its evaluation episodes run in; ValueError on bad settings."""
     trajectory = TRAJECTORIES if args.trajectory == "all" else (args.trajectory,)
     params = EnvParams(mode=args.task, action_dims=3, trajectory=trajectory,
                        noise_std=args.noise_std, window_len=args.window_len)
@@ -128,10 +131,12 @@ def build(args: TrainArgs) -> tuple[Trainer, UAVLanding]:
     ddpg = dataclasses.replace(ddpg, **ALGOS[args.algo])
     if args.terminal is not None:
         ddpg = dataclasses.replace(ddpg, terminal=args.terminal)
-    kalman = KalmanConfig() if args.filter_priors else KalmanConfig(known_start=False, platform_top=None)
+    kalman = KalmanConfig(noise_inflation=args.noise_inflation)
+    if not args.filter_priors:
+        kalman = dataclasses.replace(kalman, known_start=False, platform_top=None)
     make = functools.partial(DQNTrainer, hierarchy=HIERARCHIES[args.algo]) if args.algo in HIERARCHIES else Trainer
     trainer = make(UAVLanding(params), ddpg, args.num_envs, args.steps_per_epoch, kalman, make_mesh(args.devices))
-    return trainer, UAVLanding(params.replace(mode="landing"))
+    return trainer, UAVLanding(params)
 
 
 def validate(args: TrainArgs) -> None:
@@ -147,12 +152,13 @@ def validate(args: TrainArgs) -> None:
     require(args.eval_episodes >= 1, f"--eval-episodes must be positive, got {args.eval_episodes}")
     require(args.time_budget is None or args.time_budget > 0, "--time-budget must be positive")
     require(0 < args.explore_decay <= 1, f"--explore-decay must be in (0, 1], got {args.explore_decay}")
+    require(args.noise_inflation > 0, f"--noise-inflation must be positive, got {args.noise_inflation}")
 
 
 def args_from_meta(meta: dict) -> TrainArgs:
     saved = dict(meta["args"])
     saved["run_dir"] = Path(saved["run_dir"])
-    for name in ("noise_std", "window_len", "explore_std"):
+    for name in ("noise_std", "window_len", "explore_std", "task"):
         saved[name] = tuple(saved[name])
     return TrainArgs(**saved)
 
@@ -238,7 +244,7 @@ def train(args: TrainArgs, trainer: Trainer, eval_env: UAVLanding, resume: tuple
             fail(f"cannot resume: {error}")
     epoch = jax.jit(jax.vmap(trainer.epoch), donate_argnums=0)
     keep_best = jax.jit(jax.vmap(trainer.keep_best))
-    grid = jax.jit(jax.vmap(lambda p, k: trainer.landing_grid(p, k, eval_env, EVAL_SIGMAS, args.eval_episodes),
+    grid = jax.jit(jax.vmap(lambda p, k: trainer.task_grid(p, k, eval_env, EVAL_SIGMAS, args.eval_episodes),
                             in_axes=(0, None)))
 
     steps_per_epoch = args.num_envs * args.steps_per_epoch
@@ -281,12 +287,13 @@ def train(args: TrainArgs, trainer: Trainer, eval_env: UAVLanding, resume: tuple
             final = epoch_index == num_epochs or (
                 args.time_budget is not None and time.perf_counter() - wall_start > args.time_budget)
             if epoch_index % args.eval_every == 0 or final:
-                landing = np.asarray(grid(state.actor_params, jax.random.PRNGKey(epoch_index)))  # (seeds, T, S)
-                score = landing.mean(axis=(1, 2))
+                scores = np.asarray(grid(state.actor_params, jax.random.PRNGKey(epoch_index)))  # (seeds, 2, T, S)
+                landing = scores[:, LANDING]
+                score = scores.mean(axis=(1, 2, 3))  # landing success and TSR, weighed alike
                 for seed_index in np.flatnonzero(score > np.asarray(state.best_score)):
                     best[seed_index] = dict(score=float(score[seed_index]), env_steps=record["env_steps"])
                 state = keep_best(state, score)
-                last["eval"] = _grid_record(landing, trainer.env.trajectory_names)
+                last["eval"] = _grid_record(scores, trainer.env.trajectory_names)
                 record.update(last["eval"])
                 if time_to_95 is None and (landing[:, :, 0] >= 0.95).all():
                     time_to_95 = record["wall_s"]
@@ -300,7 +307,7 @@ def train(args: TrainArgs, trainer: Trainer, eval_env: UAVLanding, resume: tuple
     log.close()
     print(summary(last.get("eval", {}), trainer.env.trajectory_names, args.num_seeds))
     for seed_index, b in enumerate(best):
-        print(f"agent {seed_index}: the checkpoint's policy is its best-evaluated actor, mean landing "
+        print(f"agent {seed_index}: the checkpoint's policy is its best-evaluated actor, mean landing and TSR "
               f"{100 * b['score']:.1f} % over the grid at {b['env_steps']} env steps")
     if time_to_95 is not None:
         print(f"95 % landing at sigma 0 on every trajectory (in-training evaluation) after {time_to_95:.1f} s")
@@ -308,15 +315,19 @@ def train(args: TrainArgs, trainer: Trainer, eval_env: UAVLanding, resume: tuple
     return 0
 
 
-def _grid_record(landing, trajectory_names) -> dict:
-    """Per-cell landing success (%), mean over seeds, and its spread when there are several."""
+GRID_METRICS = {LANDING: "landing", TRACKING: "tsr"}  # what task_grid scores in each task
+
+
+def _grid_record(scores, trajectory_names) -> dict:
+    """Per-cell landing success and TSR (%), mean over seeds, and the spread when there are several."""
     record = {}
-    for t, name in enumerate(trajectory_names):
-        for s, sigma in enumerate(EVAL_SIGMAS):
-            cell = 100 * landing[:, t, s]
-            record[f"eval/landing_{name}_sigma{sigma:g}"] = float(cell.mean())
-            if len(cell) > 1:
-                record[f"eval/landing_{name}_sigma{sigma:g}_std"] = float(cell.std(ddof=1))
+    for task, metric in GRID_METRICS.items():
+        for t, name in enumerate(trajectory_names):
+            for s, sigma in enumerate(EVAL_SIGMAS):
+                cell = 100 * scores[:, task, t, s]
+                record[f"eval/{metric}_{name}_sigma{sigma:g}"] = float(cell.mean())
+                if len(cell) > 1:
+                    record[f"eval/{metric}_{name}_sigma{sigma:g}_std"] = float(cell.std(ddof=1))
     return record
 
 
@@ -324,16 +335,18 @@ def summary(evaluation: dict, trajectory_names, num_seeds: int) -> str:
     if not evaluation:
         return ""
     spread = num_seeds > 1
-    lines = ["", f"landing success (%) of the last actor (greedy), in-training evaluation"
-             + (f", mean ± std over {num_seeds} seeds" if spread else ""),
-             "| trajectory | " + " | ".join(f"sigma {s:g}" for s in EVAL_SIGMAS) + " |",
-             "|---|" + "---:|" * len(EVAL_SIGMAS)]
-    for name in trajectory_names:
-        cells = []
-        for sigma in EVAL_SIGMAS:
-            key = f"eval/landing_{name}_sigma{sigma:g}"
-            cells.append(f"{evaluation[key]:.1f}" + (f" ± {evaluation[key + '_std']:.1f}" if spread else ""))
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines = []
+    for metric, title in (("landing", "landing success"), ("tsr", "tracking success rate (TSR, altitude held)")):
+        lines += ["", f"{title} (%) of the last actor (greedy), in-training evaluation"
+                  + (f", mean ± std over {num_seeds} seeds" if spread else ""),
+                  "| trajectory | " + " | ".join(f"sigma {s:g}" for s in EVAL_SIGMAS) + " |",
+                  "|---|" + "---:|" * len(EVAL_SIGMAS)]
+        for name in trajectory_names:
+            cells = []
+            for sigma in EVAL_SIGMAS:
+                key = f"eval/{metric}_{name}_sigma{sigma:g}"
+                cells.append(f"{evaluation[key]:.1f}" + (f" ± {evaluation[key + '_std']:.1f}" if spread else ""))
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -1,11 +1,11 @@
-"""Why the Kalman filter has its process noise and its priors: landing with a fixed tracker.
+"""Why the Kalman filter has its process noise, its priors and an estimated sigma: landing with a fixed tracker.
 
     python benchmarks/filter_choices.py --episodes 1000
 
 A hand-written tracker (command = estimated platform velocity + 2.5 /s x estimated relative
 position) flies the hybrid policy's perception (Table 2 on the same estimate, vertical priority
 on) for each filter setting, so the filter alone changes. Landing success and crash rate (%) per
-trajectory at sigma 2 and 4, on the same episodes for every setting.
+trajectory at sigma 0, 1, 2 and 4, on the same episodes for every setting.
 """
 
 import argparse
@@ -20,9 +20,14 @@ from uavland_jax.control import HybridPolicy, KalmanConfig, hybrid_controller
 from uavland_jax.evaluation.protocols import TRAJECTORIES, Condition, Evaluator
 
 SETTINGS = {
-    "default (10 m/s^2, priors)": KalmanConfig(),
+    "default (10 m/s^2, priors, 1.5 x the sigma estimate)": KalmanConfig(),
+    "1.0 x the sigma estimate": KalmanConfig(noise_inflation=1.0),
+    "2.0 x the sigma estimate": KalmanConfig(noise_inflation=2.0),
     "platform accel 4 m/s^2": KalmanConfig(platform_accel_std=4.0),
     "no priors (start, platform top)": KalmanConfig(known_start=False, platform_top=None),
+    # A prior that outweighs every reading: one fixed sigma for all episodes instead of the estimate.
+    "sigma fixed at 2 m": KalmanConfig(noise_prior_std=2.0, noise_prior_count=1e12, noise_inflation=1.0),
+    "sigma fixed at 4 m": KalmanConfig(noise_prior_std=4.0, noise_prior_count=1e12, noise_inflation=1.0),
 }
 
 
@@ -41,7 +46,7 @@ def tracker(kalman: KalmanConfig, gain: float = 2.5):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=1000, help="episodes per trajectory and sigma")
-    parser.add_argument("--sigmas", type=float, nargs="+", default=[2.0, 4.0])
+    parser.add_argument("--sigmas", type=float, nargs="+", default=[0.0, 1.0, 2.0, 4.0])
     args = parser.parse_args()
     if args.episodes < 1:
         parser.error("--episodes must be positive")

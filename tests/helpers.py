@@ -6,8 +6,9 @@ import jax.numpy as jnp
 from uavland_jax.env import EpisodeParams
 
 
-def episode(trajectory=0, noise_std=0.0, window_len=0, window_start=1):
-    return EpisodeParams(jnp.int32(trajectory), jnp.float32(noise_std), jnp.int32(window_len), jnp.int32(window_start))
+def episode(trajectory=0, noise_std=0.0, window_len=0, window_start=1, mode=0):
+    return EpisodeParams(jnp.int32(trajectory), jnp.float32(noise_std), jnp.int32(window_len), jnp.int32(window_start),
+                         jnp.int32(mode))
 
 
 def run(env, state, actions):

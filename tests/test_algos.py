@@ -16,6 +16,7 @@ from uavland_jax.agents.ddpg.losses import td3_critic_loss
 from uavland_jax.agents.dqn import DQNTrainer
 from uavland_jax.control import HybridPolicy, KalmanConfig, pid_controller, pid_kf_controller
 from uavland_jax.control.kalman import kalman_init
+from uavland_jax.env.params import LANDING
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 
 from test_eval import tiny_run  # noqa: F401  (fixture)
@@ -25,26 +26,26 @@ from test_train_cli import TINY
 def belief_at(height, dist):
     """A Kalman belief with the UAV `height` m above the platform and `dist` m away, at rest."""
     obs = jnp.array([dist, 0.0, height, 0, 0, 0, 0, 0, 0, 0, 0, 0], jnp.float32)
-    return kalman_init(obs, jnp.float32(0.0), EnvParams(), KalmanConfig(known_start=False))
+    return kalman_init(obs, EnvParams(), KalmanConfig(known_start=False))
 
 
 def test_actor_vertical_maps_both_ways_and_zero_hovers():
     policy = HybridPolicy(EnvParams(), vertical="actor", vertical_priority=False)
     belief = belief_at(3.0, 2.0)
     assert policy.action_size == 3
-    assert float(policy.command(jnp.zeros(3), belief)[2]) == 0.0
+    assert float(policy.command(jnp.zeros(3), belief, LANDING)[2]) == 0.0
     low, high = EnvParams().vz_up_limits
-    assert float(policy.command(jnp.array([0.0, 0.0, -1.0]), belief)[2]) == pytest.approx(low)
-    assert float(policy.command(jnp.array([0.0, 0.0, 1.0]), belief)[2]) == pytest.approx(high)
+    assert float(policy.command(jnp.array([0.0, 0.0, -1.0]), belief, LANDING)[2]) == pytest.approx(low)
+    assert float(policy.command(jnp.array([0.0, 0.0, 1.0]), belief, LANDING)[2]) == pytest.approx(high)
     for a in ([0.2, -0.4, -0.7], [0.0, 0.5, 0.3]):
-        np.testing.assert_allclose(policy.executed_action(policy.command(jnp.array(a), belief)), a, atol=1e-6)
+        np.testing.assert_allclose(policy.executed_action(policy.command(jnp.array(a), belief, LANDING)), a, atol=1e-6)
 
 
 def test_fixed_vertical_descends_only_when_aligned():
     policy = HybridPolicy(EnvParams(), vertical="fixed", vertical_priority=False)
-    assert float(policy.command(jnp.zeros(2), belief_at(3.0, 0.3))[2]) == pytest.approx(-1.0)
-    assert float(policy.command(jnp.zeros(2), belief_at(3.0, 2.0))[2]) == 0.0
-    assert float(policy.command(jnp.zeros(2), belief_at(3.0, 8.0))[2]) > 0  # lost: climbs back as Table 2 does
+    assert float(policy.command(jnp.zeros(2), belief_at(3.0, 0.3), LANDING)[2]) == pytest.approx(-1.0)
+    assert float(policy.command(jnp.zeros(2), belief_at(3.0, 2.0), LANDING)[2]) == 0.0
+    assert float(policy.command(jnp.zeros(2), belief_at(3.0, 8.0), LANDING)[2]) > 0  # lost: climbs back as Table 2 does
 
 
 def test_td3_target_takes_the_smaller_critic():
@@ -84,12 +85,14 @@ EASY = EnvParams(action_dims=3, trajectory=("linear", "circular"), noise_std=(0.
 
 @pytest.mark.parametrize("algo, setting, seeds, epochs, rise", [
     ("ddpg-2d", "easy", 1, 15, 0.5), ("td3", "easy", 1, 15, 0.5),
-    ("ddpg-3d", "train mix", 2, 20, 0.2),  # on the easy setting it learned to climb out of reach of crashes
-    ("dqn-single", "train mix", 1, 10, 0.3), ("dqn-multi", "train mix", 2, 20, 0.2),
+    # On the easy setting ddpg-3d learned to climb out of reach of crashes; on the train mix, since its
+    # filter estimates sigma, it and dqn-single rise later than they did when told sigma.
+    ("ddpg-3d", "train mix", 2, 30, 0.2),
+    ("dqn-single", "train mix", 1, 15, 0.3), ("dqn-multi", "train mix", 2, 20, 0.2),
 ])
 def test_short_training_improves_landing(algo, setting, seeds, epochs, rise):
     """`seeds` agents in one vmapped run of `epochs` x 25 600 env steps each: the best greedy
-    landing at sigma 0 (every 5 epochs) rises well above the untrained actors'. Best over seeds
+    landing at sigma 0 (after every epoch) rises well above the untrained actors'. Best over seeds
     and evaluations, since these learners rise and fall early in a run (train.py keeps its best
     actor for that reason); "train mix" is train.py's trainer and training mix."""
     if setting == "easy":
@@ -104,8 +107,7 @@ def test_short_training_improves_landing(algo, setting, seeds, epochs, rise):
     epoch, best = jax.jit(jax.vmap(trainer.epoch)), 0.0
     for i in range(epochs):
         state, _ = epoch(state)
-        if i % 5 == 4:
-            best = max(best, float(grid(state.actor_params).max()))
+        best = max(best, float(grid(state.actor_params).max()))
     assert best > before + rise, (before, best)
 
 

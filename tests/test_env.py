@@ -96,8 +96,9 @@ def test_rules_read_the_observation_not_the_truth(key):
     env = UAVLanding(noise_std=4.0)
     clean = UAVLanding()
     state = env.reset(key)
-    noisy_vz = env.action_to_velocity(jnp.zeros(2), state.obs)[2]
-    assert float(noisy_vz) != float(clean.action_to_velocity(jnp.zeros(2), truth(state.pipeline_state))[2])
+    mode = state.pipeline_state.episode.mode
+    noisy_vz = env.action_to_velocity(jnp.zeros(2), state.obs, mode)[2]
+    assert float(noisy_vz) != float(clean.action_to_velocity(jnp.zeros(2), truth(state.pipeline_state), mode)[2])
 
 
 def test_brax_training_wrappers_run_the_env():

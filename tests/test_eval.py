@@ -69,8 +69,10 @@ def recompute(records, mode):
     rmse = np.sqrt((err**2 * alive[..., None]).sum(0) / n[:, None])
     tsr = 100 * ((dist < 3.0) * alive).sum(0) / n
     height = records["uav_pos"][1:, :, 2] - records["plat_pos"][1:, :, 2]
-    landed = (((height < 0.1) & (dist < 0.8)) * alive).max(0)
-    return rmse[:, 0], rmse[:, 1], tsr, landed
+    touched = (height < 0.1) & (dist < 0.8)
+    landed = (touched * alive).max(0)
+    crashed = (((height <= 0) & ~touched) * alive).max(0)
+    return rmse[:, 0], rmse[:, 1], tsr, landed, crashed, n
 
 
 def test_results_match_a_recomputation_from_the_dump(tiny_run, tmp_path, capsys):
@@ -87,8 +89,11 @@ def test_results_match_a_recomputation_from_the_dump(tiny_run, tmp_path, capsys)
     for controller in ("policy", "pid"):
         tracking = np.load(dump / f"{controller}_tracking_sigma2_L0.npz")
         landing = np.load(dump / f"{controller}_landing_sigma2_L0.npz")
-        rmse_x, rmse_y, tsr, _ = recompute(tracking, "tracking")
-        _, _, _, landed = recompute(landing, "landing")
+        windowed = np.load(dump / f"{controller}_landing_sigma2_L50.npz")
+        rmse_x, rmse_y, tsr, *_ = recompute(tracking, "tracking")
+        _, _, _, landed, crashed, _ = recompute(landing, "landing")
+        _, _, _, _, _, steps = recompute(windowed, "landing")
+        assert windowed["window_start"].max() <= 100  # landing windows start while the UAV flies
         for i, trajectory in enumerate(("linear", "random2")):
             cell = results["noise"][controller][trajectory]["2.0"]
             episodes = slice(3 * i, 3 * i + 3)
@@ -97,6 +102,11 @@ def test_results_match_a_recomputation_from_the_dump(tiny_run, tmp_path, capsys)
             np.testing.assert_allclose(cell["tsr"], tsr[episodes].mean(), rtol=1e-4)
             landing_cell = results["landing_noise"][controller][trajectory]["2.0"]
             np.testing.assert_allclose(landing_cell["success_rate"], 100 * landed[episodes].mean())
+            np.testing.assert_allclose(landing_cell["crash_rate"], 100 * crashed[episodes].mean())
+            timeouts = 100 * (1 - np.maximum(landed, crashed)[episodes]).mean()
+            np.testing.assert_allclose(landing_cell["timeout_rate"], timeouts, atol=1e-9)
+            seen = 100 * (windowed["window_start"] <= steps)[episodes].mean()
+            np.testing.assert_allclose(results["landing_intermittent"][controller][trajectory]["2.0"]["window_seen_rate"], seen)
 
 
 def test_several_checkpoints_add_table_a5(tiny_run, tmp_path, capsys):

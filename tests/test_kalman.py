@@ -8,6 +8,7 @@ import numpy as np
 from uavland_jax import UAVLanding
 from uavland_jax.control.hybrid import HybridPolicy, hybrid_controller
 from uavland_jax.control.kalman import KalmanConfig, kalman_init, kalman_step
+from uavland_jax.env.params import LANDING
 from uavland_jax.rollout import rollout
 
 from helpers import episode, truth
@@ -28,17 +29,17 @@ def constant_velocity_track(sigma, steps=400, seed=0):
     return env, first, true, obs
 
 
-def filtered(env, first_obs, obs, sigma, config=KalmanConfig()):
+def filtered(env, first_obs, obs, config=KalmanConfig()):
     def body(kf, o):
-        kf = kalman_step(kf, jnp.zeros(3), o, sigma, env.params, config)
+        kf = kalman_step(kf, jnp.zeros(3), o, env.params, config)
         return kf, kf.mean
-    return jax.lax.scan(body, kalman_init(first_obs, sigma, env.params, config), obs)[1]
+    return jax.lax.scan(body, kalman_init(first_obs, env.params, config), obs)[1]
 
 
 def test_filter_reduces_the_error_of_a_noisy_constant_velocity_track():
     sigma = 2.0
     env, (_, first_obs), true, obs = constant_velocity_track(sigma)
-    est = filtered(env, first_obs, obs, sigma)
+    est = filtered(env, first_obs, obs)
     late = slice(100, None)
     rel = lambda x: x[:, 6:8] - x[:, 0:2]  # noqa: E731
     raw_err = np.sqrt(np.mean((rel(obs) - rel(true))[late] ** 2))
@@ -51,15 +52,15 @@ def test_filter_reduces_the_error_of_a_noisy_constant_velocity_track():
 
 def test_filter_follows_the_sensor_at_sigma_zero():
     env, (_, first_obs), true, obs = constant_velocity_track(0.0, steps=50)
-    est = filtered(env, first_obs, obs, 0.0)
+    est = filtered(env, first_obs, obs)
     np.testing.assert_allclose(est, true, atol=0.02)
 
 
 def test_held_observations_are_not_fused_twice():
     env, (_, first_obs), _, obs = constant_velocity_track(3.0, steps=2)
     p = env.params
-    kf = kalman_step(kalman_init(first_obs, 3.0, p), jnp.zeros(3), obs[0], 3.0, p)
-    again = kalman_step(kf, jnp.zeros(3), obs[0], 3.0, p)  # the sensor held its reading
+    kf = kalman_step(kalman_init(first_obs, p), jnp.zeros(3), obs[0], p)
+    again = kalman_step(kf, jnp.zeros(3), obs[0], p)  # the sensor held its reading
     # Held: only the prediction, so every variance grows instead of shrinking.
     assert (again.cov[:, 0] > kf.cov[:, 0]).all()
 
@@ -89,11 +90,11 @@ def test_vertical_priority_leaves_the_descent_its_acceleration():
     known_height = KalmanConfig(known_start=False)  # take the height from the observation below
     policy = HybridPolicy(env.params, kalman=known_height)
     p = env.params
-    belief = policy.perceive_first(jnp.zeros(12).at[2].set(0.5).at[5].set(-1.5), 0.0)  # descending at 1.5 m/s
-    command = policy.command(jnp.array([1.0, -1.0]), belief)  # a hard horizontal demand
+    belief = policy.perceive_first(jnp.zeros(12).at[2].set(0.5).at[5].set(-1.5))  # descending at 1.5 m/s
+    command = policy.command(jnp.array([1.0, -1.0]), belief, LANDING)  # a hard horizontal demand
     gain = (1.0 - np.exp(-p.dt / p.tau)) / p.dt
     accel = gain * (np.asarray(command) - np.asarray(belief.mean[3:6]))
     assert np.linalg.norm(accel) <= p.accel_max * (1 + 1e-5)
     np.testing.assert_allclose(command[2], -0.25, rtol=1e-5)  # Table 2's 0.5 h, untouched
-    free = HybridPolicy(env.params, kalman=known_height, vertical_priority=False).command(jnp.array([1.0, -1.0]), belief)
+    free = HybridPolicy(env.params, kalman=known_height, vertical_priority=False).command(jnp.array([1.0, -1.0]), belief, LANDING)
     np.testing.assert_allclose(free[:2], [10.0, -10.0])

@@ -101,7 +101,7 @@ class DQNTrainer(Trainer):
             return jnp.stack([jnp.argmax(q["q"], -1), jnp.zeros(x.shape[:-1], jnp.int32)], -1)
         return jnp.stack([jnp.argmax(q["align"], -1), jnp.argmax(q["descend"], -1)], -1)
 
-    def _explore(self, ts: TrainState, actor_in, belief, key):
+    def _explore(self, ts: TrainState, actor_in, belief, mode, key):
         key_coin, key_pick = jax.random.split(key)
         greedy = self._greedy(ts.actor_params, actor_in)
         sizes = jnp.array([net.num_actions for net in self.nets.values()] + [1] * (2 - len(self.nets)))
@@ -109,7 +109,7 @@ class DQNTrainer(Trainer):
         explore = jax.random.uniform(key_coin, greedy.shape) < self.explore_std(ts.env_steps)
         indices = jnp.where(explore, jnp.minimum(random_pick, sizes - 1), greedy)
         action = jax.vmap(self._action)(indices, actor_in)
-        return jax.vmap(self.policy.command)(action, belief), indices.astype(jnp.float32)
+        return jax.vmap(self.policy.command)(action, belief, mode), indices.astype(jnp.float32)
 
     def _reward_and_discount(self, stepped):
         """(Eq. 3, landing reward) and their discounts (a crash ends both; a landing the second)."""

@@ -3,8 +3,11 @@
 A controller is two pure functions over one env (vmapped by the caller):
     init(obs, episode) -> carry
     act(carry, obs) -> (carry, action)   # action in [-1, 1], the env's action_size
-It sees only the observation and the per-episode protocol (for example which trajectory's
-gains to use), never the true state.
+It sees only the observations and the per-episode protocol, which is two fields of the
+episode: `trajectory`, for the PID's row of Table A1 (Appendix A tunes one gain set per
+trajectory), and `mode`, the task it is flown for (track at 5 m, or land). It never reads the
+true state, nor any other field of the episode (noise level, window): what it needs of them it
+estimates from its readings (control/kalman.py estimates sigma).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ def pid_controller(env: UAVLanding, derivative_tau: float = 2.0, feedforward: bo
         gains, state = carry
         state, vxy = pid_velocity(state, obs, gains, p.dt, derivative_tau, feedforward)
         velocity = vxy
-        if p.action_dims == 3:
+        if p.action_dims == 3:  # in a tracking episode the env holds the altitude
             velocity = jnp.concatenate([vxy, landing_vz(*observed_height_dist(obs), p)[None]])
         return (gains, state), env.velocity_to_action(velocity)
 

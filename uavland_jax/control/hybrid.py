@@ -22,10 +22,10 @@ import jax
 import jax.numpy as jnp
 
 from uavland_jax.control.base import Controller
-from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step, position_var
+from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step
 from uavland_jax.env.dynamics import lag_gain
 from uavland_jax.env.landing_rules import climb_back_vz, landing_vz
-from uavland_jax.env.params import EnvParams
+from uavland_jax.env.params import TRACKING, EnvParams
 from uavland_jax.env.uav_landing import SimState, UAVLanding, observed_height_dist
 
 FILTERS = ("kalman", "none")
@@ -57,17 +57,17 @@ class HybridPolicy:
 
     @property
     def actor_input_size(self) -> int:
-        return 10 if self.filter == "kalman" else 12
+        return 8 if self.filter == "kalman" else 12
 
-    def perceive_first(self, obs, noise_std) -> KalmanState:
-        belief = kalman_init(obs, noise_std, self.params, self.kalman)
+    def perceive_first(self, obs) -> KalmanState:
+        belief = kalman_init(obs, self.params, self.kalman)
         return belief.replace(mean=obs) if self.filter == "none" else belief
 
-    def perceive(self, belief: KalmanState, command, obs, noise_std) -> KalmanState:
+    def perceive(self, belief: KalmanState, command, obs) -> KalmanState:
         """The belief after `command` was flown and `obs` came back."""
         if self.filter == "none":
             return belief.replace(mean=obs, last_obs=obs)
-        return kalman_step(belief, command, obs, noise_std, self.params, self.kalman)
+        return kalman_step(belief, command, obs, self.params, self.kalman)
 
     def actor_input(self, belief: KalmanState) -> jax.Array:
         m = belief.mean
@@ -76,12 +76,13 @@ class HybridPolicy:
             scale = jnp.array([half_x, half_y, self.params.start_altitude] + [INPUT_SCALE] * 3
                               + [half_x, half_y, self.params.start_altitude] + [INPUT_SCALE] * 3, jnp.float32)
             return m / scale
-        pos_var = position_var(belief)
-        rel_std = jnp.sqrt(pos_var[0:2] + pos_var[3:5])  # how far to trust the relative position
-        return jnp.concatenate([m[6:8] - m[0:2], m[2:3] - m[8:9], m[3:6], m[9:11], rel_std]) / INPUT_SCALE
+        # The estimate alone: given the filter's uncertainty too, the actor learned to hang back
+        # from a platform it could not see (docs/modelling.md).
+        return jnp.concatenate([m[6:8] - m[0:2], m[2:3] - m[8:9], m[3:6], m[9:11]]) / INPUT_SCALE
 
-    def command(self, action, belief: KalmanState) -> jax.Array:
-        """Velocity command (m/s, our frame): actor's (vx, vy) in [-1, 1], vz from `vertical`."""
+    def command(self, action, belief: KalmanState, mode) -> jax.Array:
+        """Velocity command (m/s, our frame): actor's (vx, vy) in [-1, 1], vz from `vertical`,
+        or 0 in a tracking episode (`mode`: the task, params.MODES's index; altitude held)."""
         p = self.params
         action = jnp.clip(jnp.nan_to_num(action), -1.0, 1.0)
         height, dist = observed_height_dist(belief.mean)
@@ -91,6 +92,7 @@ class HybridPolicy:
             vz = jnp.where(dist < p.land_dist, -FIXED_DESCENT, jnp.where(dist > p.lost_dist, climb_back_vz(height, p), 0.0))
         else:
             vz = landing_vz(height, dist, p)
+        vz = jnp.where(mode == TRACKING, 0.0, vz)
         vxy = action[:2] * p.uav_vxy_max
         if self.vertical_priority:
             vxy = self._leave_room_for_vz(vxy, vz, belief.mean[3:6])
@@ -148,13 +150,13 @@ def hybrid_controller(env: UAVLanding, policy: HybridPolicy, actor: Callable) ->
         raise ValueError("the hybrid controller needs an env with action_dims=3")
 
     def init(obs, episode):
-        return policy.perceive_first(obs, episode.noise_std), jnp.zeros(3, jnp.float32), episode.noise_std, jnp.bool_(False)
+        return policy.perceive_first(obs), jnp.zeros(3, jnp.float32), episode.mode, jnp.bool_(False)
 
     def act(carry, obs):
-        belief, last_command, noise_std, started = carry
-        updated = policy.perceive(belief, last_command, obs, noise_std)
+        belief, last_command, mode, started = carry
+        updated = policy.perceive(belief, last_command, obs)
         belief = jax.tree.map(lambda a, b: jnp.where(started, a, b), updated, belief)
-        command = policy.command(actor(policy.actor_input(belief)), belief)
-        return (belief, command, noise_std, jnp.bool_(True)), env.velocity_to_action(command)
+        command = policy.command(actor(policy.actor_input(belief)), belief, mode)
+        return (belief, command, mode, jnp.bool_(True)), env.velocity_to_action(command)
 
     return Controller(init, act)

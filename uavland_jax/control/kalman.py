@@ -1,13 +1,22 @@
 """A Kalman filter on the 12 observed values that also uses the UAV's own velocity commands.
 
-Every observed value is measured directly, with the sensor's noise sigma (a property of the
-sensor, as a datasheet gives it), so the filter splits exactly into six independent
-(position, velocity) filters: UAV and platform, per axis x, y, z. The UAV's mean prediction is
-its own motion model driven by the known command (`env.dynamics.uav_step`: lag, acceleration
-bound, limits) and its covariance uses the lag's linearisation; the platform's is constant
-velocity, its changes left to process noise. With 2 x 2 blocks every operation is elementwise,
-which keeps the filter cheap beside the env step. A held observation (bitwise equal to the
-previous one: intermittent window or dropout) is not used twice: the filter predicts through.
+Every observed value is measured directly, with one noise sigma, so the filter splits exactly
+into six independent (position, velocity) filters: UAV and platform, per axis x, y, z.
+The filter is never told sigma: it estimates it online from its own innovations (an
+innovation-based adaptive filter, Mehra 1972). E[innovation^2] = predicted variance + sigma^2,
+so the running mean of innovation^2 minus the predicted variance, over every fused reading of
+the episode, estimates sigma^2. It uses the channels whose prediction is nearly exact, so that
+the subtracted variance is small beside sigma^2 and the estimate does not feed on itself: the
+UAV's height and velocity (known at the start, then following its own commands) and the
+platform's height and vertical speed (a ground vehicle). The UAV's horizontal position (its
+start is not known) and the platform's horizontal channels (its manoeuvres) are left out.
+
+The UAV's mean prediction is its own motion model driven by the known command
+(`env.dynamics.uav_step`: lag, acceleration bound, limits) and its covariance uses the lag's
+linearisation; the platform's is constant velocity, its changes left to process noise. With
+2 x 2 blocks every operation is elementwise, which keeps the filter cheap beside the env step. A
+held observation (bitwise equal to the previous one: intermittent window or dropout) is not used
+twice: the filter predicts through, and its noise estimate skips it too.
 """
 
 from __future__ import annotations
@@ -35,8 +44,17 @@ class KalmanConfig:
     platform_accel_std: float = 10.0  # m/s^2: how hard the platform may change velocity, horizontally
     platform_z_accel_std: float = 0.01  # m/s^2: the platform stays on the ground
     floor_std: float = 0.01  # m, m/s: keeps sigma = 0 well conditioned (the filter then follows the sensor)
+    noise_prior_std: float = 1.0  # m, m/s: the noise estimate before any reading ...
+    noise_prior_count: float = 4.0  # ... weighted as this many noise samples (6 come with each reading)
+    noise_inflation: float = 1.5  # the filter's sigma is this times the estimate (overstating costs less than understating)
     platform_top: float | None = 0.0  # m: the landing surface's known height (ground vehicle), None: estimate it
     known_start: bool = True  # the UAV knows it starts at rest at params.start_altitude (§4.3)
+
+
+# The channels whose innovations estimate the noise, per filter (UAV x, y, z, platform x, y, z):
+# positions of the UAV's and the platform's z, velocities of the UAV's three and the platform's z.
+NOISE_POSITIONS = jnp.array([0.0, 0.0, 1.0, 0.0, 0.0, 1.0])
+NOISE_VELOCITIES = jnp.array([1.0, 1.0, 1.0, 0.0, 0.0, 1.0])
 
 
 @struct.dataclass
@@ -44,23 +62,29 @@ class KalmanState:
     mean: jax.Array  # (12,) estimate in Eq. 1 order (m, m/s, z up)
     cov: jax.Array  # (6, 3): each filter's covariance [[a, b], [b, d]] as (a, b, d)
     last_obs: jax.Array  # (12,) the last observation, to recognise a held one
+    noise_sum: jax.Array  # sum of the noise samples (innovation^2 - predicted variance), m^2
+    noise_count: jax.Array  # how many samples, the prior's included
 
 
-def _measurement_var(noise_std, params: EnvParams, config: KalmanConfig):
+def noise_std_estimate(state: KalmanState) -> jax.Array:
+    """The filter's current estimate of the sensor's sigma (m, m/s)."""
+    return jnp.sqrt(jnp.maximum(state.noise_sum / state.noise_count, 0.0))
+
+
+def _measurement_var(state: KalmanState, params: EnvParams, config: KalmanConfig):
     """(position, velocity) measurement variances of the six filters, shape (2, 6)."""
-    var = (noise_std * noise_mask(params)) ** 2 + config.floor_std**2
+    sigma = config.noise_inflation * noise_std_estimate(state)
+    var = (sigma * noise_mask(params)) ** 2 + config.floor_std**2
     return var[POSITION_INDEX], var[VELOCITY_INDEX]
 
 
-def position_var(state: KalmanState) -> jax.Array:
-    """(6,) variance of each position estimate (m^2), UAV x, y, z then platform x, y, z."""
-    return state.cov[:, 0]
-
-
-def kalman_init(obs, noise_std, params: EnvParams, config: KalmanConfig = KalmanConfig()) -> KalmanState:
-    """The first observation, with the sensor's variance; the platform, a ground vehicle, is
-    known not to move vertically."""
-    r_pos, r_vel = _measurement_var(noise_std, params, config)
+def kalman_init(obs, params: EnvParams, config: KalmanConfig = KalmanConfig()) -> KalmanState:
+    """The first observation, with the prior noise estimate's variance; the platform, a ground
+    vehicle, is known not to move vertically."""
+    count = jnp.float32(config.noise_prior_count)
+    prior = KalmanState(mean=obs, cov=jnp.zeros((6, 3)), last_obs=obs,
+                        noise_sum=count * config.noise_prior_std**2, noise_count=count)
+    r_pos, r_vel = _measurement_var(prior, params, config)
     r_vel = r_vel.at[5].set(config.floor_std**2)
     mean = obs.at[11].set(0.0)
     if config.platform_top is not None:
@@ -68,8 +92,7 @@ def kalman_init(obs, noise_std, params: EnvParams, config: KalmanConfig = Kalman
     if config.known_start:
         r_pos, mean = r_pos.at[2].set(config.floor_std**2), mean.at[2].set(params.start_altitude)
         r_vel, mean = r_vel.at[0:3].set(config.floor_std**2), mean.at[3:6].set(0.0)
-    cov = jnp.stack([r_pos, jnp.zeros(6), r_vel], axis=-1)
-    return KalmanState(mean=mean, cov=cov, last_obs=obs)
+    return prior.replace(mean=mean, cov=jnp.stack([r_pos, jnp.zeros(6), r_vel], axis=-1))
 
 
 def kalman_predict(state: KalmanState, command, params: EnvParams, config: KalmanConfig = KalmanConfig()):
@@ -91,9 +114,10 @@ def kalman_predict(state: KalmanState, command, params: EnvParams, config: Kalma
     return state.replace(mean=mean, cov=cov)
 
 
-def kalman_correct(state: KalmanState, obs, noise_std, params: EnvParams, config: KalmanConfig = KalmanConfig()):
-    """Fuses a new observation, unless the sensor held the previous one."""
-    r_pos, r_vel = _measurement_var(noise_std, params, config)
+def kalman_correct(state: KalmanState, obs, params: EnvParams, config: KalmanConfig = KalmanConfig()):
+    """Fuses a new observation, unless the sensor held the previous one, and adds its noise
+    samples to the noise estimate."""
+    r_pos, r_vel = _measurement_var(state, params, config)
     a, b, d = state.cov[:, 0], state.cov[:, 1], state.cov[:, 2]
     det = (a + r_pos) * (d + r_vel) - b * b
     # K = P S^-1 for S = P + R, written out for 2 x 2 blocks.
@@ -107,11 +131,17 @@ def kalman_correct(state: KalmanState, obs, noise_std, params: EnvParams, config
     new_a = (1 - k11) * a - k12 * b
     new_b = 0.5 * (((1 - k11) * b - k12 * d) + (-k21 * a + (1 - k22) * b))
     new_d = -k21 * b + (1 - k22) * d
-    corrected = KalmanState(mean=mean, cov=jnp.stack([new_a, new_b, new_d], axis=-1), last_obs=obs)
+    # Noise samples of the trusted, noisy channels, with the prediction's own variance taken out.
+    noisy = noise_mask(params)[POSITION_INDEX]
+    w_pos, w_vel = NOISE_POSITIONS * noisy, NOISE_VELOCITIES * noisy
+    samples = w_pos * (innov_p**2 - a) + w_vel * (innov_v**2 - d)
+    corrected = KalmanState(mean=mean, cov=jnp.stack([new_a, new_b, new_d], axis=-1), last_obs=obs,
+                            noise_sum=state.noise_sum + samples.sum(),
+                            noise_count=state.noise_count + w_pos.sum() + w_vel.sum())
     held = jnp.all(obs == state.last_obs)
     return jax.tree.map(lambda kept, new: jnp.where(held, kept, new), state, corrected)
 
 
-def kalman_step(state: KalmanState, command, obs, noise_std, params: EnvParams, config: KalmanConfig = KalmanConfig()):
+def kalman_step(state: KalmanState, command, obs, params: EnvParams, config: KalmanConfig = KalmanConfig()):
     """Predict with the command, then correct with the observation that followed it."""
-    return kalman_correct(kalman_predict(state, command, params, config), obs, noise_std, params, config)
+    return kalman_correct(kalman_predict(state, command, params, config), obs, params, config)

@@ -1,7 +1,7 @@
 """The PID baseline of Appendix A: V = kI * dP + kP * dV + kD * da, Table A1 gains.
 
 dP, dV, da are platform minus UAV position, velocity and acceleration, all from the observation.
-Our reading of the ambiguous law (see the README, "Modelling choices"):
+Our reading of the ambiguous law (see docs/modelling.md):
 - V is a correction on top of the observed platform velocity (feed-forward). Read as an absolute
   command, the law leaves a steady lag of v_platform / kI behind a moving platform (0.86 m at
   3 m/s with kI = 3.5, outside the 0.8 m landing radius), which contradicts the paper's 97 %
@@ -11,7 +11,7 @@ Our reading of the ambiguous law (see the README, "Modelling choices"):
   and at 20 Hz a lightly filtered derivative with Table A1's kD makes the velocity loop ring at
   the Nyquist frequency, held only by the acceleration bound: at 0.2 s the UAV's mean
   |acceleration| while following a linear or circular platform at sigma 0 was about 6.5 m/s^2,
-  at 2 s 0.4-0.8 m/s^2 (benchmarked in the README).
+  at 2 s 0.4-0.8 m/s^2 (benchmarked in docs/modelling.md).
 With a first-order UAV (time constant tau) and a constant-velocity platform, the error obeys
 (tau + kD) e'' + (1 + kP) e' + kI e = 0, stable for every gain set of Table A1.
 """

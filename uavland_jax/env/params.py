@@ -10,7 +10,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Sequence
 
-MODES = ("landing", "tracking")
+MODES = ("landing", "tracking")  # an episode's task, EpisodeParams.mode indexes this tuple
+LANDING, TRACKING = 0, 1
 
 
 def paper_vz_to_up(vz_paper):
@@ -29,8 +30,8 @@ class EnvParams:
     """Constants of one environment. Fields that take a tuple define a per-episode mix: each
     episode draws one value uniformly from the tuple (domain randomisation)."""
 
-    # Task.
-    mode: str = "landing"  # "landing" (from 5 m, §4.3) or "tracking" (altitude held, §4.2)
+    # Task. A name or a tuple of names to mix per episode, like the trajectory.
+    mode: str | tuple[str, ...] = "landing"  # "landing" (from 5 m, §4.3) or "tracking" (altitude held, §4.2)
     action_dims: int = 2  # 2: agent gives vx, vy and Table 2 gives vz; 3: agent gives all three
     dt: float = 0.05  # s, 20 Hz control (§4.1)
     max_steps: int = 600  # steps per episode before truncation (30 s)
@@ -62,6 +63,10 @@ class EnvParams:
     noise_std: float | tuple[float, ...] = 0.0  # m and m/s, Gaussian, added to all 12 values
     noise_on_uav: bool = True  # False: the UAV's own 6 values are exact
     window_len: int | tuple[int, ...] = 0  # steps of the intermittent window (§4.2), 0 = none
+    # Where the window starts: uniform in [1, max_steps - L] in tracking episodes (§4.2), in
+    # [1, landing_window_latest] in landing episodes, so that it falls while the UAV is in the air
+    # (a landing takes about 8 s; a window after it tests nothing).
+    landing_window_latest: int = 100  # steps
     dropout_prob: float = 0.0  # per-step probability that the observation is not updated
     latency_steps: int = 0  # fixed delay of the observation, in steps
 
@@ -72,6 +77,7 @@ class EnvParams:
     track_dist: float = 3.0  # m, a tracked step for TSR (Eq. 10)
 
     def __post_init__(self):
+        object.__setattr__(self, "mode", _as_tuple(self.mode))
         object.__setattr__(self, "trajectory", _as_tuple(self.trajectory))
         object.__setattr__(self, "noise_std", tuple(float(s) for s in _as_tuple(self.noise_std)))
         object.__setattr__(self, "window_len", tuple(int(w) for w in _as_tuple(self.window_len)))
@@ -86,7 +92,9 @@ class EnvParams:
             if not ok:
                 raise ValueError(message)
 
-        require(self.mode in MODES, f"mode must be one of {MODES}, got {self.mode!r}")
+        require(len(self.mode) > 0, "mode must name at least one task")
+        for mode in self.mode:
+            require(mode in MODES, f"mode must be one of {MODES}, got {mode!r}")
         require(self.action_dims in (2, 3), f"action_dims must be 2 or 3, got {self.action_dims}")
         require(self.dt > 0, f"dt must be positive, got {self.dt}")
         require(self.max_steps >= 2, f"max_steps must be at least 2, got {self.max_steps}")
@@ -118,6 +126,7 @@ class EnvParams:
                 0 <= length <= self.max_steps - 1,
                 f"window_len must be in [0, max_steps - 1 = {self.max_steps - 1}], got {length}",
             )
+        require(self.landing_window_latest >= 1, f"landing_window_latest must be at least 1, got {self.landing_window_latest}")
         require(0 <= self.dropout_prob < 1, f"dropout_prob must be in [0, 1), got {self.dropout_prob}")
         require(0 <= self.latency_steps < self.max_steps, f"latency_steps must be in [0, max_steps), got {self.latency_steps}")
         require(0 < self.land_dist < self.track_dist <= self.lost_dist, "need 0 < land_dist < track_dist <= lost_dist")

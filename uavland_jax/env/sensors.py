@@ -4,7 +4,7 @@ per-step dropout."""
 
 import jax.numpy as jnp
 
-from uavland_jax.env.params import EnvParams
+from uavland_jax.env.params import LANDING, EnvParams
 
 OBS_SIZE = 12
 
@@ -23,6 +23,15 @@ def noise_mask(params: EnvParams):
 def in_window(step, window_start, window_len):
     """The paper's intermittent interval [S_i, S_i + L) of observation indices."""
     return (step >= window_start) & (step < window_start + window_len)
+
+
+def window_start(u, window_len, mode, params: EnvParams):
+    """The window's first held observation index from one U(0, 1) draw: uniform in
+    [1, max_steps - L] in a tracking episode (§4.2), in [1, min(landing_window_latest,
+    max_steps - L)] in a landing episode, so the window hits the descent."""
+    slots = params.max_steps - window_len
+    slots = jnp.where(mode == LANDING, jnp.minimum(slots, params.landing_window_latest), slots)
+    return 1 + jnp.minimum((u * slots).astype(jnp.int32), slots - 1)
 
 
 def noisy_reading(true_obs, gauss, noise_std, params: EnvParams):

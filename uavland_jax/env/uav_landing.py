@@ -11,7 +11,8 @@ Observation (`state.obs`, shape (12,), Eq. 2 in the order of Eq. 1, world frame,
 every value as the sensors give it: with noise, latency and held steps. Action: in [-1, 1],
 (vx, vy) scaled by uav_vxy_max; with action_dims=3 a third value mapped onto the vertical
 limits. With action_dims=2 the vertical speed comes from Table 2 applied to the observation.
-Reward, termination and every metric use the true state.
+In a tracking episode the altitude is held (vz = 0) whatever the action. Reward, termination
+and every metric use the true state.
 """
 
 from __future__ import annotations
@@ -26,9 +27,9 @@ from flax import struct
 from uavland_jax.env import random
 from uavland_jax.env.dynamics import platform_step, uav_step
 from uavland_jax.env.landing_rules import landing_vz
-from uavland_jax.env.params import EnvParams
+from uavland_jax.env.params import LANDING, MODES, TRACKING, EnvParams
 from uavland_jax.env.reward import crashed, horizontal_dist, landed, tracking_reward
-from uavland_jax.env.sensors import OBS_SIZE, in_window, noisy_reading, sense, true_observation
+from uavland_jax.env.sensors import OBS_SIZE, in_window, noisy_reading, sense, true_observation, window_start
 from uavland_jax.env.trajectories import INIT_RANDOMS, STEP_RANDOMS, get_trajectory
 
 with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional GPU backend prints on import
@@ -45,7 +46,8 @@ class EpisodeParams:
     trajectory: jax.Array  # int32, index into UAVLanding.trajectory_names (the env's mix)
     noise_std: jax.Array  # float32, m and m/s
     window_len: jax.Array  # int32, steps of the intermittent window, 0 = none
-    window_start: jax.Array  # int32, first held observation index, in [1, max_steps - window_len]
+    window_start: jax.Array  # int32, first held observation index (sensors.window_start)
+    mode: jax.Array  # int32, the task: index into params.MODES (LANDING 0, TRACKING 1)
 
 
 @struct.dataclass
@@ -77,6 +79,7 @@ class UAVLanding(Env):
         self._mix_trajectory = jnp.arange(len(self.trajectory_names), dtype=jnp.int32)
         self._mix_noise = jnp.array(p.noise_std, jnp.float32)
         self._mix_window = jnp.array(p.window_len, jnp.int32)
+        self._mix_mode = jnp.array([MODES.index(m) for m in p.mode], jnp.int32)
 
     # Brax Env interface.
     @property
@@ -96,7 +99,7 @@ class UAVLanding(Env):
 
     def step(self, state: State, action: jax.Array) -> State:
         p, sim = self.params, state.pipeline_state
-        command = self.action_to_velocity(action, state.obs)
+        command = self.action_to_velocity(action, state.obs, sim.episode.mode)
         uav_pos, uav_vel = uav_step(sim.uav_pos, sim.uav_vel, command, p)
 
         step = sim.step + 1
@@ -117,7 +120,7 @@ class UAVLanding(Env):
             traj_aux=traj_aux, step=step, queue=queue,
         )
         dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
-        success = landed(height, dist, p) & (p.mode == "landing")
+        success = landed(height, dist, p) & (ep.mode == LANDING)
         crash = crashed(height, dist, p)
         terminated = success | crash
         truncated = (step >= p.max_steps) & ~terminated
@@ -130,29 +133,29 @@ class UAVLanding(Env):
 
     # Beyond the Brax interface.
     def sample_episode(self, u: jax.Array) -> EpisodeParams:
-        """Draws the per-episode parameters from the configured mix, given 4 U(0, 1) values."""
+        """Draws the per-episode parameters from the configured mix, given 5 U(0, 1) values."""
 
         def pick(values, x):
             return values[jnp.minimum((x * values.shape[0]).astype(jnp.int32), values.shape[0] - 1)]
 
-        window_len = pick(self._mix_window, u[2])
-        slots = self.params.max_steps - window_len  # start in [1, max_steps - L]
-        window_start = 1 + jnp.minimum((u[3] * slots).astype(jnp.int32), slots - 1)
-        return EpisodeParams(pick(self._mix_trajectory, u[0]), pick(self._mix_noise, u[1]), window_len, window_start)
+        window_len, mode = pick(self._mix_window, u[2]), pick(self._mix_mode, u[4])
+        return EpisodeParams(pick(self._mix_trajectory, u[0]), pick(self._mix_noise, u[1]), window_len,
+                             window_start(u[3], window_len, mode, self.params), mode)
 
     def reset_from_seed(self, seed: jax.Array, episode: EpisodeParams | None = None) -> State:
         """A fresh episode from a uint32 seed; `episode` overrides the mix (for sweeps)."""
         p = self.params
-        # Draws: 4 for the episode mix, 2 for the spawn point, the trajectory's, 2 for the UAV offset.
-        u = random.uniforms(seed, _RESET_COUNTER, 4 + 2 + INIT_RANDOMS + 2)
-        episode = self.sample_episode(u[:4]) if episode is None else _as_episode(episode)
+        # Draws: 4 for the episode mix, 2 for the spawn point, the trajectory's, 2 for the UAV
+        # offset, then the task's (last, so the draws before it are those of a one-task env).
+        u = random.uniforms(seed, _RESET_COUNTER, 4 + 2 + INIT_RANDOMS + 2 + 1)
+        episode = self.sample_episode(jnp.concatenate([u[:4], u[-1:]])) if episode is None else _as_episode(episode)
         half = jnp.asarray(p.half_arena, jnp.float32)
         spawn = (2 * u[4:6] - 1) * (half - p.spawn_margin)
         branches = [lambda r, x, t=t: t.init(r, x, p) for t in self._trajectories]
         plat_p2, plat_v2, traj_aux = _switch(episode.trajectory, branches, u[6 : 6 + INIT_RANDOMS], spawn)
         plat_p2, plat_v2 = jnp.clip(plat_p2, -half, half), jnp.clip(plat_v2, -p.platform_v_max, p.platform_v_max)
-        radius = p.init_offset_max * jnp.sqrt(u[-2])
-        angle = 2 * jnp.pi * u[-1]
+        radius = p.init_offset_max * jnp.sqrt(u[-3])
+        angle = 2 * jnp.pi * u[-2]
         offset = radius * jnp.stack([jnp.cos(angle), jnp.sin(angle)])
         uav_pos = jnp.concatenate([plat_p2 + offset, jnp.array([p.start_altitude], jnp.float32)])
         uav_vel = jnp.zeros(3, jnp.float32)
@@ -176,19 +179,18 @@ class UAVLanding(Env):
         """A fresh episode with the given per-episode parameters."""
         return self.reset_from_seed(random.seed_from_key(rng), episode)
 
-    def action_to_velocity(self, action: jax.Array, obs: jax.Array) -> jax.Array:
-        """[-1, 1] action to a velocity command (m/s, our frame). Non-finite values act as 0
-        (NaN) or the bound (inf), so they never reach the state."""
+    def action_to_velocity(self, action: jax.Array, obs: jax.Array, mode: jax.Array) -> jax.Array:
+        """[-1, 1] action to a velocity command (m/s, our frame) in an episode of task `mode`.
+        Non-finite values act as 0 (NaN) or the bound (inf), so they never reach the state."""
         p = self.params
         action = jnp.clip(jnp.nan_to_num(action, nan=0.0, posinf=1.0, neginf=-1.0), -1.0, 1.0)
         vxy = action[:2] * p.uav_vxy_max
-        if p.mode == "tracking":
-            vz = jnp.zeros((), jnp.float32)  # altitude held (§4.2)
-        elif p.action_dims == 3:
+        if p.action_dims == 3:
             low, high = p.vz_up_limits
             vz = low + (action[2] + 1.0) * 0.5 * (high - low)
         else:
             vz = landing_vz(*observed_height_dist(obs), p)
+        vz = jnp.where(mode == TRACKING, 0.0, vz)  # altitude held (§4.2)
         return jnp.concatenate([vxy, vz[None]])
 
     def velocity_to_action(self, velocity: jax.Array) -> jax.Array:
@@ -231,4 +233,5 @@ def _as_episode(episode: EpisodeParams) -> EpisodeParams:
     return EpisodeParams(
         jnp.asarray(episode.trajectory, jnp.int32), jnp.asarray(episode.noise_std, jnp.float32),
         jnp.asarray(episode.window_len, jnp.int32), jnp.asarray(episode.window_start, jnp.int32),
+        jnp.asarray(episode.mode, jnp.int32),
     )

@@ -9,7 +9,7 @@ from typing import Callable
 from uavland_jax.env import EnvParams
 from uavland_jax.evaluation.paper import paper_results
 from uavland_jax.evaluation.protocols import TRAJECTORIES, Condition, Evaluator, landing_summary
-from uavland_jax.evaluation.report import PAPER, Table, _rate
+from uavland_jax.evaluation.report import PAPER, Table, _outcomes
 
 FIG10_SPEED = 3.0  # m/s, the platform's straight-line speed in Fig. 10
 # The paper's methods: (label, key in Fig. 10, key in Table 5).
@@ -41,14 +41,15 @@ def comparison_table(results: dict, train_seconds: dict[str, float | None]) -> T
     header += [f"{t} sigma {float(s):g}" for s in sigmas for t in TRAJECTORIES] + ["training (s)"]
     rows = []
     for name, fig10 in results["fig10"].items():
-        cells = [_rate(results["landing"][name][t][s]) for s in sigmas for t in TRAJECTORIES]
+        cells = [_outcomes(results["landing"][name][t][s]) for s in sigmas for t in TRAJECTORIES]
         seconds = train_seconds.get(name)
-        rows.append([name, "ours", _rate(fig10), *cells, "-" if seconds is None else f"{seconds:.0f}"])
+        rows.append([name, "ours", _outcomes(fig10), *cells, "-" if seconds is None else f"{seconds:.0f}"])
     paper = paper_results()
     fig10, table5 = paper["fig10_landing_line_3ms"], paper["table5_landing"]
     for label, fig10_key, table5_key in _PAPER_ROWS:
         landing = table5[table5_key] if table5_key else None  # sigma 0 only
         cells = [f"{landing[i]:g}" if landing and s == "0.0" else "" for s in sigmas for i in range(len(TRAJECTORIES))]
         rows.append([label, PAPER, f"{fig10[fig10_key]:g}" if fig10_key else "", *cells, ""])
-    return Table("comparison", f"Landing success (%) of every controller, {results['episodes']} episodes a cell "
-                 "(99.7 % Wilson intervals); the paper's Fig. 10 and Table 5 (100 episodes) beside", header, rows)
+    return Table("comparison", f"Landing success [99.7 % Wilson] / crash / timeout (%) of every controller, "
+                 f"{results['episodes']} episodes a cell; the paper's Fig. 10 and Table 5 (landing success, 100 "
+                 "episodes) beside", header, rows)

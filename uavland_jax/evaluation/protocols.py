@@ -1,6 +1,9 @@
 """The paper's evaluation protocols, vectorised: every episode of one condition (mode, sigma,
-intermittent window) for all trajectories runs in one jitted rollout, and every controller sees
-the same episodes (same seeds, so the same starts, platform motion, noise and windows)."""
+intermittent window) for all trajectories runs in one jitted rollout, compiled once per
+controller for every condition (the task is a traced per-episode value), and every controller
+sees the same episodes (same seeds, so the same starts, platform motion, noise and windows).
+A window starts where the env's rule puts it (sensors.window_start): in a landing episode
+within the first landing_window_latest steps, so it falls while the UAV is in the air."""
 
 from __future__ import annotations
 
@@ -12,6 +15,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from uavland_jax.env import EnvParams, EpisodeParams, UAVLanding
+from uavland_jax.env.params import MODES
+from uavland_jax.env.sensors import window_start
 from uavland_jax.evaluation.intervals import mean_interval, wilson_interval
 from uavland_jax.evaluation.metrics import episode_metrics
 from uavland_jax.rollout import record_everything, record_metrics, rollout
@@ -43,8 +48,8 @@ class Evaluator:
         # Split the episodes over the mesh's devices when they divide evenly (else one device).
         self.mesh = mesh if mesh is not None and (len(trajectories) * episodes) % mesh.size == 0 else None
         self.trajectories = tuple(trajectories)
-        base = (env_params or EnvParams()).replace(action_dims=3, trajectory=self.trajectories, noise_std=0.0, window_len=0)
-        self.envs = {mode: UAVLanding(base.replace(mode=mode)) for mode in ("tracking", "landing")}
+        self.env = UAVLanding((env_params or EnvParams()).replace(
+            action_dims=3, trajectory=self.trajectories, mode=MODES, noise_std=0.0, window_len=0))
         self._compiled = {}
 
     def episodes_of(self, condition: Condition) -> tuple[jax.Array, EpisodeParams]:
@@ -52,18 +57,18 @@ class Evaluator:
         key = jax.random.fold_in(jax.random.key(self.seed), condition.key_index)
         key_reset, key_window = jax.random.split(key)
         n = len(self.trajectories) * self.episodes
-        max_steps = self.envs["tracking"].params.max_steps
-        slots = max_steps - condition.window_len  # window start uniform in [1, N - L]
-        start = 1 + jax.random.randint(key_window, (n,), 0, slots)
+        window_len = jnp.full(n, condition.window_len, jnp.int32)
+        mode = jnp.full(n, MODES.index(condition.mode), jnp.int32)
+        start = window_start(jax.random.uniform(key_window, (n,)), window_len, mode, self.env.params)
         return key_reset, EpisodeParams(
             trajectory=jnp.repeat(jnp.arange(len(self.trajectories), dtype=jnp.int32), self.episodes),
             noise_std=jnp.full(n, condition.sigma, jnp.float32),
-            window_len=jnp.full(n, condition.window_len, jnp.int32), window_start=start.astype(jnp.int32))
+            window_len=window_len, window_start=start, mode=mode)
 
-    def _run(self, name: str, mode: str, dump: bool):
-        cache_key = (name, mode, dump)
+    def _run(self, name: str, dump: bool):
+        cache_key = (name, dump)
         if cache_key not in self._compiled:
-            env = self.envs[mode]
+            env = self.env
             controller = self.controllers[name](env)
             n = len(self.trajectories) * self.episodes
             record = record_everything if dump else record_metrics
@@ -76,10 +81,12 @@ class Evaluator:
         return self._compiled[cache_key]
 
     def run(self, name: str, condition: Condition, dump: bool = False):
-        """Per-episode metrics (numpy, trajectory-major) and, with `dump`, every per-step record."""
+        """Per-episode metrics (numpy, trajectory-major) and, with `dump`, every per-step record.
+        `window_seen` says whether the episode lived to its window's first held reading."""
         key, episodes = self.episodes_of(condition)
-        metrics, records = self._run(name, condition.mode, dump)(key, episodes)
+        metrics, records = self._run(name, dump)(key, episodes)
         metrics = {k: np.asarray(v) for k, v in metrics.items()}
+        metrics["window_seen"] = (np.asarray(episodes.window_len) > 0) & (np.asarray(episodes.window_start) <= metrics["steps"])
         if records is not None:
             records = {k: np.asarray(v) for k, v in records.items()}
             records["trajectory"] = np.asarray(episodes.trajectory)
@@ -102,9 +109,12 @@ def tracking_summary(m: dict) -> dict:
 
 
 def landing_summary(m: dict) -> dict:
-    """Landing success and crash rates (%), success with its 99.7 % Wilson interval."""
+    """Landing success, crash and timeout (neither within the episode) rates (%), success with its
+    99.7 % Wilson interval, and the share of episodes that lived to their window (%)."""
     n = int(len(m["landed"]))
-    successes = int(np.sum(m["landed"] > 0))
+    landed, crashed = m["landed"] > 0, m["crashed"] > 0
+    successes = int(np.sum(landed))
     low, high = wilson_interval(successes, n)
     return {"success_rate": 100.0 * successes / n, "ci_low": 100.0 * low, "ci_high": 100.0 * high,
-            "crash_rate": 100.0 * float(np.mean(m["crashed"] > 0)), "episodes": n}
+            "crash_rate": 100.0 * float(np.mean(crashed)), "timeout_rate": 100.0 * float(np.mean(~landed & ~crashed)),
+            "window_seen_rate": 100.0 * float(np.mean(m["window_seen"])), "episodes": n}

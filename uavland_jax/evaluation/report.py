@@ -46,6 +46,11 @@ def _rate(s):
     return f"{s['success_rate']:.1f} [{s['ci_low']:.1f}, {s['ci_high']:.1f}]"
 
 
+def _outcomes(s):
+    """Landing success [Wilson interval] / crash / timeout (%) in one cell."""
+    return f"{_rate(s)} / {s['crash_rate']:.1f} / {s['timeout_rate']:.1f}"
+
+
 def _paper_pm(pair):
     return f"{pair[0]:g} ± {pair[1]:g}"
 
@@ -66,16 +71,16 @@ def tracking_table(results: dict, section: str, paper_table: str | None, name: s
 
 
 def landing_table(results: dict, section: str, name: str, title: str, with_paper: bool) -> Table:
-    header = ["trajectory", "controller", "landing success (%) [99.7 % Wilson]", "crashes (%)", "episodes"]
+    header = ["trajectory", "controller", "landing success (%) [99.7 % Wilson]", "crashes (%)", "timeouts (%)", "episodes"]
     paper = paper_results()
     rows = []
     for controller, per_traj in results[section].items():
         for trajectory, s in per_traj.items():
-            rows.append([trajectory, controller, _rate(s), f"{s['crash_rate']:.1f}", s["episodes"]])
+            rows.append([trajectory, controller, _rate(s), f"{s['crash_rate']:.1f}", f"{s['timeout_rate']:.1f}", s["episodes"]])
             if with_paper and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
                 t = paper["trajectories"].index(trajectory)
                 rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}",
-                             f"{paper['table5_landing'][controller][t]:g}", "", paper["table5_landing"]["episodes"]])
+                             f"{paper['table5_landing'][controller][t]:g}", "", "", paper["table5_landing"]["episodes"]])
     return Table(name, title, header, rows)
 
 
@@ -97,11 +102,17 @@ def noise_table(results: dict, metric: str, paper_table: str | None, name: str, 
     return Table(name, title, header, rows)
 
 
-def landing_noise_table(results: dict, name: str, title: str) -> Table:
-    sigmas = sorted({s for per_traj in results["landing_noise"].values() for cells in per_traj.values() for s in cells}, key=float)
-    header = ["trajectory", "controller"] + [f"sigma {float(s):g}" for s in sigmas]
-    rows = [[trajectory, controller] + [_rate(cells[s]) for s in sigmas]
-            for controller, per_traj in results["landing_noise"].items() for trajectory, cells in per_traj.items()]
+def landing_noise_table(results: dict, section: str, name: str, title: str, window: bool = False) -> Table:
+    """One row per (trajectory, controller, sigma): success, crash and timeout rates; with
+    `window`, the share of episodes that lived to their window's first held reading."""
+    header = ["trajectory", "controller", "sigma", "landing success (%) [99.7 % Wilson]", "crashes (%)", "timeouts (%)"]
+    header += ["window seen (%)"] * window + ["episodes"]
+    rows = []
+    for controller, per_traj in results[section].items():
+        for trajectory, cells in per_traj.items():
+            for sigma, s in sorted(cells.items(), key=lambda item: float(item[0])):
+                row = [trajectory, controller, f"{float(sigma):g}", _rate(s), f"{s['crash_rate']:.1f}", f"{s['timeout_rate']:.1f}"]
+                rows.append(row + [f"{s['window_seen_rate']:.1f}"] * window + [s["episodes"]])
     return Table(name, title, header, rows)
 
 
@@ -116,9 +127,11 @@ def all_tables(results: dict) -> list[Table]:
         noise_table(results, "rmse_x", "tableA2_rmse_x", "tableA2_rmse_x", "Table A2 / Fig. 8a: tracking RMSE x (m) under sensor noise"),
         noise_table(results, "rmse_y", "tableA3_rmse_y", "tableA3_rmse_y", "Table A3 / Fig. 8b: tracking RMSE y (m) under sensor noise"),
         noise_table(results, "tsr", "tableA4_tsr", "tableA4_tsr", "Table A4 / Fig. 8c: TSR (%) under sensor noise"),
-        landing_noise_table(results, "landing_noise", "Beyond the paper: landing success (%) under sensor noise [99.7 % Wilson]"),
-        landing_table(results, "landing_intermittent", "landing_intermittent",
-                      f"Beyond the paper: landing success with an intermittent window of L = {window} steps, sigma 0", False),
+        landing_noise_table(results, "landing_noise", "landing_noise", "Beyond the paper: landing under sensor noise"),
+        landing_noise_table(results, "landing_intermittent", "landing_intermittent",
+                            f"Beyond the paper: landing with an intermittent window of L = {window} steps "
+                            f"(starting in the first {results['meta']['landing_window_latest']} steps) under sensor noise",
+                            window=True),
     ]
     if results.get("width"):
         tables.append(width_table(results))

@@ -24,6 +24,7 @@ from uavland_jax.control.base import Controller
 from uavland_jax.control.hybrid import CRITIC_STATE_SIZE, HybridPolicy, critic_state_input, hybrid_controller
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env import random
+from uavland_jax.env.params import LANDING, TRACKING
 from uavland_jax.env.uav_landing import EpisodeParams, UAVLanding
 from uavland_jax.evaluation.metrics import episode_metrics
 from uavland_jax.parallel import require_divisible, shard_batch
@@ -57,7 +58,7 @@ class DDPGConfig:
     filter: str = "kalman"  # what the actor and rules read: "kalman" or "none" (raw, the paper)
     asymmetric: bool = True  # the critic also sees the true state (training only)
     vertical_priority: bool = True  # horizontal commands leave Table 2's vz its acceleration (hybrid.py)
-    terminal: str = "crash"  # which episode ends stop bootstrapping: "none", "crash", "both" (see the README)
+    terminal: str = "crash"  # which episode ends stop bootstrapping: "none", "crash", "both" (see docs/modelling.md)
     vertical: str = "rules"  # who flies vz: Table 2 "rules", a "fixed" descent when aligned, the "actor" (hybrid.py)
     reward: str = "env"  # "env" (Eq. 3) or "landing" (Eq. 3 with descent shaping, landing bonus, crash penalty)
     twin_critics: bool = False  # TD3: two critics, the target takes their minimum
@@ -118,7 +119,7 @@ class TrainState:
 
 
 class Trainer:
-    """DDPG over `num_envs` parallel envs of `env` (landing or tracking mode, action_dims=3)."""
+    """DDPG over `num_envs` parallel envs of `env` (landing, tracking or both mixed, action_dims=3)."""
 
     def __init__(self, env: UAVLanding, config: DDPGConfig, num_envs: int, steps_per_epoch: int,
                  kalman: KalmanConfig = KalmanConfig(), mesh=None):
@@ -153,8 +154,7 @@ class Trainer:
 
     def _reset(self, seeds):
         state = shard_batch(jax.vmap(self.env.reset_from_seed)(shard_batch(seeds, self.mesh)), self.mesh)
-        noise = state.pipeline_state.episode.noise_std
-        return state, shard_batch(jax.vmap(self.policy.perceive_first)(state.obs, noise), self.mesh)
+        return state, shard_batch(jax.vmap(self.policy.perceive_first)(state.obs), self.mesh)
 
     # What a subclass with other networks or actions (agents/dqn.py) overrides.
     stored_action_size = None  # the replay buffer's action width (None: the actor's action size)
@@ -191,12 +191,13 @@ class Trainer:
         frac = jnp.minimum(env_steps / c.explore_decay_steps, 1.0)
         return c.explore_std_start + frac * (c.explore_std_end - c.explore_std_start)
 
-    def _explore(self, ts: TrainState, actor_in, belief, key):
-        """(velocity commands, actions to store): Eq. 6's Gaussian noise on the actor's action."""
+    def _explore(self, ts: TrainState, actor_in, belief, mode, key):
+        """(velocity commands, actions to store): Eq. 6's Gaussian noise on the actor's action;
+        `mode` is each env's task (protocol: the vertical holds the altitude when tracking)."""
         action = self.actor.apply(ts.actor_params, actor_in)
         noise = self.explore_std(ts.env_steps) * jax.random.normal(key, action.shape)
         action = jnp.clip(action + noise, -1.0, 1.0)
-        command = jax.vmap(self.policy.command)(action, belief)
+        command = jax.vmap(self.policy.command)(action, belief, mode)
         return command, jax.vmap(self.policy.executed_action)(command)
 
     def _reward_and_discount(self, stepped):
@@ -212,10 +213,9 @@ class Trainer:
         env_state, belief = ts.env_state, ts.belief
         actor_in = self._actor_inputs(belief)
         critic_in = self._critic_inputs(env_state, actor_in)
-        command, action = self._explore(ts, actor_in, belief, key)
+        command, action = self._explore(ts, actor_in, belief, env_state.pipeline_state.episode.mode, key)
         stepped = jax.vmap(self.env.step)(env_state, jax.vmap(self.env.velocity_to_action)(command))
-        noise_std = env_state.pipeline_state.episode.noise_std
-        next_belief = jax.vmap(self.policy.perceive)(belief, command, stepped.obs, noise_std)
+        next_belief = jax.vmap(self.policy.perceive)(belief, command, stepped.obs)
         next_actor_in = self._actor_inputs(next_belief)
         next_critic_in = self._critic_inputs(stepped, next_actor_in)
 
@@ -320,16 +320,26 @@ class Trainer:
         env = env if env is not None else self.env
         return hybrid_controller(env, self.policy, lambda x: self.actor.apply(actor_params, x))
 
-    def landing_grid(self, actor_params, key, env: UAVLanding, sigmas, episodes: int):
-        """Landing success (fraction) per (trajectory of `env`, sigma) over `episodes` fresh
-        episodes each, no intermittent window. Shape (trajectories, sigmas)."""
-        num_t, num_s = len(env.trajectory_names), len(sigmas)
-        traj, sig = jnp.meshgrid(jnp.arange(num_t), jnp.asarray(sigmas, jnp.float32), indexing="ij")
-        n = num_t * num_s * episodes
+    def task_grid(self, actor_params, key, env: UAVLanding, sigmas, episodes: int, modes=(LANDING, TRACKING)):
+        """Greedy scores per (task in `modes`, trajectory of `env`, sigma), each over `episodes`
+        fresh episodes, no intermittent window, all in one rollout: the landing success fraction
+        of landing episodes, the tracking success rate (fraction of steps within track_dist) of
+        tracking ones. Shape (modes, trajectories, sigmas)."""
+        num_m, num_t, num_s = len(modes), len(env.trajectory_names), len(sigmas)
+        mode, traj, sig = jnp.meshgrid(jnp.asarray(modes, jnp.int32), jnp.arange(num_t),
+                                       jnp.asarray(sigmas, jnp.float32), indexing="ij")
+        n = num_m * num_t * num_s * episodes
         episodes_batch = EpisodeParams(
             trajectory=jnp.repeat(traj.reshape(-1), episodes).astype(jnp.int32),
             noise_std=jnp.repeat(sig.reshape(-1), episodes),
-            window_len=jnp.zeros(n, jnp.int32), window_start=jnp.ones(n, jnp.int32))
+            window_len=jnp.zeros(n, jnp.int32), window_start=jnp.ones(n, jnp.int32),
+            mode=jnp.repeat(mode.reshape(-1), episodes))
         mesh = self.mesh if self.mesh is not None and n % self.mesh.size == 0 else None
         records = rollout(env, self.controller(actor_params, env), key, n, env.params.max_steps, episodes_batch, mesh=mesh)
-        return episode_metrics(records)["landed"].reshape(num_t, num_s, episodes).mean(-1)
+        metrics = episode_metrics(records)
+        score = jnp.where(episodes_batch.mode == TRACKING, metrics["tsr"] / 100.0, metrics["landed"])
+        return score.reshape(num_m, num_t, num_s, episodes).mean(-1)
+
+    def landing_grid(self, actor_params, key, env: UAVLanding, sigmas, episodes: int):
+        """Landing success (fraction) per (trajectory of `env`, sigma). Shape (trajectories, sigmas)."""
+        return self.task_grid(actor_params, key, env, sigmas, episodes, modes=(LANDING,))[0]

@@ -1,0 +1,129 @@
+"""What a controller may know: the readings and the protocol (trajectory gains row, task), never
+the episode's noise level or window. Also the noise estimator that replaces the told sigma, the
+window-start rule and the per-episode task."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from uavland_jax import EnvParams, UAVLanding
+from uavland_jax.agents import brax_peers
+from uavland_jax.agents.ddpg import DDPGConfig, Trainer
+from uavland_jax.agents.dqn import HIERARCHIES, DQNTrainer
+from uavland_jax.control import HybridPolicy, KalmanConfig, hybrid_controller, pid_controller, pid_kf_controller
+from uavland_jax.control.kalman import noise_std_estimate
+from uavland_jax.env.params import LANDING, MODES, TRACKING
+from uavland_jax.evaluation.protocols import Condition, Evaluator
+from uavland_jax.rollout import rollout
+
+import train as train_script
+from helpers import episode
+
+ENV = UAVLanding(EnvParams(action_dims=3, trajectory=("linear", "random2"), mode=MODES))
+
+
+def learner_controllers():
+    """Every learner's greedy controller, with freshly initialised networks."""
+    made = {}
+    for algo, changes in train_script.ALGOS.items():
+        config = dataclasses.replace(DDPGConfig(buffer_size=1000, warmup=256), **changes)
+        if algo in HIERARCHIES:
+            trainer = DQNTrainer(ENV, config, 8, 1, hierarchy=HIERARCHIES[algo])
+        else:
+            trainer = Trainer(ENV, config, 8, 1)
+        made[algo] = trainer.controller(trainer._init_actor(jax.random.key(1)))
+    faithful = Trainer(ENV, DDPGConfig(buffer_size=1000, warmup=256, filter="none"), 8, 1)
+    made["ddpg --faithful"] = faithful.controller(faithful._init_actor(jax.random.key(1)))
+    for algo in brax_peers.TRAINERS:
+        made[algo] = brax_peers.brax_controller(algo, brax_peers.policy_template(algo, ENV.observation_size), ENV)
+    return made
+
+
+CONTROLLERS = {"pid": pid_controller(ENV), "pid-kf": pid_kf_controller(ENV), **learner_controllers()}
+
+
+@pytest.fixture(scope="module")
+def readings():
+    """One noisy landing episode's observations, with a window and dropout, flown by the PID."""
+    env = UAVLanding(ENV.params.replace(dropout_prob=0.2))
+    ep = episode(trajectory=1, noise_std=2.0, window_len=30, window_start=20)
+    records = rollout(env, pid_controller(env), jax.random.key(0), 1, 200,
+                      jax.tree.map(lambda x: x[None], ep), record=lambda s, a: dict(obs=s.obs, done=s.done))
+    return records["obs"][:, 0]
+
+
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_commands_do_not_depend_on_the_noise_level_or_the_window(name, readings):
+    """The same readings with another sigma and window in the episode give bit-identical commands."""
+    controller = CONTROLLERS[name]
+
+    def commands(ep):
+        carry = controller.init(readings[0], ep)
+        return jax.lax.scan(controller.act, carry, readings[1:])[1]
+
+    told = jax.jit(commands)
+    base = np.asarray(told(episode(trajectory=1, noise_std=2.0, window_len=30, window_start=20)))
+    for other in (episode(trajectory=1, noise_std=0.0), episode(trajectory=1, noise_std=4.0, window_len=50, window_start=3)):
+        np.testing.assert_array_equal(np.asarray(told(other)), base)
+    assert np.isfinite(base).all() and np.ptp(base, axis=0).max() > 0  # it really flew
+
+
+def estimates(sigma, steps, episodes=64):
+    """The filter's sigma estimate over `steps` readings of hybrid landing episodes (actor at 0)."""
+    controller = hybrid_controller(ENV, HybridPolicy(ENV.params), lambda x: jnp.zeros(2))
+    eps = jax.vmap(lambda t: episode(trajectory=t, noise_std=sigma))(jnp.arange(episodes) % 2)
+    keys = jax.random.split(jax.random.key(5), episodes)
+    states = jax.vmap(ENV.reset_with)(keys, eps)
+
+    def body(c, _):
+        state, carry = c
+        carry, action = jax.vmap(controller.act)(carry, state.obs)
+        return (jax.vmap(ENV.step)(state, action), carry), noise_std_estimate(carry[0])
+
+    carry = jax.vmap(controller.init)(states.obs, eps)
+    return np.asarray(jax.lax.scan(body, (states, carry), None, length=steps)[1])  # (steps, episodes)
+
+
+@pytest.mark.parametrize("sigma", [1.0, 2.0, 4.0])
+def test_noise_estimate_converges_on_constant_sigma(sigma):
+    after = estimates(sigma, 101)[-1]  # the first fused reading is step 1's
+    assert np.abs(after / sigma - 1).max() < 0.15
+
+
+def test_noise_estimate_stays_small_at_sigma_zero():
+    """Noise-free readings add nothing: the estimate only falls, at least as fast as the prior's
+    weight shrinks among the 6 samples a fused reading adds."""
+    steps, config = 200, KalmanConfig()
+    est = estimates(0.0, steps)
+    assert np.isfinite(est).all() and (np.diff(est, axis=0) <= 1e-6).all()
+    fused = steps - 1  # the first act fuses nothing: the filter starts from the first reading
+    prior_only = config.noise_prior_std * np.sqrt(config.noise_prior_count / (config.noise_prior_count + 6 * fused))
+    assert est[-1].max() <= prior_only * (1 + 1e-5)
+
+
+def test_landing_windows_start_while_the_uav_flies():
+    p = EnvParams(trajectory="linear", window_len=50, mode=MODES)
+    env = UAVLanding(p)
+    u = jax.random.uniform(jax.random.key(2), (4096, 5))
+    eps = jax.vmap(env.sample_episode)(u)
+    landing, tracking = np.asarray(eps.mode) == LANDING, np.asarray(eps.mode) == TRACKING
+    start = np.asarray(eps.window_start)
+    assert 0.4 < landing.mean() < 0.6  # the task is drawn per episode
+    assert start[landing].min() == 1 and start[landing].max() == p.landing_window_latest
+    assert start[tracking].max() > 400 and start[tracking].max() <= p.max_steps - 50  # §4.2: [1, N - L]
+    evaluator = Evaluator({}, episodes=500, trajectories=("linear",))
+    _, landing_eps = evaluator.episodes_of(Condition("landing", 0.0, 50))
+    assert int(landing_eps.window_start.max()) <= p.landing_window_latest and int(landing_eps.window_start.min()) >= 1
+
+
+def test_tracking_and_landing_episodes_share_one_compiled_rollout():
+    evaluator = Evaluator({"pid-kf": pid_kf_controller}, episodes=4, trajectories=("linear", "random2"))
+    track, _ = evaluator.run("pid-kf", Condition("tracking", 1.0))
+    land, _ = evaluator.run("pid-kf", Condition("landing", 1.0, 20))
+    (compiled,) = evaluator._compiled.values()
+    assert compiled._cache_size() == 1
+    assert (track["steps"] == ENV.params.max_steps).all() and track["landed"].sum() == 0  # altitude held
+    assert land["steps"].max() < ENV.params.max_steps and land["window_seen"].all()
