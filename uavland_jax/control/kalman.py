@@ -38,7 +38,7 @@ VELOCITY_INDEX = jnp.array([3, 4, 5, 9, 10, 11])
 
 @dataclasses.dataclass(frozen=True)
 class KalmanConfig:
-    """Process noise of the filter's model and the floor of its measurement noise."""
+    """The filter's process noise, its sigma estimator (prior, inflation, floor) and the task facts it uses."""
 
     uav_vel_std: float = 0.01  # m/s per step: the UAV model's error (its mean follows uav_step exactly)
     platform_accel_std: float = 10.0  # m/s^2: how hard the platform may change velocity, horizontally
