@@ -21,8 +21,9 @@ SETTINGS = {"default (priors)": KalmanConfig(), "no priors": KalmanConfig(known_
 READINGS = (10, 50, 100)
 
 
-def estimates(kalman: KalmanConfig, sigma: float, episodes: int) -> np.ndarray:
-    """(readings, episodes) sigma estimates along hovering landing episodes at `sigma`."""
+def estimates(kalman: KalmanConfig, sigma: float, episodes: int, readings: int = max(READINGS)) -> np.ndarray:
+    """(readings + 1, episodes) sigma estimates along hovering landing episodes at `sigma`: row r
+    after r fused readings (the first act fuses nothing: the filter starts from the first one)."""
     env = UAVLanding(EnvParams(action_dims=3, trajectory="random2"))
     controller = hybrid_controller(env, HybridPolicy(env.params, kalman=kalman), lambda x: jnp.zeros(2))
     ones = jnp.ones(episodes, jnp.int32)
@@ -38,9 +39,8 @@ def estimates(kalman: KalmanConfig, sigma: float, episodes: int) -> np.ndarray:
             return (jax.vmap(env.step)(state, action), ctrl), noise_std_estimate(ctrl[0])
 
         ctrl = jax.vmap(controller.init)(states.obs, batch)
-        return jax.lax.scan(body, (states, ctrl), None, length=max(READINGS) + 1)[1]
+        return jax.lax.scan(body, (states, ctrl), None, length=readings + 1)[1]
 
-    # The first act fuses nothing (the filter starts from the first reading): row r has r readings.
     return np.asarray(run(jax.random.split(jax.random.key(5), episodes)))
 
 

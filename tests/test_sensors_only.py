@@ -3,9 +3,10 @@ the episode's noise level or window. Also the noise estimator that replaces the 
 window-start rule and the per-episode task."""
 
 import dataclasses
+import sys
+from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -13,14 +14,16 @@ from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import brax_peers
 from uavland_jax.agents.ddpg import DDPGConfig, Trainer
 from uavland_jax.agents.dqn import HIERARCHIES, DQNTrainer
-from uavland_jax.control import HybridPolicy, KalmanConfig, hybrid_controller, pid_controller, pid_kf_controller
-from uavland_jax.control.kalman import noise_std_estimate
+from uavland_jax.control import KalmanConfig, pid_controller, pid_kf_controller
 from uavland_jax.env.params import LANDING, MODES, TRACKING
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.rollout import rollout
 
 import train as train_script
 from helpers import episode
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from noise_estimate import estimates  # noqa: E402  (the benchmark's run, on fewer episodes)
 
 ENV = UAVLanding(EnvParams(action_dims=3, trajectory=("linear", "random2"), mode=MODES))
 
@@ -71,35 +74,18 @@ def test_commands_do_not_depend_on_the_noise_level_or_the_window(name, readings)
     assert np.isfinite(base).all() and np.ptp(base, axis=0).max() > 0  # it really flew
 
 
-def estimates(sigma, steps, episodes=64):
-    """The filter's sigma estimate over `steps` readings of hybrid landing episodes (actor at 0)."""
-    controller = hybrid_controller(ENV, HybridPolicy(ENV.params), lambda x: jnp.zeros(2))
-    eps = jax.vmap(lambda t: episode(trajectory=t, noise_std=sigma))(jnp.arange(episodes) % 2)
-    keys = jax.random.split(jax.random.key(5), episodes)
-    states = jax.vmap(ENV.reset_with)(keys, eps)
-
-    def body(c, _):
-        state, carry = c
-        carry, action = jax.vmap(controller.act)(carry, state.obs)
-        return (jax.vmap(ENV.step)(state, action), carry), noise_std_estimate(carry[0])
-
-    carry = jax.vmap(controller.init)(states.obs, eps)
-    return np.asarray(jax.lax.scan(body, (states, carry), None, length=steps)[1])  # (steps, episodes)
-
-
 @pytest.mark.parametrize("sigma", [1.0, 2.0, 4.0])
 def test_noise_estimate_converges_on_constant_sigma(sigma):
-    after = estimates(sigma, 101)[-1]  # the first fused reading is step 1's
+    after = estimates(KalmanConfig(), sigma, 64, readings=100)[-1]
     assert np.abs(after / sigma - 1).max() < 0.15
 
 
 def test_noise_estimate_stays_small_at_sigma_zero():
     """Noise-free readings add nothing: the estimate only falls, at least as fast as the prior's
     weight shrinks among the 6 samples a fused reading adds."""
-    steps, config = 200, KalmanConfig()
-    est = estimates(0.0, steps)
+    fused, config = 199, KalmanConfig()
+    est = estimates(config, 0.0, 64, readings=fused)
     assert np.isfinite(est).all() and (np.diff(est, axis=0) <= 1e-6).all()
-    fused = steps - 1  # the first act fuses nothing: the filter starts from the first reading
     prior_only = config.noise_prior_std * np.sqrt(config.noise_prior_count / (config.noise_prior_count + 6 * fused))
     assert est[-1].max() <= prior_only * (1 + 1e-5)
 
