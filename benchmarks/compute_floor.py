@@ -31,6 +31,7 @@ from uavland_jax import UAVLanding  # noqa: E402
 from uavland_jax.env import random as env_random  # noqa: E402
 from uavland_jax.env.dynamics import uav_step  # noqa: E402
 
+
 def env_rate(num_envs: int, steps: int, constant_draws: bool, **env_kwargs) -> float:
     if not constant_draws:
         return measure(num_envs, steps, 5, **env_kwargs)["steps_per_s"]

@@ -40,12 +40,14 @@ def measurements(quick: bool):
     """(name, higher_is_better, script args, extract(result) -> value)."""
     training = ("train_speed.py", "--quick") + (("--algos",) if quick else ())  # --algos alone: updates/s only
     rows = [
-        ("env steps/s, 4096 envs", True, ("env_throughput.py", "--num-envs", "4096", "--steps", "200" if quick else "500"),
+        ("env steps/s, 4096 envs", True,
+         ("env_throughput.py", "--num-envs", "4096", "--steps", "200" if quick else "500"),
          lambda r: r["results"][0]["steps_per_s"]),
         ("DDPG updates/s, batch 256", True, training, lambda r: r["updates"]["updates_per_s"]),
     ]
     if not quick:
-        rows.append(("time to 90 % landing, ours (s)", False, training, lambda r: r["runs"]["ours"]["time_to_target_s"]))
+        rows.append(("time to 90 % landing, ours (s)", False, training,
+                     lambda r: r["runs"]["ours"]["time_to_target_s"]))
     return rows
 
 

@@ -17,10 +17,10 @@ import platform
 import time
 
 import jax
-import jax.numpy as jnp
 
 import uavland_jax
 from uavland_jax import UAVLanding
+from uavland_jax.env import PAPER_TRAJECTORIES
 
 
 def machine() -> dict:
@@ -35,7 +35,7 @@ def machine() -> dict:
 
 
 # The benchmarks' env: the four-trajectory mix with noise, dropout and an intermittent window on.
-BENCH_ENV = dict(trajectory=("linear", "circular", "random1", "random2"), noise_std=2.0, dropout_prob=0.1, window_len=50)
+BENCH_ENV = dict(trajectory=PAPER_TRAJECTORIES, noise_std=2.0, dropout_prob=0.1, window_len=50)
 
 
 def measure(num_envs: int, steps: int, repeats: int = 3, **env_kwargs) -> dict:
@@ -84,7 +84,7 @@ def main() -> None:
     if min(args.num_envs) < 1 or args.steps < 1:
         parser.error("--num-envs and --steps must be positive")
     rows = [measure(n, args.steps) for n in args.num_envs]
-    print(f"| envs | steps/s | best of 3 (s) | first call (s) |\n|---:|---:|---:|---:|")
+    print("| envs | steps/s | best of 3 (s) | first call (s) |\n|---:|---:|---:|---:|")
     for r in rows:
         print(f"| {r['num_envs']} | {r['steps_per_s']:.3g} | {r['seconds']:.3f} | {r['first_call_s']:.2f} |")
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)

@@ -9,15 +9,14 @@ trajectory at sigma 0, 1, 2 and 4, on the same episodes for every setting.
 """
 
 import argparse
-import dataclasses
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from uavland_jax import UAVLanding
 from uavland_jax.control import HybridPolicy, KalmanConfig, hybrid_controller
-from uavland_jax.evaluation.protocols import TRAJECTORIES, Condition, Evaluator
+from uavland_jax.env import PAPER_TRAJECTORIES
+from uavland_jax.evaluation.protocols import Condition, Evaluator
 
 SETTINGS = {
     "default (10 m/s^2, priors, 1.5 x the sigma estimate)": KalmanConfig(),
@@ -51,14 +50,14 @@ def main() -> None:
     if args.episodes < 1:
         parser.error("--episodes must be positive")
     evaluator = Evaluator({name: tracker(k) for name, k in SETTINGS.items()}, args.episodes)
-    print("| filter | sigma | " + " | ".join(f"{t} landed / crashed" for t in TRAJECTORIES) + " |")
-    print("|---|---:|" + "---:|" * len(TRAJECTORIES))
+    print("| filter | sigma | " + " | ".join(f"{t} landed / crashed" for t in PAPER_TRAJECTORIES) + " |")
+    print("|---|---:|" + "---:|" * len(PAPER_TRAJECTORIES))
     for name in SETTINGS:
         for sigma in args.sigmas:
             metrics, _ = evaluator.run(name, Condition("landing", sigma))
             cells = evaluator.per_trajectory(metrics)
             row = [f"{100 * np.mean(cells[t]['landed'] > 0):.1f} / {100 * np.mean(cells[t]['crashed'] > 0):.1f}"
-                   for t in TRAJECTORIES]
+                   for t in PAPER_TRAJECTORIES]
             print(f"| {name} | {sigma:g} | " + " | ".join(row) + " |")
 
 

@@ -164,7 +164,8 @@ class NumpyEnvs:
         pos, vel = self.plat_pos[:, :2], self.plat_vel[:, :2].copy()
         c = self.kind == 1
         aux = self.aux[c]
-        unit = np.stack([aux[:, 3] * aux[:, 5] - aux[:, 4] * aux[:, 6], aux[:, 4] * aux[:, 5] + aux[:, 3] * aux[:, 6]], -1)
+        unit = np.stack([aux[:, 3] * aux[:, 5] - aux[:, 4] * aux[:, 6],
+                         aux[:, 4] * aux[:, 5] + aux[:, 3] * aux[:, 6]], -1)
         unit = unit / np.sqrt(np.sum(unit**2, -1, keepdims=True))
         self.aux[c, 3:5] = unit
         vel[c] = (aux[:, :2] + aux[:, 2:3] * unit - pos[c]) / dt

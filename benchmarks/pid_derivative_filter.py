@@ -14,6 +14,7 @@ import numpy as np
 
 from uavland_jax import UAVLanding
 from uavland_jax.control import pid_controller
+from uavland_jax.env import PAPER_TRAJECTORIES
 from uavland_jax.evaluation.metrics import episode_metrics
 from uavland_jax.rollout import record_everything, rollout
 
@@ -26,7 +27,7 @@ def main() -> None:
     if args.episodes < 1 or min(args.taus) <= 0:
         parser.error("--episodes and --taus must be positive")
     print("| trajectory | derivative filter (s) | mean abs ax (m/s^2) | RMSE x (m) |\n|---|---:|---:|---:|")
-    for trajectory in ("linear", "circular", "random1", "random2"):
+    for trajectory in PAPER_TRAJECTORIES:
         env = UAVLanding(mode="tracking", trajectory=trajectory)
         for tau in args.taus:
             controller = pid_controller(env, derivative_tau=tau)

@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -30,8 +29,8 @@ from env_throughput import BENCH_ENV, best_time, machine, measure  # noqa: E402
 from numpy_env import GymStyleEnv, NumpyEnvs  # noqa: E402
 
 from uavland_jax import UAVLanding  # noqa: E402
-from uavland_jax.agents.ddpg import DDPGConfig, Trainer  # noqa: E402
-from uavland_jax.control import pid_controller  # noqa: E402
+from uavland_jax.agents.registry import make_agent  # noqa: E402
+from uavland_jax.control import hybrid_controller, pid_controller  # noqa: E402
 from uavland_jax.rollout import rollout  # noqa: E402
 
 
@@ -47,9 +46,9 @@ def jax_controller(num_envs: int, steps: int, repeats: int, which: str) -> tuple
     if which == "pid":
         controller = pid_controller(env)
     else:
-        trainer = Trainer(env, DDPGConfig(), num_envs=1, steps_per_epoch=1)
-        params = trainer.actor.init(jax.random.key(2), jnp.zeros(trainer.policy.actor_input_size))
-        controller = trainer.controller(params, env)
+        agent = make_agent("ddpg", env.params, total_steps=1)
+        params = agent.policy_params(agent.init(jax.random.split(jax.random.key(2))))
+        controller = hybrid_controller(env, agent.policy, lambda x: agent.greedy(params, x))
     run = jax.jit(lambda key: rollout(env, controller, key, num_envs, steps)["dist"].sum())
     best, first = best_time(lambda: run(jax.random.key(0)), repeats)
     return num_envs * steps / best, first
@@ -119,7 +118,8 @@ def plot(rows, path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     envs = [r["num_envs"] for r in rows]
-    for key, label in [("jax", "JAX env (lax.scan)"), ("jax_pid", "JAX env + PID"), ("jax_ddpg", "JAX env + DDPG policy"),
+    for key, label in [("jax", "JAX env (lax.scan)"), ("jax_pid", "JAX env + PID"),
+                       ("jax_ddpg", "JAX env + DDPG policy"),
                        ("numpy", "NumPy, vectorised"), ("python", "Python loop, one env at a time")]:
         ax.loglog(envs, [r[key] for r in rows], marker="o", label=label)
     ax.set(xlabel="parallel envs", ylabel="env steps per second", title=f"Throughput ({os.cpu_count()} CPU cores)")

@@ -31,10 +31,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
 from env_throughput import best_time, machine  # noqa: E402
-from train import TRAJECTORIES, TrainArgs, build  # noqa: E402
 
 from uavland_jax import UAVLanding  # noqa: E402
 from uavland_jax.agents import brax_peers  # noqa: E402
+from uavland_jax.agents.off_policy import ReplayConfig  # noqa: E402
+from uavland_jax.env import PAPER_TRAJECTORIES  # noqa: E402
+from uavland_jax.evaluation.protocols import landing_grid  # noqa: E402
+from uavland_jax.training import TrainArgs, build  # noqa: E402
 
 TARGET = 0.9
 EVAL_EPISODES = 256  # per trajectory
@@ -42,13 +45,14 @@ EVAL_EPISODES = 256  # per trajectory
 
 def updates_per_second(num_updates: int) -> dict:
     """DDPG updates/s at batch 256 with Table 1's widths (30), sampling from a filled buffer."""
-    trainer, _ = build(TrainArgs(updates_per_step=0, steps_per_epoch=50))
+    args = TrainArgs(replay=ReplayConfig(updates_per_step=0), steps_per_epoch=50)
+    trainer, _ = build(args)
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     state, _ = jax.jit(trainer.epoch)(state)  # 12 800 transitions, past the 10 000 warm-up
     keys = jax.random.split(jax.random.PRNGKey(1), num_updates)
-    run = jax.jit(lambda s, k: jax.lax.scan(trainer._update, s, k)[1]["critic_loss"].sum())
+    run = jax.jit(lambda s, k: jax.lax.scan(trainer._update, (s.agent, s.buffer), k)[1]["critic_loss"].sum())
     best, first = best_time(lambda: run(state, keys), 3)
-    return {"batch_size": trainer.config.batch_size, "hidden": trainer.config.hidden, "updates": num_updates,
+    return {"batch_size": args.replay.batch_size, "hidden": args.ddpg.hidden, "updates": num_updates,
             "updates_per_s": num_updates / best, "first_call_s": first}
 
 
@@ -58,7 +62,7 @@ def ours(budget_s: float, eval_every: int) -> dict:
     trainer, eval_env = build(TrainArgs())
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     epoch = jax.jit(trainer.epoch, donate_argnums=0)
-    grid = jax.jit(lambda p, k: trainer.landing_grid(p, k, eval_env, (0.0,), EVAL_EPISODES))
+    grid = jax.jit(lambda p, k: landing_grid(eval_env, trainer.controller(p, eval_env), k, (0.0,), EVAL_EPISODES))
     evals, eval_s, epoch_index = [], 0.0, 0
     while True:
         state, stats = epoch(state)
@@ -67,17 +71,17 @@ def ours(budget_s: float, eval_every: int) -> dict:
             continue
         jax.block_until_ready(stats)
         tick = time.perf_counter()
-        landing = np.asarray(grid(state.actor_params, jax.random.PRNGKey(epoch_index)))[:, 0]
+        landing = np.asarray(grid(trainer.policy_params(state), jax.random.PRNGKey(epoch_index)))[:, 0]
         eval_s += time.perf_counter() - tick
         train_s = time.perf_counter() - start - eval_s
-        evals.append(dict(step=int(state.env_steps), train_s=train_s, eval_s=eval_s,
+        evals.append(dict(step=int(state.runner.env_steps), train_s=train_s, eval_s=eval_s,
                           landing=dict(zip(eval_env.trajectory_names, map(float, landing)))))
         if landing.min() >= TARGET or train_s > budget_s:
             return dict(evals=evals, eval_every_steps=eval_every * trainer.num_envs * trainer.steps_per_epoch)
 
 
 def brax(algo: str, budget_s: float, num_timesteps: int, num_evals: int) -> dict:
-    env = UAVLanding(trajectory=TRAJECTORIES, action_dims=2)
+    env = UAVLanding(trajectory=PAPER_TRAJECTORIES, action_dims=2)
     evals = []
     brax_peers.train(algo, env, num_timesteps, num_evals, num_eval_envs=4 * EVAL_EPISODES,
                      progress=brax_peers.timed_progress(env.trajectory_names, TARGET, budget_s, evals.append))
@@ -129,7 +133,8 @@ def main() -> None:
             run = brax(algo, args.budget, num_timesteps=100_000_000, num_evals=200)
         runs[algo] = summarize(run)
         r = runs[algo]
-        reached = f"{r['time_to_target_s']:.1f} s" if r["time_to_target_s"] is not None else f"not in {r['train_s']:.0f} s"
+        reached = (f"{r['time_to_target_s']:.1f} s" if r["time_to_target_s"] is not None
+                   else f"not in {r['train_s']:.0f} s")
         print(f"{algo}: {int(100 * TARGET)} % landing on every trajectory after {reached}", flush=True)
 
     print(f"\n| algorithm | time to {int(100 * TARGET)} % (s) | env steps | compilation and start-up (s, est.) | "

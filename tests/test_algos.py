@@ -9,18 +9,16 @@ import numpy as np
 import pytest
 
 import eval as eval_script
-import train as train_script
 from uavland_jax import EnvParams, UAVLanding
-from uavland_jax.agents.ddpg import DDPGConfig, Trainer, Transition
+from uavland_jax.agents import registry
 from uavland_jax.agents.ddpg.losses import td3_critic_loss
-from uavland_jax.agents.dqn import DQNTrainer
+from uavland_jax.agents.dqn import ActionSet, DQNConfig
+from uavland_jax.agents.off_policy import OffPolicyTrainer, Transition
 from uavland_jax.control import HybridPolicy, KalmanConfig, pid_controller, pid_kf_controller
 from uavland_jax.control.kalman import kalman_init
 from uavland_jax.env.params import LANDING
-from uavland_jax.evaluation.protocols import Condition, Evaluator
-
-from test_eval import tiny_run  # noqa: F401  (fixture)
-from test_train_cli import TINY
+from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_grid
+from uavland_jax.training import TrainArgs, build
 
 
 def belief_at(height, dist):
@@ -63,15 +61,16 @@ def test_td3_target_takes_the_smaller_critic():
 
 
 def test_td3_moves_the_actor_every_second_update():
-    env = UAVLanding(mode="landing", action_dims=3, trajectory="linear")
-    config = DDPGConfig(buffer_size=4096, warmup=256, batch_size=64, updates_per_step=0, twin_critics=True,
-                        policy_delay=2, target_noise=0.2)
-    trainer = Trainer(env, config, num_envs=64, steps_per_epoch=8)
-    state, _ = jax.jit(trainer.epoch)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
-    update = jax.jit(trainer._update)
+    agent = registry.make_agent("td3", EnvParams(action_dims=3), total_steps=10_000)
+    n, m = agent.policy.actor_input_size, agent.policy.critic_input_size(True)
+    draws = jax.random.normal(jax.random.key(0), (64, 2 * n + 2 * m + 4))
+    batch = Transition(draws[:, :n], draws[:, n:n + m], jnp.tanh(draws[:, -4:-2]), draws[:, -2], jnp.ones(64),
+                       draws[:, n + m:2 * n + m], draws[:, 2 * n + m:2 * n + 2 * m])
+    update = jax.jit(lambda state, key: agent.update(state, batch, key)[0])
     leaf = lambda p: np.asarray(jax.tree.leaves(p)[0])  # noqa: E731
-    one, _ = update(state, jax.random.key(1))
-    two, _ = update(one, jax.random.key(2))
+    state = agent.init(jax.random.split(jax.random.key(3)))
+    one = update(state, jax.random.key(1))
+    two = update(one, jax.random.key(2))
     assert not np.array_equal(leaf(one.actor_params), leaf(state.actor_params))  # update 0 moves it
     np.testing.assert_array_equal(leaf(two.actor_params), leaf(one.actor_params))  # update 1 does not
     assert not np.array_equal(leaf(two.critic_params), leaf(one.critic_params))  # the critics always move
@@ -83,41 +82,53 @@ EASY = EnvParams(action_dims=3, trajectory=("linear", "circular"), noise_std=(0.
                  linear_speed=(1.0, 2.0), circle_speed=(1.0, 2.0))
 
 
-@pytest.mark.parametrize("algo, setting, seeds, epochs, rise", [
-    ("ddpg-2d", "easy", 1, 15, 0.5), ("td3", "easy", 1, 15, 0.5),
-    # On the easy setting ddpg-3d learned to climb out of reach of crashes; on the train mix, since its
-    # filter estimates sigma, it and dqn-single rise later than they did when told sigma.
-    ("ddpg-3d", "train mix", 2, 30, 0.2),
-    ("dqn-single", "train mix", 1, 15, 0.3), ("dqn-multi", "train mix", 2, 20, 0.2),
-])
-def test_short_training_improves_landing(algo, setting, seeds, epochs, rise):
+# (algo, setting, seeds, epochs, exploration decay in env steps, rise). The epochs leave a margin
+# over where each first rose past its bar in a measured run of these settings.
+LEARNING = [
+    ("ddpg", "easy", 1, 6, 1_000_000, 0.5), ("ddpg-2d", "easy", 1, 10, 1_000_000, 0.5),
+    ("td3", "easy", 1, 10, 1_000_000, 0.5),
+    # On the easy setting ddpg-3d learned to climb out of reach of crashes in one seed of two.
+    ("ddpg-3d", "train mix", 1, 10, 1_500_000, 0.2),
+    ("dqn-single", "easy", 1, 12, 500_000, 0.5), ("dqn-multi", "easy", 1, 8, 500_000, 0.3),
+]
+
+
+def test_every_off_policy_algorithm_has_a_learning_test():
+    off_policy = {name for name, algo in registry.ALGOS.items() if algo.family in registry.FAMILIES}
+    assert off_policy == {algo for algo, *_ in LEARNING}
+
+
+@pytest.mark.parametrize("algo, setting, seeds, epochs, decay, rise", LEARNING)
+def test_short_training_improves_landing(algo, setting, seeds, epochs, decay, rise):
     """`seeds` agents in one vmapped run of `epochs` x 25 600 env steps each: the best greedy
-    landing at sigma 0 (after every epoch) rises well above the untrained actors'. Best over seeds
-    and evaluations, since these learners rise and fall early in a run (train.py keeps its best
-    actor for that reason); "train mix" is train.py's trainer and training mix."""
+    landing at sigma 0 (after every epoch) rises well above the untrained policies'. Best over
+    seeds and evaluations, since these learners rise and fall early in a run (train.py keeps its
+    best policy for that reason); "train mix" is train.py's trainer and training mix."""
     if setting == "easy":
         env = eval_env = UAVLanding(EASY)
-        config = DDPGConfig(gamma=0.95, updates_per_step=8, explore_decay_steps=1_000_000, **train_script.ALGOS[algo])
-        trainer = Trainer(env, config, num_envs=256, steps_per_epoch=100)
+        trainer = OffPolicyTrainer(env, registry.make_agent(algo, EASY, total_steps=decay), num_envs=256,
+                                   steps_per_epoch=100)
     else:
-        trainer, eval_env = train_script.build(train_script.TrainArgs(algo=algo, total_steps=1_500_000))
-    grid = jax.jit(jax.vmap(lambda p: trainer.landing_grid(p, jax.random.key(7), eval_env, (0.0,), 64).mean()))
+        trainer, eval_env = build(TrainArgs(algo=algo, total_steps=decay))
+    grid = jax.jit(jax.vmap(lambda p: landing_grid(eval_env, trainer.controller(p, eval_env), jax.random.key(7),
+                                                   (0.0,), 64).mean()))
     state = jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.PRNGKey(0), 3)[:seeds])
-    before = float(grid(state.actor_params).max())
+    before = float(grid(trainer.policy_params(state)).max())
     epoch, best = jax.jit(jax.vmap(trainer.epoch)), 0.0
     for i in range(epochs):
         state, _ = epoch(state)
-        best = max(best, float(grid(state.actor_params).max()))
+        best = max(best, float(grid(trainer.policy_params(state)).max()))
     assert best > before + rise, (before, best)
 
 
 def test_filtered_pid_lands_far_more_often_under_noise():
     evaluator = Evaluator({"pid": pid_controller, "pid-kf": pid_kf_controller}, 64, trajectories=("linear",))
-    rate = {name: float(np.mean(evaluator.run(name, Condition("landing", 2.0))[0]["landed"] > 0)) for name in ("pid", "pid-kf")}
+    rate = {name: float(np.mean(evaluator.run(name, Condition("landing", 2.0))[0]["landed"] > 0))
+            for name in ("pid", "pid-kf")}
     assert rate["pid-kf"] > rate["pid"] + 0.4, rate
 
 
-def test_compare_table_and_files(tiny_run, tmp_path, capsys):  # noqa: F811
+def test_compare_table_and_files(tiny_run, tmp_path, capsys):
     assert eval_script.main(["--compare", str(tiny_run), "--episodes", "4", "--out", str(tmp_path / "out")]) == 0
     out = capsys.readouterr().out
     assert "Fig. 10" in out and "| pid-kf | ours |" in out and "| DQN-single | paper (MORSE) | 85 |" in out
@@ -128,29 +139,30 @@ def test_compare_table_and_files(tiny_run, tmp_path, capsys):  # noqa: F811
     assert (tmp_path / "out" / "comparison.png").stat().st_size > 0
 
 
-def test_compare_refuses_mixed_flags(tiny_run, capsys):  # noqa: F811
-    assert eval_script.main(["--compare", str(tiny_run), "--controller", "pid"]) == 2
-    assert capsys.readouterr().err.count("\n") == 1
-
-
-def test_train_algo_flag_reaches_the_checkpoint(tmp_path):
-    run = tmp_path / "td3"
-    assert train_script.main(TINY + ["--algo", "td3", "--run-dir", str(run)]) == 0
-    _, _, _, _, meta = eval_script.policy_from_checkpoint(run, 0, "best")
-    assert meta["ddpg"]["twin_critics"] and meta["ddpg"]["policy_delay"] == 2 and meta["args"]["algo"] == "td3"
+def test_compare_refuses_mixed_flags(tiny_run, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        eval_script.main(["--compare", str(tiny_run), "--controller", "pid"])
+    assert exit_.value.code == 2 and capsys.readouterr().err.count("\n") == 1
 
 
 def test_dqn_action_sets():
-    env = UAVLanding(EnvParams(action_dims=3))
-    single = DQNTrainer(env, DDPGConfig(), num_envs=8, steps_per_epoch=1, hierarchy="single")
-    multi = DQNTrainer(env, DDPGConfig(), num_envs=8, steps_per_epoch=1, hierarchy="multi")
-    assert single.nets["q"].num_actions == 49 * 3
-    assert (multi.nets["align"].num_actions, multi.nets["descend"].num_actions) == (49, 3)
-    x = jnp.zeros(single.policy.actor_input_size).at[2].set(1.0)  # right over the platform, 5 m up
+    params = EnvParams(action_dims=3)
+    single, multi = ActionSet("single", params), ActionSet("multi", params)
+    assert single.sizes == {"q": 49 * 3} and multi.sizes == {"align": 49, "descend": 3}
+    x = jnp.zeros(8).at[2].set(1.0)  # right over the platform, 5 m up
     low = EnvParams().vz_up_limits[0]  # -3 m/s: the actor-vertical unit of a descent
     # Joint index 3 * 45 + 2: vx = +6, vy = 0 m/s (horizontal index 6 * 7 + 3), land: descend at 3 m/s.
-    np.testing.assert_allclose(single._action(jnp.array([3 * 45 + 2, 0]), x), [0.6, 0.0, -3.0 / -low], atol=1e-6)
-    np.testing.assert_allclose(multi._action(jnp.array([45, 1]), x), [0.6, 0.0, -1.0 / -low], atol=1e-6)  # aligned
-    assert float(multi._action(jnp.array([24, 2]), x.at[0].set(1.0))[2]) == 0.0  # 5 m off: altitude held
+    np.testing.assert_allclose(single.action(jnp.array([3 * 45 + 2, 0]), x), [0.6, 0.0, -3.0 / -low], atol=1e-6)
+    np.testing.assert_allclose(multi.action(jnp.array([45, 1]), x), [0.6, 0.0, -1.0 / -low], atol=1e-6)  # aligned
+    assert float(multi.action(jnp.array([24, 2]), x.at[0].set(1.0))[2]) == 0.0  # 5 m off: altitude held
     lost_high = x.at[0].set(1.6).at[2].set(1.4)  # 8 m off (lost) at 7 m: climbs back down at 1 m/s
-    assert float(multi._action(jnp.array([24, 2]), lost_high)[2]) == pytest.approx(-1.0 / -low)
+    assert float(multi.action(jnp.array([24, 2]), lost_high)[2]) == pytest.approx(-1.0 / -low)
+
+
+def test_dqn_state_holds_only_q_networks_targets_and_their_optimiser():
+    config = DQNConfig(hierarchy="multi", epsilon_decay_steps=1)
+    agent = registry.make_agent("dqn-multi", EnvParams(action_dims=3), config)
+    state = agent.init(jax.random.split(jax.random.key(0)))
+    assert set(vars(state)) == {"q_params", "target_q_params", "opt_state"}
+    assert set(state.q_params) == {"align", "descend"}
+    assert agent.loss_names == ("q_loss", "q")

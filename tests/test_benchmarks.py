@@ -11,7 +11,8 @@ from train_speed import summarize  # noqa: E402
 
 def test_time_to_target_and_startup_estimate():
     landing = [0.1, 0.5, 0.95, 0.97]
-    evals = [dict(step=s, train_s=5.0 + 0.01 * s, landing={"a": l, "b": 0.99}) for s, l in zip((100, 200, 300, 400), landing)]
+    evals = [dict(step=s, train_s=5.0 + 0.01 * s, landing={"a": rate, "b": 0.99})
+             for s, rate in zip((100, 200, 300, 400), landing)]
     r = summarize(dict(evals=evals, eval_every_steps=100))
     assert r["time_to_target_s"] == pytest.approx(8.0) and r["steps_to_target"] == 300
     assert r["startup_s"] == pytest.approx(5.0)

@@ -5,20 +5,21 @@ import json
 import jax
 import numpy as np
 import pytest
+from brax.envs.wrappers.training import EpisodeWrapper, EvalWrapper, VmapWrapper
 
 import eval as eval_script
 import train as train_script
-from brax.envs.wrappers.training import EpisodeWrapper, EvalWrapper, VmapWrapper
-
 from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import brax_peers
+from uavland_jax.env import PAPER_TRAJECTORIES
 
-TRAJECTORIES = ("linear", "circular", "random1", "random2")
+TRAJECTORIES = PAPER_TRAJECTORIES
 
 
 def test_brax_eval_wrapper_scans_over_our_env():
     """Brax's evaluator adds a metric at reset; the env's step must keep it (a scan carry)."""
-    env = EvalWrapper(VmapWrapper(EpisodeWrapper(brax_peers.TrajectoryMetrics(UAVLanding(trajectory=TRAJECTORIES)), 600, 1)))
+    metrics = brax_peers.TrajectoryMetrics(UAVLanding(trajectory=TRAJECTORIES))
+    env = EvalWrapper(VmapWrapper(EpisodeWrapper(metrics, 600, 1)))
     state = env.reset(jax.random.split(jax.random.PRNGKey(0), 64))
     action = np.zeros((64, 2), np.float32)
     final = jax.jit(lambda s: jax.lax.scan(lambda s, _: (env.step(s, action), None), s, None, length=600)[0])(state)
@@ -40,7 +41,7 @@ def test_landing_by_trajectory():
 
 def test_train_py_runs_brax_sac_and_eval_py_reads_its_policy(tmp_path, capsys):
     """train.py --algo brax-sac runs Brax's SAC on our env, logs per-trajectory landing and
-    saves a policy that eval.py evaluates beside the others."""
+    saves a policy that eval.py loads like any run and evaluates beside the PID."""
     run = tmp_path / "sac"
     argv = ["--algo", "brax-sac", "--total-steps", "4096", "--num-envs", "16", "--noise-std", "0", "--window-len", "0",
             "--run-dir", str(run)]
@@ -50,8 +51,9 @@ def test_train_py_runs_brax_sac_and_eval_py_reads_its_policy(tmp_path, capsys):
     records = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     assert records[0]["env_steps"] == 0 and records[-1]["env_steps"] >= 4096
     assert all(0.0 <= r[f"eval/landing_{t}"] <= 100.0 for r in records for t in TRAJECTORIES)
-    assert eval_script.main(["--compare", str(run), "--episodes", "2"]) == 0
-    assert "| brax-sac | ours |" in capsys.readouterr().out
+    argv = ["--checkpoint", str(run), "--episodes", "2", "--trajectories", "linear", "--sigmas", "0"]
+    assert eval_script.main(argv) == 0
+    assert "| linear | policy |" in capsys.readouterr().out
 
 
 def test_progress_stops_at_the_target_or_the_budget():

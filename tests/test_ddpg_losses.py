@@ -6,7 +6,8 @@ import numpy as np
 import optax
 import pytest
 
-from uavland_jax.agents.ddpg import Actor, Critic, Transition, actor_loss, critic_loss, soft_update
+from uavland_jax.agents.ddpg import Actor, Critic, actor_loss, critic_loss, soft_update
+from uavland_jax.agents.off_policy import Transition
 
 
 def linear_actor(params, obs):
@@ -46,7 +47,8 @@ def test_critic_loss_does_not_differentiate_through_the_target():
 
 def test_actor_loss_and_its_gradient():
     actor, critic = {"w": 0.5}, {"c": 2.0, "d": 3.0}
-    loss, grad = jax.value_and_grad(actor_loss)(actor, critic, batch(), actor_apply=linear_actor, critic_apply=linear_critic)
+    loss, grad = jax.value_and_grad(actor_loss)(actor, critic, batch(), actor_apply=linear_actor,
+                                                critic_apply=linear_critic)
     # mu(s) = 0.5 s: 0.5, 1.0; Q = 2 s + 3 mu = 3.5, 7.0; loss = -5.25; dloss/dw = -mean(3 s) = -4.5.
     np.testing.assert_allclose(loss, -5.25, rtol=1e-6)
     np.testing.assert_allclose(grad["w"], -4.5, rtol=1e-6)
@@ -79,7 +81,8 @@ def test_probe_bandit_is_solved(best):
                                                critic_apply=critic.apply, gamma=0.9)[0])(critic_params)
         updates, sc = opt_c.update(grads, sc)
         critic_params = optax.apply_updates(critic_params, updates)
-        grads = jax.grad(actor_loss)(actor_params, critic_params, data, actor_apply=actor.apply, critic_apply=critic.apply)
+        grads = jax.grad(actor_loss)(actor_params, critic_params, data, actor_apply=actor.apply,
+                                     critic_apply=critic.apply)
         updates, sa = opt_a.update(grads, sa)
         return (optax.apply_updates(actor_params, updates), critic_params, sa, sc), None
 

@@ -1,4 +1,4 @@
-"""The training epoch: replay alignment, one compilation, determinism, learning."""
+"""The off-policy loop with the DDPG agent: replay alignment, one compilation, determinism, keep-best, terminals."""
 
 import jax
 import jax.numpy as jnp
@@ -6,22 +6,25 @@ import numpy as np
 import pytest
 
 from uavland_jax import UAVLanding
-from uavland_jax.agents.ddpg import DDPGConfig, Trainer, Transition
+from uavland_jax.agents.ddpg import DDPGConfig
+from uavland_jax.agents.off_policy import OffPolicyTrainer, ReplayConfig, Transition
+from uavland_jax.agents.registry import make_agent
 
 
-def small_trainer(**config):
+def small_trainer(replay=ReplayConfig(buffer_size=4096, warmup=256, batch_size=64, updates_per_step=2), **config):
     env = UAVLanding(mode="landing", action_dims=3, trajectory="linear")
-    defaults = dict(buffer_size=4096, warmup=256, batch_size=64, updates_per_step=2, explore_decay_steps=10_000)
-    return Trainer(env, DDPGConfig(**dict(defaults, **config)), num_envs=16, steps_per_epoch=10)
+    agent = make_agent("ddpg", env.params, DDPGConfig(explore_decay_steps=10_000, **config))
+    return OffPolicyTrainer(env, agent, num_envs=16, steps_per_epoch=10, replay=replay)
 
 
 def test_replay_wraps_and_keeps_transitions_aligned():
-    trainer = small_trainer(buffer_size=1000, warmup=64)
+    trainer = small_trainer(ReplayConfig(buffer_size=1000, warmup=64, batch_size=64))
     n_in, n_crit = trainer.policy.actor_input_size, trainer.critic_input_size
 
     def transition(i):  # every field encodes the transition's index i
         i = jnp.asarray(i, jnp.float32)
-        return Transition(jnp.full(n_in, i), jnp.full(n_crit, i), jnp.full(2, i), i, i, jnp.full(n_in, i + 1), jnp.full(n_crit, i + 1))
+        return Transition(jnp.full(n_in, i), jnp.full(n_crit, i), jnp.full(2, i), i, i, jnp.full(n_in, i + 1),
+                          jnp.full(n_crit, i + 1))
 
     buffer = trainer.buffer.init(transition(0))
     add = jax.jit(trainer.buffer.add)
@@ -50,23 +53,27 @@ def test_epoch_compiles_once():
     for _ in range(4):  # the updates switch on during these epochs
         state, stats = epoch(state)
     assert len(traces) == 1
-    assert int(state.updates) > 0
+    assert int(state.agent.updates) > 0
 
 
-def run_epochs(trainer, seed, epochs):
-    state = jax.jit(trainer.init)(jax.random.PRNGKey(seed))
-    epoch = jax.jit(trainer.epoch, donate_argnums=0)
-    for _ in range(epochs):
-        state, _ = epoch(state)
-    return state
+def run_epochs(trainer, seeds, epochs):
+    """The state after `epochs` epochs from each seed (one compilation for all)."""
+    init, epoch = jax.jit(trainer.init), jax.jit(trainer.epoch, donate_argnums=0)
+    states = []
+    for seed in seeds:
+        state = init(jax.random.PRNGKey(seed))
+        for _ in range(epochs):
+            state, _ = epoch(state)
+        states.append(state)
+    return states
 
 
 def test_same_seed_same_result_and_other_seed_differs():
     trainer = small_trainer()
-    a, b, c = (run_epochs(trainer, seed, 3) for seed in (0, 0, 1))
-    for x, y in zip(jax.tree.leaves(a.actor_params), jax.tree.leaves(b.actor_params)):
+    a, b, c = run_epochs(trainer, (0, 0, 1), 3)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):  # the whole state: learner, buffer, runner
         np.testing.assert_array_equal(x, y)
-    assert not np.allclose(jax.tree.leaves(a.actor_params)[0], jax.tree.leaves(c.actor_params)[0])
+    assert not np.allclose(jax.tree.leaves(a.agent.actor_params)[0], jax.tree.leaves(c.agent.actor_params)[0])
 
 
 def test_seeds_vmap_into_independent_agents():
@@ -74,44 +81,35 @@ def test_seeds_vmap_into_independent_agents():
     keys = jax.random.split(jax.random.PRNGKey(0), 2)
     state = jax.jit(jax.vmap(trainer.init))(keys)
     state, stats = jax.jit(jax.vmap(trainer.epoch))(state)
-    kernel = state.actor_params["params"]["fc1"]["kernel"]
+    kernel = state.agent.actor_params["params"]["fc1"]["kernel"]
     assert kernel.shape[0] == 2 and not np.allclose(kernel[0], kernel[1])
     assert stats["episodes"].shape == (2,)
-
-
-def test_short_training_improves_landing():
-    env = UAVLanding(mode="landing", action_dims=3, trajectory="linear")
-    trainer = Trainer(env, DDPGConfig(gamma=0.95, updates_per_step=8, explore_decay_steps=2_000_000), num_envs=256,
-                      steps_per_epoch=100)
-    grid = jax.jit(lambda p: trainer.landing_grid(p, jax.random.key(7), env, (0.0,), 256))
-    untrained = run_epochs(trainer, 0, 0)
-    trained = run_epochs(trainer, 0, 60)  # 1 536 000 env steps, 48 000 updates
-    before, after = float(grid(untrained.actor_params)[0, 0]), float(grid(trained.actor_params)[0, 0])
-    assert after > before + 0.3, (before, after)
 
 
 def test_keep_best_remembers_the_best_scoring_actor():
     trainer = small_trainer()
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
-    first = state.actor_params
+    first = state.agent.actor_params
     state = trainer.keep_best(state, jnp.float32(0.5))
-    moved = jax.tree.map(lambda x: x + 1.0, first)
-    worse = trainer.keep_best(state.replace(actor_params=moved), jnp.float32(0.4))
-    np.testing.assert_array_equal(jax.tree.leaves(worse.best_actor_params)[0], jax.tree.leaves(first)[0])
-    better = trainer.keep_best(state.replace(actor_params=moved), jnp.float32(0.6))
-    np.testing.assert_array_equal(jax.tree.leaves(better.best_actor_params)[0], jax.tree.leaves(moved)[0])
-    assert float(better.best_score) == np.float32(0.6)
+    moved = state.replace(agent=state.agent.replace(actor_params=jax.tree.map(lambda x: x + 1.0, first)))
+    worse = trainer.keep_best(moved, jnp.float32(0.4))
+    np.testing.assert_array_equal(jax.tree.leaves(worse.best.params)[0], jax.tree.leaves(first)[0])
+    better = trainer.keep_best(moved, jnp.float32(0.6))
+    np.testing.assert_array_equal(jax.tree.leaves(better.best.params)[0], jax.tree.leaves(first)[0] + 1.0)
+    assert float(better.best.score) == np.float32(0.6)
 
 
-@pytest.mark.parametrize("terminal, crash_discount, landing_discount", [("crash", 0, 1), ("both", 0, 0), ("none", 1, 1)])
+@pytest.mark.parametrize("terminal, crash_discount, landing_discount",
+                         [("crash", 0, 1), ("both", 0, 0), ("none", 1, 1)])
 def test_which_episode_ends_stop_bootstrapping(terminal, crash_discount, landing_discount):
     trainer = small_trainer(terminal=terminal)
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
-    sim = state.env_state.pipeline_state
+    sim = state.runner.env_state.pipeline_state
     # Env 0 skims the ground 3 m from the platform (a crash next step), env 1 sits just above it (a landing).
     uav = sim.uav_pos.at[0].set(sim.plat_pos[0] + jnp.array([3.0, 0.0, 0.001]))
     uav = uav.at[1].set(sim.plat_pos[1] + jnp.array([0.0, 0.0, 0.05]))
-    state = state.replace(env_state=state.env_state.replace(pipeline_state=sim.replace(uav_pos=uav)))
+    runner = state.runner.replace(env_state=state.runner.env_state.replace(pipeline_state=sim.replace(uav_pos=uav)))
+    state = state.replace(runner=runner)
     _, _, _, transition, stats = jax.jit(trainer._act_and_step)(state, jax.random.key(1))
     assert int(stats["crashed"]) >= 1 and int(stats["landed"]) >= 1
     np.testing.assert_array_equal(np.asarray(transition.discount)[:2], [crash_discount, landing_discount])

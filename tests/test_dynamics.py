@@ -94,7 +94,8 @@ def test_env_rollout_matches_numpy_reference(key):
     uav = np.array(uav)
     np.testing.assert_allclose(np.asarray(steps.pipeline_state.uav_pos)[: len(uav)], uav, atol=2e-3)
     sim0 = state.pipeline_state
-    platform = numpy_linear_platform(np.asarray(sim0.plat_pos[:2], np.float64), np.asarray(sim0.plat_vel[:2], np.float64), 600, p)
+    start = np.asarray(sim0.plat_pos[:2], np.float64), np.asarray(sim0.plat_vel[:2], np.float64)
+    platform = numpy_linear_platform(*start, 600, p)
     np.testing.assert_allclose(np.asarray(steps.pipeline_state.plat_pos)[:, :2], platform, atol=2e-3)
     # 600 steps at 5 m/s cover 150 m: the platform must have bounced off a wall.
     assert np.any(np.diff(np.sign(np.diff(platform, axis=0)), axis=0) != 0)

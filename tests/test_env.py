@@ -7,9 +7,9 @@ import pytest
 from brax.envs.wrappers import training as brax_training
 
 from helpers import episode, run, truth
-from uavland_jax.env import EnvParams, UAVLanding
+from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, UAVLanding
 
-MIX = dict(trajectory=("linear", "circular", "random1", "random2"), noise_std=(0.0, 2.0), window_len=(0, 40),
+MIX = dict(trajectory=PAPER_TRAJECTORIES, noise_std=(0.0, 2.0), window_len=(0, 40),
            dropout_prob=0.1, latency_steps=2)
 
 
@@ -24,14 +24,15 @@ def test_registered_with_brax(key):
 
 def test_step_equal_under_jit_and_vmap(key):
     env = UAVLanding(**MIX)
-    keys = jax.random.split(key, 8)
-    actions = jax.random.uniform(jax.random.key(1), (8, 2), minval=-1, maxval=1)
-    one = [env.step(env.reset(k), a) for k, a in zip(keys, actions)]
-    jitted = [jax.jit(env.step)(jax.jit(env.reset)(k), a) for k, a in zip(keys, actions)]
-    batched = jax.vmap(env.step)(jax.vmap(env.reset)(keys), actions)
-    for i in range(8):
-        chex.assert_trees_all_close(one[i], jitted[i], atol=1e-5)
-        chex.assert_trees_all_close(one[i], jax.tree.map(lambda x: x[i], batched), atol=1e-5)
+    keys = jax.random.split(key, 4)
+    actions = jax.random.uniform(jax.random.key(1), (4, 2), minval=-1, maxval=1)
+    one = env.step(env.reset(keys[0]), actions[0])  # op by op: seconds an env
+    reset, step = jax.jit(env.reset), jax.jit(env.step)
+    jitted = [step(reset(k), a) for k, a in zip(keys, actions)]
+    batched = jax.jit(lambda k, a: jax.vmap(env.step)(jax.vmap(env.reset)(k), a))(keys, actions)
+    chex.assert_trees_all_close(one, jitted[0], atol=1e-5)
+    for i in range(4):
+        chex.assert_trees_all_close(jitted[i], jax.tree.map(lambda x: x[i], batched), atol=1e-5)
 
 
 def test_same_seed_same_rollout_and_other_seed_differs(key):

@@ -9,15 +9,11 @@ import numpy as np
 import pytest
 
 import eval as eval_script
-import train as train_script
-from uavland_jax import UAVLanding
 from uavland_jax.control import pid_controller
 from uavland_jax.control.base import Controller
 from uavland_jax.evaluation.intervals import mean_interval, wilson_interval
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.evaluation.report import write_atomically
-
-from test_train_cli import TINY
 
 
 def test_wilson_interval_against_hand_values():
@@ -50,13 +46,6 @@ def test_every_controller_sees_the_same_episodes():
     np.testing.assert_array_equal(pid["window_start"], still["window_start"])
     np.testing.assert_array_equal(pid["uav_pos"][0], still["uav_pos"][0])  # the same starts
     assert not np.allclose(pid["uav_pos"][-1], still["uav_pos"][-1])  # but different flights
-
-
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
-    run = tmp_path_factory.mktemp("eval") / "run"
-    assert train_script.main(TINY + ["--run-dir", str(run)]) == 0
-    return run
 
 
 def recompute(records, mode):
@@ -106,7 +95,8 @@ def test_results_match_a_recomputation_from_the_dump(tiny_run, tmp_path, capsys)
             timeouts = 100 * (1 - np.maximum(landed, crashed)[episodes]).mean()
             np.testing.assert_allclose(landing_cell["timeout_rate"], timeouts, atol=1e-9)
             seen = 100 * (windowed["window_start"] <= steps)[episodes].mean()
-            np.testing.assert_allclose(results["landing_intermittent"][controller][trajectory]["2.0"]["window_seen_rate"], seen)
+            windowed_cell = results["landing_intermittent"][controller][trajectory]["2.0"]
+            np.testing.assert_allclose(windowed_cell["window_seen_rate"], seen)
 
 
 def test_several_checkpoints_add_table_a5(tiny_run, tmp_path, capsys):
@@ -129,10 +119,16 @@ def test_bad_checkpoints_give_one_line(tiny_run, tmp_path, capsys):
     step = max((incompatible / "checkpoints").iterdir(), key=lambda p: int(p.name))
     meta_file = step / "meta" / "metadata"
     meta = json.loads(meta_file.read_text())
-    meta["ddpg"]["hidden"] = 24  # the saved networks are 30 wide
+    meta["args"]["ddpg"]["hidden"] = 24  # the saved networks are 30 wide
     meta_file.write_text(json.dumps(meta))
-    for path in (tmp_path / "missing", tmp_path / "corrupt", incompatible):
-        assert eval_script.main(["--checkpoint", str(path), "--episodes", "2"]) == 2
+    old = tmp_path / "old"
+    shutil.copytree(tiny_run, old)
+    meta_file = max((old / "checkpoints").iterdir(), key=lambda p: int(p.name)) / "meta" / "metadata"
+    meta_file.write_text(json.dumps(dict(json.loads(meta_file.read_text()), format=1)))
+    for path in (tmp_path / "missing", tmp_path / "corrupt", incompatible, old):
+        with pytest.raises(SystemExit) as exit_:
+            eval_script.main(["--checkpoint", str(path), "--episodes", "2"])
+        assert exit_.value.code == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("error: "), err
 

@@ -5,13 +5,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from helpers import episode, truth
 from uavland_jax import UAVLanding
 from uavland_jax.control.hybrid import HybridPolicy, hybrid_controller
 from uavland_jax.control.kalman import KalmanConfig, kalman_init, kalman_step
 from uavland_jax.env.params import LANDING
 from uavland_jax.rollout import rollout
-
-from helpers import episode, truth
 
 
 def constant_velocity_track(sigma, steps=400, seed=0):
@@ -96,5 +95,6 @@ def test_vertical_priority_leaves_the_descent_its_acceleration():
     accel = gain * (np.asarray(command) - np.asarray(belief.mean[3:6]))
     assert np.linalg.norm(accel) <= p.accel_max * (1 + 1e-5)
     np.testing.assert_allclose(command[2], -0.25, rtol=1e-5)  # Table 2's 0.5 h, untouched
-    free = HybridPolicy(env.params, kalman=known_height, vertical_priority=False).command(jnp.array([1.0, -1.0]), belief, LANDING)
+    free_policy = HybridPolicy(env.params, kalman=known_height, vertical_priority=False)
+    free = free_policy.command(jnp.array([1.0, -1.0]), belief, LANDING)
     np.testing.assert_allclose(free[:2], [10.0, -10.0])

@@ -8,13 +8,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from uavland_jax import UAVLanding
+from uavland_jax.env import PAPER_TRAJECTORIES
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from numpy_env import GymStyleEnv, NumpyEnvs  # noqa: E402
 
 
 def test_numpy_and_gym_style_references_agree_with_the_jax_env():
-    env = UAVLanding(trajectory=("linear", "circular", "random1", "random2"), noise_std=2.0,
+    env = UAVLanding(trajectory=PAPER_TRAJECTORIES, noise_std=2.0,
                      dropout_prob=0.1, window_len=50)
     n, steps = 64, 40
     seeds = np.asarray(jax.random.bits(jax.random.key(0), (n,), jnp.uint32))

@@ -10,17 +10,15 @@ import jax
 import numpy as np
 import pytest
 
+from helpers import episode
 from uavland_jax import EnvParams, UAVLanding
-from uavland_jax.agents import brax_peers
-from uavland_jax.agents.ddpg import DDPGConfig, Trainer
-from uavland_jax.agents.dqn import HIERARCHIES, DQNTrainer
+from uavland_jax.agents import brax_peers, registry
+from uavland_jax.agents.ddpg.agent import FAITHFUL_CHANGES
 from uavland_jax.control import KalmanConfig, pid_controller, pid_kf_controller
+from uavland_jax.control.hybrid import hybrid_controller
 from uavland_jax.env.params import LANDING, MODES, TRACKING
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.rollout import rollout
-
-import train as train_script
-from helpers import episode
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from noise_estimate import estimates  # noqa: E402  (the benchmark's run, on fewer episodes)
@@ -31,15 +29,16 @@ ENV = UAVLanding(EnvParams(action_dims=3, trajectory=("linear", "random2"), mode
 def learner_controllers():
     """Every learner's greedy controller, with freshly initialised networks."""
     made = {}
-    for algo, changes in train_script.ALGOS.items():
-        config = dataclasses.replace(DDPGConfig(buffer_size=1000, warmup=256), **changes)
-        if algo in HIERARCHIES:
-            trainer = DQNTrainer(ENV, config, 8, 1, hierarchy=HIERARCHIES[algo])
-        else:
-            trainer = Trainer(ENV, config, 8, 1)
-        made[algo] = trainer.controller(trainer._init_actor(jax.random.key(1)))
-    faithful = Trainer(ENV, DDPGConfig(buffer_size=1000, warmup=256, filter="none"), 8, 1)
-    made["ddpg --faithful"] = faithful.controller(faithful._init_actor(jax.random.key(1)))
+
+    def greedy(algo, config=None):
+        agent = registry.make_agent(algo, ENV.params, config, total_steps=1)
+        params = agent.policy_params(agent.init(jax.random.split(jax.random.key(1))))
+        return hybrid_controller(ENV, agent.policy, lambda x: agent.greedy(params, x))
+
+    for algo, entry in registry.ALGOS.items():
+        if entry.family in registry.FAMILIES:
+            made[algo] = greedy(algo)
+    made["ddpg --faithful"] = greedy("ddpg", dataclasses.replace(registry.default_config("ddpg"), **FAITHFUL_CHANGES))
     for algo in brax_peers.TRAINERS:
         made[algo] = brax_peers.brax_controller(algo, brax_peers.policy_template(algo, ENV.observation_size), ENV)
     return made
@@ -69,7 +68,8 @@ def test_commands_do_not_depend_on_the_noise_level_or_the_window(name, readings)
 
     told = jax.jit(commands)
     base = np.asarray(told(episode(trajectory=1, noise_std=2.0, window_len=30, window_start=20)))
-    for other in (episode(trajectory=1, noise_std=0.0), episode(trajectory=1, noise_std=4.0, window_len=50, window_start=3)):
+    others = episode(trajectory=1, noise_std=0.0), episode(trajectory=1, noise_std=4.0, window_len=50, window_start=3)
+    for other in others:
         np.testing.assert_array_equal(np.asarray(told(other)), base)
     assert np.isfinite(base).all() and np.ptp(base, axis=0).max() > 0  # it really flew
 

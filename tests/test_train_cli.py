@@ -8,12 +8,10 @@ import pytest
 
 import eval as eval_script
 import train as train_script
-from uavland_jax.agents.ddpg.saved import load_run
+from conftest import TINY
 from uavland_jax.checkpoint import latest_step
-
-TINY = ["--num-envs", "8", "--steps-per-epoch", "10", "--total-steps", "320", "--eval-every", "2",
-        "--checkpoint-every", "1", "--eval-episodes", "2", "--buffer-size", "1000", "--batch-size", "32",
-        "--warmup", "64", "--updates-per-step", "2", "--trajectory", "linear"]
+from uavland_jax.runs import load_policy, load_training
+from uavland_jax.training import build
 
 
 def one_error_line(capsys):
@@ -51,17 +49,17 @@ def test_resume_from_an_unreadable_checkpoint(tmp_path, capsys):
 
 
 def final_actor(run_dir):
-    return load_run(run_dir)[1].actor_params
+    trainer, state, _, _ = load_training(run_dir)
+    return trainer.policy_params(state)
 
 
-def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, capsys):
-    whole, split = tmp_path / "whole", tmp_path / "split"
-    assert train_script.main(TINY + ["--run-dir", str(whole)]) == 0
-    assert "final checkpoint" in capsys.readouterr().out
+def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tiny_run, tmp_path, capsys):
+    whole, split = tiny_run, tmp_path / "split"  # tiny_run: TINY, uninterrupted
     # A time budget stops the second run after its first epoch; --resume continues it.
     assert train_script.main(TINY + ["--run-dir", str(split), "--time-budget", "1e-9"]) == 0
     assert latest_step(split / "checkpoints") == 80
     assert train_script.main(["--run-dir", str(split), "--resume"]) == 0
+    assert "final checkpoint" in capsys.readouterr().out
     assert latest_step(split / "checkpoints") == 320
     for a, b in zip(jax.tree.leaves(final_actor(whole)), jax.tree.leaves(final_actor(split))):
         np.testing.assert_array_equal(a, b)
@@ -73,29 +71,34 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tmp_path, capsy
 
 
 def test_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, capsys):
-    args = train_script.parse(train_script.TrainArgs, TINY + ["--run-dir", str(tmp_path / "run")])
-    trainer, eval_env = train_script.build(args)
+    args = train_script.parse_args(TINY + ["--run-dir", str(tmp_path / "run")])
+    trainer, eval_env = build(args)
     good_epoch = trainer.epoch
 
     def poisoned(ts):  # the third epoch's loss is NaN
         ts, stats = good_epoch(ts)
-        return ts, dict(stats, critic_loss=jnp.where(ts.env_steps > 160, jnp.nan, stats["critic_loss"]))
+        return ts, dict(stats, critic_loss=jnp.where(ts.runner.env_steps > 160, jnp.nan, stats["critic_loss"]))
 
     trainer.epoch = poisoned
-    assert train_script.train(args, trainer, eval_env, None) == 1
+    assert train_script.train(args, trainer, eval_env) == 1
     assert "non-finite loss" in capsys.readouterr().err
     assert latest_step(tmp_path / "run" / "checkpoints") == 160
-    load_run(tmp_path / "run")  # still readable
+    load_training(tmp_path / "run")  # still readable
 
 
-def test_num_seeds_trains_several_agents_and_eval_reads_the_checkpoint(tmp_path, capsys):
+def test_algo_and_num_seeds_reach_the_checkpoint_and_eval_reads_it(tmp_path, capsys):
     run = tmp_path / "run"
-    assert train_script.main(TINY + ["--run-dir", str(run), "--num-seeds", "2"]) == 0
+    assert train_script.main(TINY + ["--run-dir", str(run), "--num-seeds", "2", "--algo", "td3"]) == 0
     out = capsys.readouterr().out
     assert "± " in out  # the spread over seeds
     kernel = final_actor(run)["params"]["fc1"]["kernel"]
     assert kernel.shape[0] == 2 and not np.allclose(kernel[0], kernel[1])
-    assert eval_script.main(["--checkpoint", str(run), "--agent", "1", "--episodes", "4", "--trajectories", "linear"]) == 0
+    saved = load_policy(run, agent=1)
+    assert saved.algo == "td3" and saved.settings["twin_critics"] and saved.settings["policy_delay"] == 2
+    argv = ["--checkpoint", str(run), "--agent", "1", "--episodes", "4", "--trajectories", "linear"]
+    assert eval_script.main(argv) == 0
     assert "| linear |" in capsys.readouterr().out
-    assert eval_script.main(["--checkpoint", str(tmp_path / "nowhere"), "--episodes", "4"]) == 2
+    with pytest.raises(SystemExit) as exit_:
+        eval_script.main(["--checkpoint", str(tmp_path / "nowhere"), "--episodes", "4"])
+    assert exit_.value.code == 2
     one_error_line(capsys)

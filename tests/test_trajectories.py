@@ -4,10 +4,16 @@ import numpy as np
 import pytest
 
 from helpers import run
-from uavland_jax.env import EnvParams, UAVLanding, register_trajectory, registered_trajectories
-from uavland_jax.env import trajectories
+from uavland_jax.env import (
+    PAPER_TRAJECTORIES,
+    EnvParams,
+    UAVLanding,
+    register_trajectory,
+    registered_trajectories,
+    trajectories,
+)
 
-BUILT_IN = ("linear", "circular", "random1", "random2")
+BUILT_IN = PAPER_TRAJECTORIES
 
 
 @pytest.mark.parametrize("name", BUILT_IN)

@@ -24,12 +24,13 @@ def one_line(message_box: str) -> str:
     return " ".join(" ".join(body).split()) or (lines[0] if lines else "invalid arguments")
 
 
-def parse(config_class, argv=None, description: str | None = None):
-    """Parses argv into `config_class`; bad input prints 'error: ...' and exits with 2."""
+def parse(config_class, argv=None, prog: str | None = None, default=None):
+    """Parses argv into `config_class` (starting from `default`, an instance, if given; its
+    docstring is the description); bad input prints 'error: ...' and exits with 2."""
     captured = io.StringIO()
     try:
         with contextlib.redirect_stderr(captured):
-            return tyro.cli(config_class, args=argv, description=description)
+            return tyro.cli(config_class, args=argv, prog=prog, default=default)
     except SystemExit as exit_:
         if exit_.code in (0, None):
             raise

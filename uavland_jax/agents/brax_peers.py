@@ -69,7 +69,8 @@ class TrajectoryMetrics(Wrapper):
 
 def landing_by_trajectory(metrics: dict, names) -> dict:
     """{trajectory: landing success fraction} from Brax evaluation metrics of TrajectoryMetrics."""
-    return {name: float(metrics[f"eval/episode_landed_{name}"]) / max(float(metrics[f"eval/episode_ended_{name}"]), 1e-9)
+    return {name: float(metrics[f"eval/episode_landed_{name}"])
+            / max(float(metrics[f"eval/episode_ended_{name}"]), 1e-9)
             for name in names}
 
 

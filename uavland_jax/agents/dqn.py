@@ -1,6 +1,6 @@
 """The DQN baselines of the paper's Fig. 10 (Polvara et al.): discrete velocity commands, double
-DQN with a soft-updated target network and uniform replay, on the DDPG trainer's envs, Kalman
-perception and loop (only acting and learning differ).
+DQN with a soft-updated target network and uniform replay, as an `Agent` of the off-policy loop
+(the same envs, Kalman perception and replay as DDPG; only acting and learning differ).
 
 - "single": one DQN over a joint set of 7 x 7 horizontal velocities x 3 vertical commands (hold,
   descend at 1 m/s, land: descend at 3 m/s), 147 actions, learning from the "landing" reward.
@@ -17,124 +17,162 @@ platform); the UAV's velocity lag smooths the switching between them.
 from __future__ import annotations
 
 import dataclasses
+from typing import Literal
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+from flax import struct
 
+from uavland_jax.agents.ddpg.agent import decaying, landing_reward
 from uavland_jax.agents.ddpg.losses import soft_update
-from uavland_jax.agents.ddpg.train import DDPGConfig, Trainer, TrainState
-from uavland_jax.control.base import Controller
-from uavland_jax.control.hybrid import INPUT_SCALE, hybrid_controller, vz_to_actor
+from uavland_jax.agents.off_policy import Agent
+from uavland_jax.checks import require
+from uavland_jax.control.hybrid import INPUT_SCALE, HybridPolicy, vz_to_actor
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env.landing_rules import climb_back_vz
-from uavland_jax.env.uav_landing import UAVLanding
+from uavland_jax.env.params import EnvParams
 
 HORIZONTAL_SPEEDS = (-6.0, -3.0, -1.0, 0.0, 1.0, 3.0, 6.0)  # m/s, per axis
 VERTICAL_SPEEDS = (0.0, -1.0, -3.0)  # m/s in our frame (negative descends): hold, descend, land
-HIERARCHIES = {"dqn-single": "single", "dqn-multi": "multi"}  # train.py --algo -> hierarchy
-HIDDEN = 64  # two hidden layers: 147 outputs want more than Table 1's 30 units
+HIERARCHIES = ("single", "multi")
+
+
+@dataclasses.dataclass(frozen=True)
+class DQNConfig:
+    """Hyperparameters of the DQN baselines."""
+
+    hierarchy: Literal[HIERARCHIES] = "single"
+    """single: one joint network; multi: an align/descend pair"""
+    hidden: int = 64
+    """width of the two hidden layers (147 outputs want more than Table 1's 30 units)"""
+    lr: float = 1e-3
+    """Adam learning rate of the Q-networks"""
+    gamma: float = 0.95
+    """discount per 0.05 s step"""
+    tau: float = 0.005
+    """soft target update"""
+    epsilon_start: float = 1.0
+    """epsilon-greedy exploration at the start of its linear decay"""
+    epsilon_end: float = 0.05
+    """... and at its end"""
+    epsilon_decay_steps: int | None = None
+    """env steps over which epsilon decays (None: the whole run)"""
+
+    def validate(self) -> None:
+        require(self.hierarchy in HIERARCHIES, f"hierarchy must be one of {HIERARCHIES}, got {self.hierarchy!r}")
+        require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
+        require(self.lr > 0, "the learning rate must be positive")
+        require(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
+        require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
+        require(0 <= self.epsilon_end <= 1 and 0 <= self.epsilon_start <= 1, "epsilon must be in [0, 1]")
+        require(self.epsilon_decay_steps is not None and self.epsilon_decay_steps >= 1,
+                "epsilon_decay_steps must be positive (the registry sets it to the run's length)")
 
 
 class QNetwork(nn.Module):
     num_actions: int
+    hidden: int = 64
 
     @nn.compact
     def __call__(self, x):
-        x = nn.relu(nn.Dense(HIDDEN)(x))
-        x = nn.relu(nn.Dense(HIDDEN)(x))
+        x = nn.relu(nn.Dense(self.hidden)(x))
+        x = nn.relu(nn.Dense(self.hidden)(x))
         return nn.Dense(self.num_actions)(x)
 
 
-class DQNTrainer(Trainer):
-    """`Trainer` with discrete actions. Exploration is epsilon-greedy, epsilon decaying linearly
-    from config.explore_std_start to explore_std_end. The Q-networks' parameters live in the
-    state's actor fields (so keep_best and the checkpoints treat them as the policy)."""
+@struct.dataclass
+class DQNState:
+    q_params: dict  # {network name: params}
+    target_q_params: dict
+    opt_state: optax.OptState
 
-    def __init__(self, env: UAVLanding, config: DDPGConfig, num_envs: int, steps_per_epoch: int,
-                 kalman: KalmanConfig = KalmanConfig(), mesh=None, hierarchy: str = "single"):
-        if hierarchy not in HIERARCHIES.values():
-            raise ValueError(f"hierarchy must be one of {tuple(HIERARCHIES.values())}, got {hierarchy!r}")
-        # The actions' vertical goes through the actor-vertical path; the inputs are the Kalman estimate's.
-        config = dataclasses.replace(config, vertical="actor", filter="kalman", asymmetric=False)
-        super().__init__(env, config, num_envs, steps_per_epoch, kalman, mesh)
-        self.hierarchy = hierarchy
-        p = env.params
-        grid = np.array([(vx, vy) for vx in HORIZONTAL_SPEEDS for vy in HORIZONTAL_SPEEDS], np.float32) / p.uav_vxy_max
+
+class ActionSet:
+    """The discrete actions and how an index pair becomes the hybrid policy's 3-D action."""
+
+    def __init__(self, hierarchy: str, params: EnvParams):
+        self.hierarchy, self.params = hierarchy, params
+        grid = np.array([(vx, vy) for vx in HORIZONTAL_SPEEDS for vy in HORIZONTAL_SPEEDS], np.float32)
+        grid = grid / params.uav_vxy_max
         self.horizontal = jnp.asarray(grid)
-        self.vertical = vz_to_actor(jnp.asarray(VERTICAL_SPEEDS, jnp.float32), p)  # in the actor-vertical's units
+        self.vertical = vz_to_actor(jnp.asarray(VERTICAL_SPEEDS, jnp.float32), params)  # in the actor-vertical's units
         n_h, n_v = len(grid), len(VERTICAL_SPEEDS)
-        sizes = {"single": {"q": n_h * n_v}, "multi": {"align": n_h, "descend": n_v}}
-        self.nets = {name: QNetwork(n) for name, n in sizes[hierarchy].items()}
-        self.stored_action_size = 2  # (joint index, 0) or (alignment index, descent index)
-        self.reward_size = 2  # (Eq. 3, landing reward)
+        self.sizes = {"single": {"q": n_h * n_v}, "multi": {"align": n_h, "descend": n_v}}[hierarchy]
 
-    # Networks and the state's shapes.
-    def _init_actor(self, key):
-        keys = jax.random.split(key, len(self.nets))
-        return {name: net.init(k, jnp.zeros(self.policy.actor_input_size)) for (name, net), k in zip(self.nets.items(), keys)}
-
-    def _init_critic(self, key):
-        return {"unused": jnp.zeros(1)}  # DQN has no critic; the Q-networks are the actor's fields
-
-    def _q(self, params, x):
-        return {name: net.apply(params[name], x) for name, net in self.nets.items()}
-
-    # Acting: everything from the actor input (the Kalman estimate, scaled by INPUT_SCALE).
-    def _action(self, indices, x):
-        """The 3-D action in the hybrid policy's units for (first, second) indices."""
+    def action(self, indices, x):
+        """The 3-D action for (first, second) indices, from the actor input x (the estimate, scaled
+        by INPUT_SCALE)."""
         if self.hierarchy == "single":
             n_v = self.vertical.shape[0]
             h, v = self.horizontal[indices[0] // n_v], self.vertical[indices[0] % n_v]
             return jnp.concatenate([h, v[None]])
-        p = self.env.params
+        p = self.params
         height, dist = x[2] * INPUT_SCALE, jnp.sqrt(jnp.sum(x[:2] ** 2)) * INPUT_SCALE
         fallback = vz_to_actor(jnp.where(dist > p.lost_dist, climb_back_vz(height, p), 0.0), p)  # as Table 2 when lost
         v = jnp.where(dist < p.land_dist, self.vertical[indices[1]], fallback)
         return jnp.concatenate([self.horizontal[indices[0]], v[None]])
 
-    def _greedy(self, params, x):
-        q = self._q(params, x)
-        if self.hierarchy == "single":
+
+def make_agent(config: DQNConfig, env_params: EnvParams, kalman: KalmanConfig = KalmanConfig()) -> Agent:
+    """Exploration is epsilon-greedy; the buffer keeps the index pair (joint index, 0) or
+    (alignment index, descent index) and two rewards (Eq. 3, the landing reward)."""
+    config.validate()
+    c = config
+    # The actions' vertical goes through the actor-vertical path; the inputs are the Kalman estimate's.
+    policy = HybridPolicy(env_params, filter="kalman", kalman=kalman, vertical="actor")
+    actions = ActionSet(c.hierarchy, env_params)
+    nets = {name: QNetwork(n, c.hidden) for name, n in actions.sizes.items()}
+    opt = optax.adam(c.lr)
+
+    def q_values(params, x):
+        return {name: net.apply(params[name], x) for name, net in nets.items()}
+
+    def greedy_indices(params, x):
+        q = q_values(params, x)
+        if c.hierarchy == "single":
             return jnp.stack([jnp.argmax(q["q"], -1), jnp.zeros(x.shape[:-1], jnp.int32)], -1)
         return jnp.stack([jnp.argmax(q["align"], -1), jnp.argmax(q["descend"], -1)], -1)
 
-    def _explore(self, ts: TrainState, actor_in, belief, mode, key):
-        key_coin, key_pick = jax.random.split(key)
-        greedy = self._greedy(ts.actor_params, actor_in)
-        sizes = jnp.array([net.num_actions for net in self.nets.values()] + [1] * (2 - len(self.nets)))
-        random_pick = (jax.random.uniform(key_pick, greedy.shape) * sizes).astype(jnp.int32)
-        explore = jax.random.uniform(key_coin, greedy.shape) < self.explore_std(ts.env_steps)
-        indices = jnp.where(explore, jnp.minimum(random_pick, sizes - 1), greedy)
-        action = jax.vmap(self._action)(indices, actor_in)
-        return jax.vmap(self.policy.command)(action, belief, mode), indices.astype(jnp.float32)
+    def init(keys) -> DQNState:
+        keys = jax.random.split(keys[0], len(nets))
+        params = {name: net.init(k, jnp.zeros(policy.actor_input_size)) for (name, net), k in zip(nets.items(), keys)}
+        return DQNState(q_params=params, target_q_params=params, opt_state=opt.init(params))
 
-    def _reward_and_discount(self, stepped):
+    def explore(state: DQNState, actor_in, belief, mode, env_steps, key):
+        key_coin, key_pick = jax.random.split(key)
+        greedy = greedy_indices(state.q_params, actor_in)
+        sizes = jnp.array(list(actions.sizes.values()) + [1] * (2 - len(nets)))
+        random_pick = (jax.random.uniform(key_pick, greedy.shape) * sizes).astype(jnp.int32)
+        epsilon = decaying(env_steps, c.epsilon_start, c.epsilon_end, c.epsilon_decay_steps)
+        explore = jax.random.uniform(key_coin, greedy.shape) < epsilon
+        indices = jnp.where(explore, jnp.minimum(random_pick, sizes - 1), greedy)
+        action = jax.vmap(actions.action)(indices, actor_in)
+        return jax.vmap(policy.command)(action, belief, mode), indices.astype(jnp.float32)
+
+    def reward(stepped):
         """(Eq. 3, landing reward) and their discounts (a crash ends both; a landing the second)."""
         crash, landing = stepped.metrics["crash"], stepped.metrics["success"]
-        reward = jnp.stack([stepped.reward, self._landing_reward(stepped)], -1)
-        return reward, jnp.stack([1.0 - crash, 1.0 - crash - landing], -1)
+        rewards = jnp.stack([stepped.reward, landing_reward(stepped, env_params)], -1)
+        return rewards, jnp.stack([1.0 - crash, 1.0 - crash - landing], -1)
 
-    # Learning.
-    def _update(self, ts: TrainState, key):
+    def update(state: DQNState, batch, key):
         """One double-DQN update of every network: the online network picks the next action, the
         target network values it; each learns from its own reward, on the transitions it acted in
         (the descent DQN: those that began within land_dist)."""
-        c = self.config
-        batch = self._sample(ts, key)
         index = batch.action.astype(jnp.int32)
         every = jnp.ones(batch.reward.shape[0])
-        if self.hierarchy == "single":  # (network, reward/discount column, action column, mask)
+        if c.hierarchy == "single":  # (network, reward/discount column, action column, mask)
             plan = [("q", 1, 0, every)]
         else:
-            aligned = jnp.sqrt(jnp.sum(batch.actor_obs[:, :2] ** 2, -1)) * INPUT_SCALE < self.env.params.land_dist
+            aligned = jnp.sqrt(jnp.sum(batch.actor_obs[:, :2] ** 2, -1)) * INPUT_SCALE < env_params.land_dist
             plan = [("align", 0, 0, every), ("descend", 1, 1, aligned.astype(jnp.float32))]
 
         def loss_fn(params):
-            q, next_online = self._q(params, batch.actor_obs), self._q(params, batch.next_actor_obs)
-            next_target = self._q(ts.target_actor_params, batch.next_actor_obs)
+            q, next_online = q_values(params, batch.actor_obs), q_values(params, batch.next_actor_obs)
+            next_target = q_values(state.target_q_params, batch.next_actor_obs)
             total, q_mean = 0.0, 0.0
             for name, column, a, mask in plan:
                 best_next = jnp.argmax(next_online[name], -1)[:, None]
@@ -146,16 +184,13 @@ class DQNTrainer(Trainer):
                 q_mean = q_mean + chosen.mean() / len(plan)
             return total, q_mean
 
-        (loss, q_mean), grads = jax.value_and_grad(loss_fn, has_aux=True)(ts.actor_params)
-        updates, opt_state = self.actor_opt.update(grads, ts.actor_opt_state)
-        params = optax.apply_updates(ts.actor_params, updates)
-        ts = ts.replace(actor_params=params, actor_opt_state=opt_state, updates=ts.updates + 1,
-                        target_actor_params=soft_update(ts.target_actor_params, params, c.tau))
-        return ts, dict(critic_loss=loss, actor_loss=jnp.float32(0), q=q_mean)
+        (loss, q_mean), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.q_params)
+        updates, opt_state = opt.update(grads, state.opt_state)
+        params = optax.apply_updates(state.q_params, updates)
+        return DQNState(q_params=params, target_q_params=soft_update(state.target_q_params, params, c.tau),
+                        opt_state=opt_state), dict(q_loss=loss, q=q_mean)
 
-    # Using the learned policy.
-    def controller(self, actor_params, env: UAVLanding | None = None) -> Controller:
-        """The greedy policy for rollouts on `env` (action_dims=3), through the hybrid controller."""
-        env = env if env is not None else self.env
-        act = lambda x: self._action(self._greedy(actor_params, x), x)  # noqa: E731
-        return hybrid_controller(env, self.policy, act)
+    return Agent(policy=policy, init=init, explore=explore,
+                 greedy=lambda params, x: actions.action(greedy_indices(params, x), x),
+                 policy_params=lambda state: state.q_params, reward=reward, update=update,
+                 loss_names=("q_loss", "q"), stored_action_size=2, reward_size=2)

@@ -31,6 +31,7 @@ from uavland_jax.env.uav_landing import SimState, UAVLanding, observed_height_di
 FILTERS = ("kalman", "none")
 VERTICALS = ("rules", "fixed", "actor")
 FIXED_DESCENT = 1.0  # m/s, the "fixed" vertical's descent while aligned (within land_dist)
+CRITIC_STATE_SIZE = 8  # the true relative state critic_state_input gives
 INPUT_SCALE = 5.0  # m and m/s: typical relative distances and speeds, to keep network inputs near 1
 
 
@@ -58,6 +59,10 @@ class HybridPolicy:
     @property
     def actor_input_size(self) -> int:
         return 8 if self.filter == "kalman" else 12
+
+    def critic_input_size(self, sees_state: bool) -> int:
+        """The critic's input: the actor's, after the true state when it sees that (training only)."""
+        return self.actor_input_size + (CRITIC_STATE_SIZE if sees_state else 0)
 
     def perceive_first(self, obs) -> KalmanState:
         belief = kalman_init(obs, self.params, self.kalman)
@@ -89,7 +94,8 @@ class HybridPolicy:
         if self.vertical == "actor":
             vz = actor_to_vz(action[2], p)
         elif self.vertical == "fixed":  # climbs back when lost, as Table 2 does
-            vz = jnp.where(dist < p.land_dist, -FIXED_DESCENT, jnp.where(dist > p.lost_dist, climb_back_vz(height, p), 0.0))
+            held = jnp.where(dist > p.lost_dist, climb_back_vz(height, p), 0.0)
+            vz = jnp.where(dist < p.land_dist, -FIXED_DESCENT, held)
         else:
             vz = landing_vz(height, dist, p)
         vz = jnp.where(mode == TRACKING, 0.0, vz)
@@ -138,9 +144,6 @@ def critic_state_input(sim: SimState) -> jax.Array:
     rel = sim.plat_pos[:2] - sim.uav_pos[:2]
     height = sim.uav_pos[2:3] - sim.plat_pos[2:3]
     return jnp.concatenate([rel, height, sim.uav_vel, sim.plat_vel[:2]]) / INPUT_SCALE
-
-
-CRITIC_STATE_SIZE = 8
 
 
 def hybrid_controller(env: UAVLanding, policy: HybridPolicy, actor: Callable) -> Controller:

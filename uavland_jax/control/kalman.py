@@ -46,7 +46,8 @@ class KalmanConfig:
     floor_std: float = 0.01  # m, m/s: keeps sigma = 0 well conditioned (the filter then follows the sensor)
     noise_prior_std: float = 1.0  # m, m/s: the noise estimate before any reading ...
     noise_prior_count: float = 4.0  # ... weighted as this many noise samples (6 come with each reading)
-    noise_inflation: float = 1.5  # the filter's sigma is this times the estimate (overstating costs less than understating)
+    # The filter's sigma is this times the estimate (overstating costs less than understating).
+    noise_inflation: float = 1.5
     platform_top: float | None = 0.0  # m: the landing surface's known height (ground vehicle), None: estimate it
     known_start: bool = True  # the UAV knows it starts at rest at params.start_altitude (§4.3)
 

@@ -18,7 +18,8 @@ from uavland_jax.control.pid import gains_table, pid_init, pid_velocity
 from uavland_jax.env.uav_landing import UAVLanding
 
 
-def pid_kf_controller(env: UAVLanding, kalman: KalmanConfig = KalmanConfig(), derivative_tau: float = 2.0) -> Controller:
+def pid_kf_controller(env: UAVLanding, kalman: KalmanConfig = KalmanConfig(),
+                      derivative_tau: float = 2.0) -> Controller:
     """Table A1's gains for the episode's trajectory, on the filtered 12-value estimate."""
     if env.params.action_dims != 3:
         raise ValueError("the filtered PID needs an env with action_dims=3 (it gives vz itself)")

@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Sequence
 
+from uavland_jax.checks import require
+
 MODES = ("landing", "tracking")  # an episode's task, EpisodeParams.mode indexes this tuple
 LANDING, TRACKING = 0, 1
 
@@ -88,10 +90,6 @@ class EnvParams:
     def validate(self) -> None:
         from uavland_jax.env.trajectories import registered_trajectories
 
-        def require(ok: bool, message: str) -> None:
-            if not ok:
-                raise ValueError(message)
-
         require(len(self.mode) > 0, "mode must name at least one task")
         for mode in self.mode:
             require(mode in MODES, f"mode must be one of {MODES}, got {mode!r}")
@@ -119,16 +117,19 @@ class EnvParams:
         require(self.random2_theta > 0 and self.random2_sigma >= 0, "random2_theta > 0 and random2_sigma >= 0 required")
         require(len(self.noise_std) > 0, "noise_std needs at least one value")
         for sigma in self.noise_std:
-            require(sigma >= 0 and sigma == sigma and sigma != float("inf"), f"noise_std must be finite and >= 0, got {sigma}")
+            require(sigma >= 0 and sigma == sigma and sigma != float("inf"),
+                    f"noise_std must be finite and >= 0, got {sigma}")
         require(len(self.window_len) > 0, "window_len needs at least one value")
         for length in self.window_len:
             require(
                 0 <= length <= self.max_steps - 1,
                 f"window_len must be in [0, max_steps - 1 = {self.max_steps - 1}], got {length}",
             )
-        require(self.landing_window_latest >= 1, f"landing_window_latest must be at least 1, got {self.landing_window_latest}")
+        require(self.landing_window_latest >= 1,
+                f"landing_window_latest must be at least 1, got {self.landing_window_latest}")
         require(0 <= self.dropout_prob < 1, f"dropout_prob must be in [0, 1), got {self.dropout_prob}")
-        require(0 <= self.latency_steps < self.max_steps, f"latency_steps must be in [0, max_steps), got {self.latency_steps}")
+        require(0 <= self.latency_steps < self.max_steps,
+                f"latency_steps must be in [0, max_steps), got {self.latency_steps}")
         require(0 < self.land_dist < self.track_dist <= self.lost_dist, "need 0 < land_dist < track_dist <= lost_dist")
         require(self.land_height > 0, "land_height must be positive")
 

@@ -41,8 +41,8 @@ def noisy_reading(true_obs, gauss, noise_std, params: EnvParams):
 
 def sense(queue, held, true_obs, gauss, noise_std, hold, params: EnvParams):
     """One observation. `queue` holds the latency_steps noisy readings not yet released (shape
-    (max(latency_steps, 1), 12), unused without latency); `held` is the previous observation, repeated when `hold` is true.
-    Returns (queue, obs)."""
+    (max(latency_steps, 1), 12), unused without latency); `held` is the previous observation,
+    repeated when `hold` is true. Returns (queue, obs)."""
     reading = noisy_reading(true_obs, gauss, noise_std, params)
     if params.latency_steps:
         released = queue[0]

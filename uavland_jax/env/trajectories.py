@@ -8,8 +8,9 @@ A trajectory is two pure JAX functions over the platform's horizontal state (m, 
 `u` holds independent U(0, 1) draws (INIT_RANDOMS for init, STEP_RANDOMS for step), `pos` and
 `vel` have shape (2,), `aux` is the trajectory's private state of shape (AUX_SIZE,), `params`
 the env's EnvParams. (`uavland_jax.env.random.normal(u)` gives Gaussians, at a price: on CPU an
-inverse CDF in the step costs more than the rest of a trajectory.) `step` returns the velocity for the next dt; the environment then clips it to
-the platform's speed limits, reflects it at the arena walls and integrates the position.
+inverse CDF in the step costs more than the rest of a trajectory.) `step` returns the velocity for
+the next dt; the environment then clips it to the platform's speed limits, reflects it at the
+arena walls and integrates the position.
 `register_trajectory` adds a trajectory by name; environments built afterwards can use it.
 """
 
@@ -139,3 +140,6 @@ register_trajectory("linear", linear_init, linear_step)
 register_trajectory("circular", circular_init, circular_step)
 register_trajectory("random1", random1_init, random1_step)
 register_trajectory("random2", random2_init, random2_step)
+
+# The paper's four (Table A1), in the order their gains, tables and indices use.
+PAPER_TRAJECTORIES = registered_trajectories()

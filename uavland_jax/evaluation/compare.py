@@ -6,9 +6,9 @@ from __future__ import annotations
 
 from typing import Callable
 
-from uavland_jax.env import EnvParams
+from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams
 from uavland_jax.evaluation.paper import paper_results
-from uavland_jax.evaluation.protocols import TRAJECTORIES, Condition, Evaluator, landing_summary
+from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary
 from uavland_jax.evaluation.report import PAPER, Table, _outcomes
 
 FIG10_SPEED = 3.0  # m/s, the platform's straight-line speed in Fig. 10
@@ -21,8 +21,9 @@ def compare(controllers: dict[str, Callable], episodes: int, seed: int, sigmas=(
             env_params: EnvParams | None = None, mesh=None) -> dict:
     """Landing summaries: results["fig10"][name] and results["landing"][name][trajectory][sigma]."""
     base = env_params or EnvParams()
-    line = Evaluator(controllers, episodes, seed, ("linear",), base.replace(linear_speed=(FIG10_SPEED, FIG10_SPEED)), mesh)
-    four = Evaluator(controllers, episodes, seed, TRAJECTORIES, base, mesh)
+    fig10_line = base.replace(linear_speed=(FIG10_SPEED, FIG10_SPEED))
+    line = Evaluator(controllers, episodes, seed, ("linear",), fig10_line, mesh)
+    four = Evaluator(controllers, episodes, seed, PAPER_TRAJECTORIES, base, mesh)
     results = {"fig10": {}, "landing": {}, "sigmas": list(sigmas), "episodes": episodes, "seed": seed}
     for name in controllers:
         metrics, _ = line.run(name, Condition("landing", 0.0))
@@ -30,7 +31,8 @@ def compare(controllers: dict[str, Callable], episodes: int, seed: int, sigmas=(
         for sigma in sigmas:
             metrics, _ = four.run(name, Condition("landing", sigma))
             for trajectory, m in four.per_trajectory(metrics).items():
-                results["landing"].setdefault(name, {}).setdefault(trajectory, {})[str(float(sigma))] = landing_summary(m)
+                cells = results["landing"].setdefault(name, {}).setdefault(trajectory, {})
+                cells[str(float(sigma))] = landing_summary(m)
     return results
 
 
@@ -38,17 +40,18 @@ def comparison_table(results: dict, train_seconds: dict[str, float | None]) -> T
     """One row per controller (with its training wall time, where it has one), then the paper's."""
     sigmas = [str(float(s)) for s in results["sigmas"]]
     header = ["controller", "source", f"Fig. 10: line at {FIG10_SPEED:g} m/s"]
-    header += [f"{t} sigma {float(s):g}" for s in sigmas for t in TRAJECTORIES] + ["training (s)"]
+    header += [f"{t} sigma {float(s):g}" for s in sigmas for t in PAPER_TRAJECTORIES] + ["training (s)"]
     rows = []
     for name, fig10 in results["fig10"].items():
-        cells = [_outcomes(results["landing"][name][t][s]) for s in sigmas for t in TRAJECTORIES]
+        cells = [_outcomes(results["landing"][name][t][s]) for s in sigmas for t in PAPER_TRAJECTORIES]
         seconds = train_seconds.get(name)
         rows.append([name, "ours", _outcomes(fig10), *cells, "-" if seconds is None else f"{seconds:.0f}"])
     paper = paper_results()
     fig10, table5 = paper["fig10_landing_line_3ms"], paper["table5_landing"]
     for label, fig10_key, table5_key in _PAPER_ROWS:
         landing = table5[table5_key] if table5_key else None  # sigma 0 only
-        cells = [f"{landing[i]:g}" if landing and s == "0.0" else "" for s in sigmas for i in range(len(TRAJECTORIES))]
+        cells = [f"{landing[i]:g}" if landing and s == "0.0" else ""
+                 for s in sigmas for i in range(len(PAPER_TRAJECTORIES))]
         rows.append([label, PAPER, f"{fig10[fig10_key]:g}" if fig10_key else "", *cells, ""])
     return Table("comparison", f"Landing success [99.7 % Wilson] / crash / timeout (%) of every controller, "
                  f"{results['episodes']} episodes a cell; the paper's Fig. 10 and Table 5 (landing success, 100 "

@@ -14,14 +14,48 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from uavland_jax.env import EnvParams, EpisodeParams, UAVLanding
-from uavland_jax.env.params import MODES
+from uavland_jax.control.base import Controller
+from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, EpisodeParams, UAVLanding
+from uavland_jax.env.params import LANDING, MODES, TRACKING
 from uavland_jax.env.sensors import window_start
 from uavland_jax.evaluation.intervals import mean_interval, wilson_interval
 from uavland_jax.evaluation.metrics import episode_metrics
 from uavland_jax.rollout import record_everything, record_metrics, rollout
 
-TRAJECTORIES = ("linear", "circular", "random1", "random2")
+
+def episode_batch(params: EnvParams, trajectory, noise_std, mode, window_len=0, window_u=0.0) -> EpisodeParams:
+    """The per-episode parameters of a batch of evaluation episodes, from per-episode arrays
+    (scalars broadcast to `trajectory`'s shape): the one place they are laid out. A window starts
+    where the env's rule puts it, from the U(0, 1) draw `window_u`."""
+    trajectory = jnp.asarray(trajectory, jnp.int32)
+    as_batch = lambda x, dtype: jnp.broadcast_to(jnp.asarray(x, dtype), trajectory.shape)  # noqa: E731
+    mode, window_len = as_batch(mode, jnp.int32), as_batch(window_len, jnp.int32)
+    return EpisodeParams(trajectory=trajectory, noise_std=as_batch(noise_std, jnp.float32), window_len=window_len,
+                         window_start=window_start(as_batch(window_u, jnp.float32), window_len, mode, params),
+                         mode=mode)
+
+
+def task_grid(env: UAVLanding, controller: Controller, key, sigmas, episodes: int, modes=(LANDING, TRACKING),
+              mesh=None):
+    """Greedy scores per (task in `modes`, trajectory of `env`, sigma), each over `episodes` fresh
+    episodes, no intermittent window, all in one rollout (jittable; train.py's periodic
+    evaluation): the landing success fraction of landing episodes, the tracking success rate
+    (fraction of steps within track_dist) of tracking ones. Shape (modes, trajectories, sigmas)."""
+    num_m, num_t, num_s = len(modes), len(env.trajectory_names), len(sigmas)
+    mode, traj, sig = jnp.meshgrid(jnp.asarray(modes, jnp.int32), jnp.arange(num_t),
+                                   jnp.asarray(sigmas, jnp.float32), indexing="ij")
+    n = num_m * num_t * num_s * episodes
+    batch = episode_batch(env.params, jnp.repeat(traj.reshape(-1), episodes), jnp.repeat(sig.reshape(-1), episodes),
+                          jnp.repeat(mode.reshape(-1), episodes))
+    mesh = mesh if mesh is not None and n % mesh.size == 0 else None
+    metrics = episode_metrics(rollout(env, controller, key, n, env.params.max_steps, batch, mesh=mesh))
+    score = jnp.where(batch.mode == TRACKING, metrics["tsr"] / 100.0, metrics["landed"])
+    return score.reshape(num_m, num_t, num_s, episodes).mean(-1)
+
+
+def landing_grid(env: UAVLanding, controller: Controller, key, sigmas, episodes: int, mesh=None):
+    """Landing success (fraction) per (trajectory of `env`, sigma). Shape (trajectories, sigmas)."""
+    return task_grid(env, controller, key, sigmas, episodes, modes=(LANDING,), mesh=mesh)[0]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,7 +77,7 @@ class Evaluator:
     hybrid policy's rules and the PID's Table 2 both run outside the env."""
 
     def __init__(self, controllers: dict[str, Callable], episodes: int, seed: int = 0,
-                 trajectories=TRAJECTORIES, env_params: EnvParams | None = None, mesh=None):
+                 trajectories=PAPER_TRAJECTORIES, env_params: EnvParams | None = None, mesh=None):
         self.controllers, self.episodes, self.seed = controllers, episodes, seed
         # Split the episodes over the mesh's devices when they divide evenly (else one device).
         self.mesh = mesh if mesh is not None and (len(trajectories) * episodes) % mesh.size == 0 else None
@@ -57,13 +91,9 @@ class Evaluator:
         key = jax.random.fold_in(jax.random.key(self.seed), condition.key_index)
         key_reset, key_window = jax.random.split(key)
         n = len(self.trajectories) * self.episodes
-        window_len = jnp.full(n, condition.window_len, jnp.int32)
-        mode = jnp.full(n, MODES.index(condition.mode), jnp.int32)
-        start = window_start(jax.random.uniform(key_window, (n,)), window_len, mode, self.env.params)
-        return key_reset, EpisodeParams(
-            trajectory=jnp.repeat(jnp.arange(len(self.trajectories), dtype=jnp.int32), self.episodes),
-            noise_std=jnp.full(n, condition.sigma, jnp.float32),
-            window_len=window_len, window_start=start, mode=mode)
+        return key_reset, episode_batch(
+            self.env.params, jnp.repeat(jnp.arange(len(self.trajectories)), self.episodes), condition.sigma,
+            MODES.index(condition.mode), condition.window_len, jax.random.uniform(key_window, (n,)))
 
     def _run(self, name: str, dump: bool):
         cache_key = (name, dump)
@@ -86,7 +116,8 @@ class Evaluator:
         key, episodes = self.episodes_of(condition)
         metrics, records = self._run(name, dump)(key, episodes)
         metrics = {k: np.asarray(v) for k, v in metrics.items()}
-        metrics["window_seen"] = (np.asarray(episodes.window_len) > 0) & (np.asarray(episodes.window_start) <= metrics["steps"])
+        window_len, start = np.asarray(episodes.window_len), np.asarray(episodes.window_start)
+        metrics["window_seen"] = (window_len > 0) & (start <= metrics["steps"])
         if records is not None:
             records = {k: np.asarray(v) for k, v in records.items()}
             records["trajectory"] = np.asarray(episodes.trajectory)

@@ -70,23 +70,34 @@ def tracking_table(results: dict, section: str, paper_table: str | None, name: s
     return Table(name, title, header, rows)
 
 
+SUCCESS = "landing success (%) [99.7 % Wilson]"
+
+
+def _outcome_cells(s: dict) -> list[str]:
+    """Success [interval], crash and timeout rates of a landing summary."""
+    return [_rate(s), f"{s['crash_rate']:.1f}", f"{s['timeout_rate']:.1f}"]
+
+
 def landing_table(results: dict, section: str, name: str, title: str, with_paper: bool) -> Table:
-    header = ["trajectory", "controller", "landing success (%) [99.7 % Wilson]", "crashes (%)", "timeouts (%)", "episodes"]
+    header = ["trajectory", "controller", SUCCESS, "crashes (%)", "timeouts (%)", "episodes"]
     paper = paper_results()
     rows = []
     for controller, per_traj in results[section].items():
         for trajectory, s in per_traj.items():
-            rows.append([trajectory, controller, _rate(s), f"{s['crash_rate']:.1f}", f"{s['timeout_rate']:.1f}", s["episodes"]])
+            rows.append([trajectory, controller, *_outcome_cells(s), s["episodes"]])
             if with_paper and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
                 t = paper["trajectories"].index(trajectory)
-                rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}",
-                             f"{paper['table5_landing'][controller][t]:g}", "", "", paper["table5_landing"]["episodes"]])
+                published = paper["table5_landing"]
+                rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}", f"{published[controller][t]:g}", "", "",
+                             published["episodes"]])
     return Table(name, title, header, rows)
 
 
-def noise_table(results: dict, metric: str, paper_table: str | None, name: str, title: str, section: str = "noise") -> Table:
+def noise_table(results: dict, metric: str, paper_table: str | None, name: str, title: str,
+                section: str = "noise") -> Table:
     paper = paper_results()
-    sigmas = sorted({s for per_traj in results[section].values() for cells in per_traj.values() for s in cells}, key=float)
+    sigmas = sorted({s for per_traj in results[section].values() for cells in per_traj.values() for s in cells},
+                    key=float)
     header = ["trajectory", "controller"] + [f"sigma {float(s):g}" for s in sigmas]
     rows = []
     for controller, per_traj in results[section].items():
@@ -105,13 +116,13 @@ def noise_table(results: dict, metric: str, paper_table: str | None, name: str, 
 def landing_noise_table(results: dict, section: str, name: str, title: str, window: bool = False) -> Table:
     """One row per (trajectory, controller, sigma): success, crash and timeout rates; with
     `window`, the share of episodes that lived to their window's first held reading."""
-    header = ["trajectory", "controller", "sigma", "landing success (%) [99.7 % Wilson]", "crashes (%)", "timeouts (%)"]
+    header = ["trajectory", "controller", "sigma", SUCCESS, "crashes (%)", "timeouts (%)"]
     header += ["window seen (%)"] * window + ["episodes"]
     rows = []
     for controller, per_traj in results[section].items():
         for trajectory, cells in per_traj.items():
             for sigma, s in sorted(cells.items(), key=lambda item: float(item[0])):
-                row = [trajectory, controller, f"{float(sigma):g}", _rate(s), f"{s['crash_rate']:.1f}", f"{s['timeout_rate']:.1f}"]
+                row = [trajectory, controller, f"{float(sigma):g}", *_outcome_cells(s)]
                 rows.append(row + [f"{s['window_seen_rate']:.1f}"] * window + [s["episodes"]])
     return Table(name, title, header, rows)
 
@@ -124,13 +135,16 @@ def all_tables(results: dict) -> list[Table]:
         tracking_table(results, "intermittent", "table4_intermittent", "table4_intermittent",
                        f"Table 4: tracking with an intermittent window of L = {window} steps, sigma 0"),
         landing_table(results, "landing", "table5_landing", "Table 5: landing success at sigma 0", True),
-        noise_table(results, "rmse_x", "tableA2_rmse_x", "tableA2_rmse_x", "Table A2 / Fig. 8a: tracking RMSE x (m) under sensor noise"),
-        noise_table(results, "rmse_y", "tableA3_rmse_y", "tableA3_rmse_y", "Table A3 / Fig. 8b: tracking RMSE y (m) under sensor noise"),
+        noise_table(results, "rmse_x", "tableA2_rmse_x", "tableA2_rmse_x",
+                    "Table A2 / Fig. 8a: tracking RMSE x (m) under sensor noise"),
+        noise_table(results, "rmse_y", "tableA3_rmse_y", "tableA3_rmse_y",
+                    "Table A3 / Fig. 8b: tracking RMSE y (m) under sensor noise"),
         noise_table(results, "tsr", "tableA4_tsr", "tableA4_tsr", "Table A4 / Fig. 8c: TSR (%) under sensor noise"),
         landing_noise_table(results, "landing_noise", "landing_noise", "Beyond the paper: landing under sensor noise"),
         landing_noise_table(results, "landing_intermittent", "landing_intermittent",
                             f"Beyond the paper: landing with an intermittent window of L = {window} steps "
-                            f"(starting in the first {results['meta']['landing_window_latest']} steps) under sensor noise",
+                            f"(starting in the first {results['meta']['landing_window_latest']} steps) "
+                            "under sensor noise",
                             window=True),
     ]
     if results.get("width"):

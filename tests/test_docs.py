@@ -1,0 +1,69 @@
+"""The docs stay true: every relative link in the README and docs/ resolves inside the
+repository, and docs/cli.md is the scripts' current --help (rewrite it with
+`python tests/test_docs.py`)."""
+
+import contextlib
+import io
+import os
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+LINK = re.compile(r"\]\(([^)\s]+)\)")
+CLI_DOC = ROOT / "docs" / "cli.md"
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_relative_links_resolve_inside_the_repository(doc):
+    for target in LINK.findall(doc.read_text()):
+        if "://" in target or target.startswith(("#", "mailto:")):
+            continue
+        path = (doc.parent / target.split("#")[0]).resolve()
+        assert path.exists(), f"{doc.name} links {target}, which does not exist"
+        assert ROOT in path.parents, f"{doc.name} links {target}, outside the repository"
+
+
+def help_text(main) -> str:
+    """What `main(["--help"])` prints, at a fixed width."""
+    out, width = io.StringIO(), os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "100"
+    try:
+        with contextlib.redirect_stdout(out), pytest.raises(SystemExit):
+            main(["--help"])
+    finally:
+        os.environ.pop("COLUMNS") if width is None else os.environ.update(COLUMNS=width)
+    return "\n".join(line.rstrip() for line in out.getvalue().strip().splitlines())
+
+
+def cli_reference() -> str:
+    sys.path.insert(0, str(ROOT))
+    import eval as eval_script
+    import train as train_script
+
+    parts = ["# Command-line reference\n",
+             "Every flag of the two scripts, as their `--help` prints it. `train.py`'s `--ddpg.*` and `--dqn.*`",
+             "defaults are the chosen `--algo`'s (`python train.py --help --algo td3` shows TD3's); the defaults",
+             "below are `--algo ddpg`'s.\n"]
+    for name, main in (("train.py", train_script.main), ("eval.py", eval_script.main)):
+        parts += [f"## `{name}`\n", "```", help_text(main), "```\n"]
+    return "\n".join(parts)
+
+
+def flags(text: str) -> list[str]:
+    return re.findall(r"^\s*(--[\w.-]+)", text, re.MULTILINE)
+
+
+def test_cli_reference_is_current():
+    """The same flags in the same order (the help's layout depends on the terminal)."""
+    expected = flags(cli_reference())
+    assert "--ddpg.gamma" in expected and "--dqn.lr" in expected and "--episodes" in expected
+    assert flags(CLI_DOC.read_text()) == expected, "docs/cli.md is stale: run python tests/test_docs.py"
+
+
+if __name__ == "__main__":
+    CLI_DOC.write_text(cli_reference())
+    print(f"wrote {CLI_DOC}")

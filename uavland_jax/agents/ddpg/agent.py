@@ -1,0 +1,188 @@
+"""DDPG (§3.2) for the hybrid strategy, as an `Agent` of the off-policy loop: the actor flies
+(vx, vy) with Eq. 6's decaying Gaussian exploration, Table 2 (or another vertical, hybrid.py)
+flies vz; the critic learns Eq. 7, the actor Eq. 8, the targets follow Eq. 9. TD3 is the same
+agent with twin critics, a policy delay and target smoothing."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from uavland_jax.agents.ddpg.losses import actor_loss, critic_loss, soft_update, td3_critic_loss
+from uavland_jax.agents.ddpg.networks import Actor, Critic
+from uavland_jax.agents.off_policy import Agent
+from uavland_jax.checks import require
+from uavland_jax.control.hybrid import FILTERS, VERTICALS, HybridPolicy
+from uavland_jax.control.kalman import KalmanConfig
+from uavland_jax.env.params import EnvParams
+
+TERMINALS = ("none", "crash", "both")
+REWARDS = ("env", "landing")
+# The "landing" reward (for a vertical the actor flies; see docs/modelling.md): Eq. 3, plus up to
+# 10 a step for being low while aligned, a landing bonus worth tracking at 20 a step for ever at
+# gamma 0.95, and a crash penalty.
+DESCENT_REWARD, LANDING_BONUS, CRASH_PENALTY = 10.0, 400.0, 100.0
+# The paper's variant of the hybrid (train.py --faithful): memoryless raw readings, a symmetric
+# critic, no vertical priority.
+FAITHFUL_CHANGES = dict(filter="none", asymmetric=False, vertical_priority=False)
+
+
+@dataclasses.dataclass(frozen=True)
+class DDPGConfig:
+    """Hyperparameters of DDPG (§3.2) and of what the actor and critic see."""
+
+    hidden: int = 30
+    """width of FC1 and FC3 (Table 1; Appendix C also uses 24 and 36)"""
+    actor_lr: float = 1e-3
+    """Adam learning rate of the actor"""
+    critic_lr: float = 1e-3
+    """Adam learning rate of the critic"""
+    gamma: float = 0.95
+    """discount per 0.05 s step"""
+    tau: float = 0.005
+    """soft target update (Eq. 9)"""
+    explore_std_start: float = 0.3
+    """Eq. 6: Gaussian action noise, in units of the [-1, 1] action, at the start of its decay"""
+    explore_std_end: float = 0.05
+    """... and at its end"""
+    explore_decay_steps: int | None = None
+    """env steps over which the noise decays linearly (None: the whole run)"""
+    filter: Literal[FILTERS] = "kalman"
+    """what the actor and rules read: kalman (the filter's estimate) or none (raw readings, the paper)"""
+    asymmetric: bool = True
+    """the critic also sees the true state (training only)"""
+    vertical_priority: bool = True
+    """horizontal commands leave Table 2's vz its share of the acceleration bound"""
+    terminal: Literal[TERMINALS] = "crash"
+    """episode ends that stop bootstrapping: none, crash or both (docs/modelling.md)"""
+    vertical: Literal[VERTICALS] = "rules"
+    """who flies vz: Table 2 (rules), a fixed descent when aligned (fixed), or the actor"""
+    reward: Literal[REWARDS] = "env"
+    """env (Eq. 3) or landing (Eq. 3 with descent shaping, landing bonus, crash penalty)"""
+    twin_critics: bool = False
+    """TD3: two critics, the target takes their minimum"""
+    policy_delay: int = 1
+    """TD3: actor and target updates every policy_delay critic updates"""
+    target_noise: float = 0.0
+    """TD3: std of the clipped noise on the target action (policy smoothing)"""
+    target_noise_clip: float = 0.5
+    """TD3: the clip of that noise"""
+
+    def validate(self) -> None:
+        require(self.filter in FILTERS, f"filter must be one of {FILTERS}, got {self.filter!r}")
+        require(self.vertical in VERTICALS, f"vertical must be one of {VERTICALS}, got {self.vertical!r}")
+        require(self.terminal in TERMINALS, f"terminal must be one of {TERMINALS}, got {self.terminal!r}")
+        require(self.reward in REWARDS, f"reward must be one of {REWARDS}, got {self.reward!r}")
+        require(self.policy_delay >= 1, f"policy_delay must be positive, got {self.policy_delay}")
+        require(self.target_noise >= 0 and self.target_noise_clip >= 0, "target noise must be >= 0")
+        require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
+        require(self.actor_lr > 0 and self.critic_lr > 0, "learning rates must be positive")
+        require(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
+        require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
+        require(self.explore_std_start >= 0 and self.explore_std_end >= 0, "exploration noise must be >= 0")
+        require(self.explore_decay_steps is not None and self.explore_decay_steps >= 1,
+                "explore_decay_steps must be positive (the registry sets it to the run's length)")
+
+
+@struct.dataclass
+class DDPGState:
+    actor_params: dict
+    critic_params: dict  # with twin critics, two stacked on a leading axis
+    target_actor_params: dict
+    target_critic_params: dict
+    actor_opt_state: optax.OptState
+    critic_opt_state: optax.OptState
+    updates: jax.Array  # int32, critic updates done (the policy delay counts them)
+
+
+def decaying(env_steps, start: float, end: float, decay_steps: int):
+    """Linear decay from `start` to `end` over `decay_steps` env steps, then flat."""
+    frac = jnp.minimum(env_steps / decay_steps, 1.0)
+    return start + frac * (end - start)
+
+
+def landing_reward(stepped, params: EnvParams):
+    """Eq. 3 with descent shaping, a landing bonus and a crash penalty (the "landing" reward)."""
+    m = stepped.metrics
+    low = 1.0 - jnp.clip(m["height"] / params.start_altitude, 0.0, 1.0)
+    return (stepped.reward + DESCENT_REWARD * (m["dist"] < params.land_dist) * low
+            + LANDING_BONUS * m["success"] - CRASH_PENALTY * m["crash"])
+
+
+def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig = KalmanConfig()) -> Agent:
+    config.validate()
+    c = config
+    policy = HybridPolicy(env_params, filter=c.filter, kalman=kalman, vertical_priority=c.vertical_priority,
+                          vertical=c.vertical)
+    actor, critic = Actor(hidden=c.hidden, action_size=policy.action_size), Critic(hidden=c.hidden)
+    actor_opt, critic_opt = optax.adam(c.actor_lr), optax.adam(c.critic_lr)
+    critic_input_size = policy.critic_input_size(c.asymmetric)
+
+    def init(keys) -> DDPGState:
+        key_actor, key_critic = keys
+        actor_params = actor.init(key_actor, jnp.zeros(policy.actor_input_size))
+        init_critic = lambda k: critic.init(k, jnp.zeros(critic_input_size), jnp.zeros(policy.action_size))  # noqa: E731
+        if c.twin_critics:
+            critic_params = jax.vmap(init_critic)(jax.random.split(key_critic))
+        else:
+            critic_params = init_critic(key_critic)
+        return DDPGState(actor_params=actor_params, critic_params=critic_params, target_actor_params=actor_params,
+                         target_critic_params=critic_params, actor_opt_state=actor_opt.init(actor_params),
+                         critic_opt_state=critic_opt.init(critic_params), updates=jnp.zeros((), jnp.int32))
+
+    def explore(state: DDPGState, actor_in, belief, mode, env_steps, key):
+        """Eq. 6's Gaussian noise on the actor's action; the buffer keeps the action the command flies."""
+        action = actor.apply(state.actor_params, actor_in)
+        std = decaying(env_steps, c.explore_std_start, c.explore_std_end, c.explore_decay_steps)
+        action = jnp.clip(action + std * jax.random.normal(key, action.shape), -1.0, 1.0)
+        command = jax.vmap(policy.command)(action, belief, mode)
+        return command, jax.vmap(policy.executed_action)(command)
+
+    def reward(stepped):
+        # The time limit never stops bootstrapping; a crash ends all future reward; a landing may
+        # count as continued tracking (the actor flies only the horizontal).
+        crash, landing = stepped.metrics["crash"], stepped.metrics["success"]
+        terminal = {"none": 0.0 * crash, "crash": crash, "both": crash + landing}[c.terminal]
+        r = stepped.reward if c.reward == "env" else landing_reward(stepped, env_params)
+        return r, 1.0 - terminal
+
+    def update(state: DDPGState, batch, key):
+        """Critic (Eq. 7; TD3's twin form), actor (Eq. 8), targets (Eq. 9); with a policy delay
+        the actor and targets move every policy_delay-th update."""
+        if c.twin_critics:
+            (c_loss, q), c_grads = jax.value_and_grad(td3_critic_loss, has_aux=True)(
+                state.critic_params, state.target_critic_params, state.target_actor_params, batch,
+                jax.random.split(key)[1], actor_apply=actor.apply, critic_apply=critic.apply, gamma=c.gamma,
+                noise=c.target_noise, noise_clip=c.target_noise_clip)
+            first_critic = lambda p, x, a: critic.apply(jax.tree.map(lambda t: t[0], p), x, a)  # noqa: E731
+        else:
+            (c_loss, q), c_grads = jax.value_and_grad(critic_loss, has_aux=True)(
+                state.critic_params, state.target_critic_params, state.target_actor_params, batch,
+                actor_apply=actor.apply, critic_apply=critic.apply, gamma=c.gamma)
+            first_critic = critic.apply
+        c_updates, critic_opt_state = critic_opt.update(c_grads, state.critic_opt_state)
+        critic_params = optax.apply_updates(state.critic_params, c_updates)
+        a_loss, a_grads = jax.value_and_grad(actor_loss)(
+            state.actor_params, critic_params, batch, actor_apply=actor.apply, critic_apply=first_critic)
+        a_updates, actor_opt_state = actor_opt.update(a_grads, state.actor_opt_state)
+        actor_params = optax.apply_updates(state.actor_params, a_updates)
+        delayed = dict(actor_params=actor_params, actor_opt_state=actor_opt_state,
+                       target_actor_params=soft_update(state.target_actor_params, actor_params, c.tau),
+                       target_critic_params=soft_update(state.target_critic_params, critic_params, c.tau))
+        if c.policy_delay > 1:
+            move = state.updates % c.policy_delay == 0
+            delayed = jax.tree.map(lambda new, old: jnp.where(move, new, old), delayed,
+                                   {k: getattr(state, k) for k in delayed})
+        state = state.replace(critic_params=critic_params, critic_opt_state=critic_opt_state,
+                              updates=state.updates + 1, **delayed)
+        return state, dict(critic_loss=c_loss, actor_loss=a_loss, q=q)
+
+    return Agent(policy=policy, init=init, explore=explore, greedy=actor.apply,
+                 policy_params=lambda state: state.actor_params, reward=reward, update=update,
+                 loss_names=("critic_loss", "actor_loss", "q"), stored_action_size=policy.action_size,
+                 critic_sees_state=c.asymmetric)

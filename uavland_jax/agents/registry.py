@@ -1,0 +1,70 @@
+"""Every algorithm train.py and eval.py know, in one table: which agent family runs it and what
+it sets in that family's config (its preset). A new off-policy algorithm is an agent module and
+a line here; its flags (`--ddpg.*`, `--dqn.*`) and checkpoints follow."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+from uavland_jax.agents import dqn
+from uavland_jax.agents.ddpg import agent as ddpg
+from uavland_jax.agents.off_policy import Agent
+from uavland_jax.control.kalman import KalmanConfig
+from uavland_jax.env.params import EnvParams
+
+
+class Family(NamedTuple):
+    config: type  # the family's config dataclass (its defaults are the CLI's)
+    make_agent: object  # (config, env params, kalman config) -> Agent
+    decay_field: str  # the config's exploration-decay length, None meaning the whole run
+
+
+class Algo(NamedTuple):
+    family: str  # a FAMILIES key, or "brax" for Brax's own training loops (agents/brax_peers.py)
+    preset: dict  # the family config's fields this algorithm sets
+    about: str
+
+
+FAMILIES = {
+    "ddpg": Family(ddpg.DDPGConfig, ddpg.make_agent, "explore_decay_steps"),
+    "dqn": Family(dqn.DQNConfig, dqn.make_agent, "epsilon_decay_steps"),
+}
+
+ALGOS = {
+    "ddpg": Algo("ddpg", {}, "the paper's hybrid: DDPG flies vx, vy; Table 2 flies vz"),
+    "ddpg-2d": Algo("ddpg", dict(vertical="fixed"), "DDPG flies vx, vy; a fixed-rate descent while aligned"),
+    "ddpg-3d": Algo("ddpg", dict(vertical="actor", reward="landing", terminal="both"), "DDPG flies vz too, no rules"),
+    "td3": Algo("ddpg", dict(twin_critics=True, policy_delay=2, target_noise=0.2), "the hybrid, learned by TD3"),
+    "dqn-single": Algo("dqn", dict(hierarchy="single"), "one DQN over discrete velocity commands"),
+    "dqn-multi": Algo("dqn", dict(hierarchy="multi"), "an align/descend pair of DQNs"),
+    "brax-sac": Algo("brax", {}, "Brax's SAC, its own settings, raw readings, Table 2 in the env"),
+    "brax-ppo": Algo("brax", {}, "Brax's PPO, its own settings, raw readings, Table 2 in the env"),
+}
+
+
+def family_of(algo: str) -> str:
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r}; known: {', '.join(ALGOS)}")
+    return ALGOS[algo].family
+
+
+def default_config(algo: str):
+    """The algorithm's config: its family's defaults with its preset (None for Brax's)."""
+    family = family_of(algo)
+    if family not in FAMILIES:
+        return None
+    return dataclasses.replace(FAMILIES[family].config(), **ALGOS[algo].preset)
+
+
+def make_agent(algo: str, env_params: EnvParams, config=None, kalman: KalmanConfig = KalmanConfig(),
+               total_steps: int | None = None) -> Agent:
+    """The algorithm's agent; `config` defaults to `default_config(algo)`, and an exploration decay
+    left at None spans `total_steps`."""
+    family = FAMILIES.get(family_of(algo))
+    if family is None:
+        raise ValueError(f"{algo} trains in Brax's own loop, not as an off-policy agent")
+    config = default_config(algo) if config is None else config
+    if getattr(config, family.decay_field) is None and total_steps is not None:
+        config = dataclasses.replace(config, **{family.decay_field: max(int(total_steps), 1)})
+    return family.make_agent(config, env_params, kalman)

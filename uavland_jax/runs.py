@@ -1,0 +1,90 @@
+"""The one loader of train.py's runs, for every algorithm: a run folder (or its checkpoints
+folder, or one checkpoint) in, the policy and what it was trained with out."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Callable, NamedTuple
+
+import jax
+
+from uavland_jax.agents import brax_peers
+from uavland_jax.agents.off_policy import OffPolicyTrainer, TrainState
+from uavland_jax.checkpoint import CheckpointError, load_meta, load_state
+from uavland_jax.env import EnvParams, UAVLanding
+from uavland_jax.training import TrainArgs, abstract_state, args_from_meta, build
+
+POLICIES = ("best", "last")
+
+
+class SavedPolicy(NamedTuple):
+    algo: str
+    controller: Callable  # make(env) -> Controller, the greedy policy on an env with action_dims=3
+    settings: dict  # the agent's config as trained (Brax's: its algorithm's settings)
+    env_params: EnvParams  # the training mix
+    run_dir: Path
+    meta: dict  # the checkpoint's record (args, env, in-training evaluation, best)
+
+
+def resolve(path: Path) -> tuple[Path, int | None]:
+    """(checkpoints folder, step or None for the latest) from a run folder, its checkpoints
+    folder or one checkpoint's folder."""
+    path = Path(path)
+    if not path.is_dir():
+        raise CheckpointError(f"no checkpoint at {path}")
+    if (path / "checkpoints").is_dir():
+        return path / "checkpoints", None
+    if path.name.isdigit():
+        return path.parent, int(path.name)
+    return path, None
+
+
+def _open(path: Path) -> tuple[Path, int, dict, TrainArgs]:
+    """(checkpoints folder, step, meta, saved settings) of the checkpoint at `path`."""
+    directory, step = resolve(path)
+    step, meta = load_meta(directory, step)
+    try:
+        return directory, step, meta, args_from_meta(meta)
+    except ValueError as error:
+        raise CheckpointError(f"cannot use the checkpoint in {directory}: {error}") from None
+
+
+def _restore(directory: Path, step: int, args: TrainArgs) -> tuple[OffPolicyTrainer, TrainState]:
+    try:
+        trainer, _ = build(args)
+    except ValueError as error:
+        raise CheckpointError(f"the checkpoint in {directory} does not build with this version: {error}") from None
+    return trainer, load_state(directory, step, abstract_state(trainer, args.num_seeds))
+
+
+def load_training(path: Path, **overrides) -> tuple[OffPolicyTrainer, TrainState, TrainArgs, dict]:
+    """(trainer, state batched over the run's seeds, settings, meta) of an off-policy run's
+    checkpoint at `path`; `overrides` replace saved settings (train.py --resume: time budget, devices)."""
+    directory, step, meta, args = _open(path)
+    if args.family == "brax":
+        raise CheckpointError(f"{directory} holds a Brax run: Brax's own loop cannot resume")
+    args = dataclasses.replace(args, **overrides)
+    return (*_restore(directory, step, args), args, meta)
+
+
+def load_policy(path: Path, agent: int = 0, which: str = "best") -> SavedPolicy:
+    """One agent's greedy policy from a run: its best-evaluated parameters or its last ones (a
+    Brax run has one agent and its final parameters)."""
+    if which not in POLICIES:
+        raise ValueError(f"the policy must be one of {POLICIES}, got {which!r}")
+    directory, step, meta, args = _open(path)
+    if args.family == "brax":
+        env_params = args.env_params(action_dims=2)
+        template = brax_peers.policy_template(args.algo, UAVLanding(env_params).observation_size)
+        state = load_state(directory, step, jax.eval_shape(lambda: template))
+        settings = {k: v for k, v in brax_peers.TRAINERS[args.algo][1].items() if k != "network_factory"}
+        return SavedPolicy(args.algo, lambda env: brax_peers.brax_controller(args.algo, state, env), settings,
+                           env_params, directory.parent, meta)
+    if not 0 <= agent < args.num_seeds:
+        raise ValueError(f"--agent must be in [0, {args.num_seeds}), got {agent}")
+    trainer, state = _restore(directory, step, dataclasses.replace(args, devices=1))  # evaluation: no training mesh
+    params = state.best.params if which == "best" else trainer.policy_params(state)
+    params = jax.tree.map(lambda x: x[agent], params)
+    return SavedPolicy(args.algo, lambda env: trainer.controller(params, env), dataclasses.asdict(args.agent_config),
+                       trainer.env.params, directory.parent, meta)

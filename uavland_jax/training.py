@@ -1,0 +1,165 @@
+"""A training run's settings (the one source: train.py's flags are these fields, checkpoints save
+them) and the trainer they build."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Annotated, Literal
+
+import jax
+import tyro
+
+import uavland_jax
+from uavland_jax.agents import registry
+from uavland_jax.agents.ddpg.agent import FAITHFUL_CHANGES, DDPGConfig
+from uavland_jax.agents.dqn import DQNConfig
+from uavland_jax.agents.off_policy import OffPolicyTrainer, ReplayConfig
+from uavland_jax.checks import require
+from uavland_jax.control.kalman import KalmanConfig
+from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, UAVLanding
+from uavland_jax.parallel import make_mesh
+
+RUN_FORMAT = 2  # checkpoints' layout: 2 = learner / runner / buffer / best (agents/off_policy.py)
+AlgoName = Literal[tuple(registry.ALGOS)]
+TrajectoryName = Literal[("all",) + PAPER_TRAJECTORIES]
+ALGO_HELP = ("; ".join(f"{name}: {algo.about}" for name, algo in registry.ALGOS.items())
+             + " (Brax's: a --num-envs other than 256 overrides theirs). The --ddpg.* and --dqn.* defaults shown are"
+             " the chosen algorithm's")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainArgs:
+    """Train a tracking-and-landing policy; by default the paper's hybrid (§3): DDPG flies vx, vy, Table 2 flies vz."""
+
+    algo: Annotated[AlgoName, tyro.conf.arg(help=ALGO_HELP)] = "ddpg"
+    num_envs: int = 256
+    """parallel environments per agent"""
+    total_steps: int = 4_000_000
+    """env steps per agent (all envs together)"""
+    time_budget: float | None = None
+    """seconds: stop at the first epoch past this (the run is then not step-reproducible)"""
+    seed: int = 0
+    """seed of the networks, the envs and the exploration"""
+    num_seeds: int = 1
+    """independent agents trained at once in one vmapped jit"""
+    trajectory: TrajectoryName = "all"
+    """platform trajectory; 'all' mixes the four per episode"""
+    noise_std: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0, 4.0)
+    """sensor noise sigma (m, m/s), one drawn per episode"""
+    window_len: tuple[int, ...] = (0, 20, 50)
+    """intermittent-window length L (steps), one drawn per episode"""
+    task: tuple[Literal["landing", "tracking"], ...] = ("landing", "landing", "landing", "tracking")
+    """each episode's task, drawn from this tuple (repeat a name to weigh it): landing, or tracking at 5 m"""
+    faithful: bool = False
+    """the paper's DDPG variant (sets the --ddpg.filter, .asymmetric and .vertical-priority defaults)"""
+    filter_priors: bool = True
+    """the filter knows the UAV starts at rest at 5 m and the platform's top is at z = 0"""
+    noise_inflation: float = KalmanConfig.noise_inflation
+    """the filter's measurement sigma is this times its online estimate of the sensor's sigma"""
+    steps_per_epoch: int = 100
+    """vectorised env steps per jitted epoch"""
+    devices: int | None = None
+    """devices to split the envs and minibatches over (default: all of jax.devices())"""
+    eval_every: int = 20
+    """epochs between landing evaluations"""
+    eval_episodes: int = 64
+    """episodes per (task, trajectory, sigma) cell of the in-training evaluation"""
+    checkpoint_every: int = 100
+    """epochs between checkpoints (one is always written at the end)"""
+    run_dir: Path = Path("runs/ddpg")
+    resume: bool = False
+    """continue the run in --run-dir from its last checkpoint (its saved settings win)"""
+    replay: Annotated[ReplayConfig, tyro.conf.OmitArgPrefixes] = ReplayConfig()
+    ddpg: DDPGConfig = DDPGConfig()
+    """the DDPG family (ddpg, ddpg-2d, ddpg-3d, td3)"""
+    dqn: DQNConfig = DQNConfig()
+    """the DQN family (dqn-single, dqn-multi)"""
+
+    @staticmethod
+    def defaults(algo: str = "ddpg", faithful: bool = False) -> "TrainArgs":
+        """The defaults for `algo`: its family's config with its preset (and --faithful's)."""
+        family = registry.family_of(algo)
+        configs = {name: registry.default_config(algo) if name == family else f.config()
+                   for name, f in registry.FAMILIES.items()}
+        if faithful:
+            configs["ddpg"] = dataclasses.replace(configs["ddpg"], **FAITHFUL_CHANGES)
+        return TrainArgs(algo=algo, faithful=faithful, **configs)
+
+    @property
+    def family(self) -> str:
+        return registry.family_of(self.algo)
+
+    @property
+    def agent_config(self):
+        """The config of the algorithm's family (None for Brax's)."""
+        return getattr(self, self.family) if self.family in registry.FAMILIES else None
+
+    def env_params(self, action_dims: int = 3) -> EnvParams:
+        trajectory = PAPER_TRAJECTORIES if self.trajectory == "all" else (self.trajectory,)
+        return EnvParams(mode=self.task, action_dims=action_dims, trajectory=trajectory,
+                         noise_std=self.noise_std, window_len=self.window_len)
+
+    def kalman(self) -> KalmanConfig:
+        kalman = KalmanConfig(noise_inflation=self.noise_inflation)
+        return kalman if self.filter_priors else dataclasses.replace(kalman, known_start=False, platform_top=None)
+
+    def validate(self) -> None:
+        require(self.num_envs >= 1, f"--num-envs must be positive, got {self.num_envs}")
+        require(self.total_steps >= 1, f"--total-steps must be positive, got {self.total_steps}")
+        require(self.num_seeds >= 1, f"--num-seeds must be positive, got {self.num_seeds}")
+        require(self.steps_per_epoch >= 1, f"--steps-per-epoch must be positive, got {self.steps_per_epoch}")
+        require(self.eval_every >= 1 and self.checkpoint_every >= 1,
+                "--eval-every and --checkpoint-every must be positive")
+        require(self.eval_episodes >= 1, f"--eval-episodes must be positive, got {self.eval_episodes}")
+        require(self.time_budget is None or self.time_budget > 0, "--time-budget must be positive")
+        require(self.noise_inflation > 0, f"--noise-inflation must be positive, got {self.noise_inflation}")
+        require(not self.faithful or self.family == "ddpg", "--faithful is a variant of the DDPG family's hybrid")
+        unused = TrainArgs.defaults(self.algo, self.faithful)
+        for family in registry.FAMILIES:
+            require(family == self.family or getattr(self, family) == getattr(unused, family),
+                    f"--{family}.* flags do not apply to --algo {self.algo}")
+
+
+def build(args: TrainArgs) -> tuple[OffPolicyTrainer, UAVLanding]:
+    """The trainer and the env its evaluation episodes run in; ValueError on bad settings."""
+    args.validate()
+    params = args.env_params()
+    agent = registry.make_agent(args.algo, params, args.agent_config, args.kalman(), args.total_steps)
+    trainer = OffPolicyTrainer(UAVLanding(params), agent, args.num_envs, args.steps_per_epoch, args.replay,
+                               make_mesh(args.devices))
+    return trainer, UAVLanding(params)
+
+
+def abstract_state(trainer: OffPolicyTrainer, num_seeds: int):
+    """The shapes of a run's state (its seeds stacked), to restore a checkpoint into."""
+    return jax.eval_shape(jax.vmap(trainer.init), jax.random.split(jax.random.PRNGKey(0), num_seeds))
+
+
+def run_meta(args: TrainArgs, env_params: EnvParams) -> dict:
+    """What a checkpoint records beside the state: enough to rebuild the run (args_from_meta)."""
+    return dict(format=RUN_FORMAT, package_version=uavland_jax.__version__, args=jsonable(dataclasses.asdict(args)),
+                kalman=dataclasses.asdict(args.kalman()), env=jsonable(dataclasses.asdict(env_params)))
+
+
+def args_from_meta(meta: dict) -> TrainArgs:
+    """The TrainArgs a checkpoint was written with; ValueError if it is of another format."""
+    if meta.get("format") != RUN_FORMAT:
+        raise ValueError(f"it was written by an older version of uavland_jax (run format {meta.get('format', 1)}, "
+                         f"this version reads {RUN_FORMAT}); retrain it with this version")
+    try:
+        saved = dict(meta["args"])
+        saved["run_dir"] = Path(saved["run_dir"])
+        for name in ("noise_std", "window_len", "task"):
+            saved[name] = tuple(saved[name])
+        saved["replay"] = ReplayConfig(**saved["replay"])
+        for name, family in registry.FAMILIES.items():
+            saved[name] = family.config(**saved[name])
+        return TrainArgs(**saved)
+    except (KeyError, TypeError) as error:
+        raise ValueError(f"its settings do not fit this version of train.py ({error})") from None
+
+
+def jsonable(d: dict) -> dict:
+    return json.loads(json.dumps(d, default=str))
