@@ -23,6 +23,7 @@ import jax
 import tyro
 
 from uavland_jax.checkpoint import CheckpointError
+from uavland_jax.checks import available_memory
 from uavland_jax.cli import fail, parse
 from uavland_jax.control import pid_controller, pid_kf_controller
 from uavland_jax.env import EnvParams
@@ -112,6 +113,19 @@ def tables(args: EvalArgs, runs: list, mesh) -> int:
     return 0
 
 
+def writable(folder: Path | None) -> None:
+    """Creates `folder` and checks that files can be written into it (before any evaluation)."""
+    if folder is None:
+        return
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as error:
+        raise ValueError(f"cannot write into {folder}: {error.strerror or error}") from None
+
+
 def main(argv=None) -> int:
     args = parse(EvalArgs, argv, prog="eval.py")
     if args.out is not None and args.out.exists() and not args.out.is_dir():
@@ -122,6 +136,12 @@ def main(argv=None) -> int:
         fail("give --checkpoint RUN (a train.py run), --controller pid or --compare RUN ...")
     try:
         args.spec.validate()
+        need, available = args.spec.rollout_bytes(EnvParams().max_steps), available_memory()
+        if available is not None and need > available:
+            raise ValueError(f"--episodes {args.spec.episodes} x {len(args.spec.trajectories)} trajectories needs "
+                             f"about {need / 1e9:.1f} GB a condition, more than the {available / 1e9:.1f} GB available")
+        for folder in (args.out, args.spec.dump):
+            writable(folder)
         mesh = make_mesh(args.devices)
         runs = [load_policy(path, args.agent, args.policy) for path in args.compare or args.checkpoint]
     except (ValueError, CheckpointError) as error:

@@ -10,23 +10,30 @@ are the fields of uavland_jax.training.TrainArgs.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
+import json
 import math
+import shutil
 import sys
 import time
+from pathlib import Path
 
 import jax
 import numpy as np
 
 from uavland_jax.agents import brax_peers
 from uavland_jax.agents.off_policy import OffPolicyTrainer
-from uavland_jax.checkpoint import CheckpointError, latest_step, save
+from uavland_jax.checkpoint import CheckpointError, latest_step, load_meta, save, set_aside, state_bytes, steps, verify
+from uavland_jax.checks import available_memory
 from uavland_jax.cli import fail, parse
 from uavland_jax.env import UAVLanding
 from uavland_jax.env.params import LANDING, TRACKING
 from uavland_jax.evaluation.protocols import task_grid
+from uavland_jax.run_lock import RunFolderLocked, RunLock
 from uavland_jax.run_log import RunLog, progress_bar
 from uavland_jax.runs import load_training
-from uavland_jax.training import TrainArgs, build, run_meta
+from uavland_jax.training import TrainArgs, abstract_state, args_from_meta, build, run_meta
 
 EVAL_SIGMAS = (0.0, 1.0, 2.0, 4.0)
 
@@ -49,23 +56,118 @@ def main(argv=None) -> int:
     run_dir = args.run_dir
     if run_dir.exists() and not run_dir.is_dir():
         fail(f"--run-dir {run_dir} is a file, not a folder")
-    checkpoints = run_dir / "checkpoints"
     if args.resume:
-        # The saved settings win, except this invocation's time budget and devices.
-        try:
-            trainer, state, args, meta = load_training(checkpoints, run_dir=run_dir, time_budget=args.time_budget,
-                                                       devices=args.devices)
-        except CheckpointError as error:
-            fail(f"cannot resume: {error}")
-        return train(args, trainer, UAVLanding(trainer.env.params), state, meta)
-    if latest_step(checkpoints) is not None:
-        fail(f"{run_dir} already holds a run; pass --resume to continue it or choose another --run-dir")
+        return resume(args)
     try:
         args.validate()
         trainer, eval_env = build(args) if args.family != "brax" else (None, None)
     except ValueError as error:
         fail(str(error))
-    return train_brax(args) if trainer is None else train(args, trainer, eval_env)
+    if trainer is not None:
+        check_memory(args, trainer)
+    with locked_run_dir(run_dir):
+        if latest_step(run_dir / "checkpoints") is not None:
+            fail(f"{run_dir} already holds a run; pass --resume to continue it or choose another --run-dir")
+        if trainer is None:
+            return train_brax(args)
+        check_disk(args, trainer)
+        return train(args, trainer, eval_env)
+
+
+def resume(cli: TrainArgs) -> int:
+    """Continues the run in cli.run_dir from its newest checkpoint that verifies (newer damaged
+    ones are set aside); the saved settings hold, and other flags than the time budget and the
+    devices are refused."""
+    run_dir, checkpoints = cli.run_dir, cli.run_dir / "checkpoints"
+    if not checkpoints.is_dir():
+        fail(f"cannot resume: no checkpoint in {checkpoints}")
+    with locked_run_dir(run_dir):
+        try:
+            step, meta = load_meta(checkpoints)
+            saved = args_from_meta(meta)
+        except (CheckpointError, ValueError) as error:
+            fail(f"cannot resume: {error}")
+        changed = changed_flags(cli, saved)
+        if changed:
+            fail(f"--resume continues {run_dir} with its saved settings; these flags differ from them: "
+                 f"{', '.join(changed)} (only --time-budget and --devices may change)")
+        for newer in (s for s in steps(checkpoints) if s > step):  # damaged: out of the way of new saves
+            print(f"warning: set aside checkpoint {newer} as {set_aside(checkpoints, newer).name}", file=sys.stderr)
+        try:
+            trainer, state, args, meta = load_training(checkpoints / str(step), run_dir=run_dir,
+                                                       time_budget=cli.time_budget, devices=cli.devices)
+        except CheckpointError as error:
+            fail(f"cannot resume: {error}")
+        check_disk(args, trainer)
+        cut_history(run_dir / "metrics.jsonl", step)
+        return train(args, trainer, UAVLanding(trainer.env.params), state, meta)
+
+
+RESUMABLE = {"run_dir", "resume", "time_budget", "devices"}  # what a --resume invocation may set
+
+
+def changed_flags(cli: TrainArgs, saved: TrainArgs) -> list[str]:
+    """The flags given on the command line (off their defaults) whose values differ from the saved run's."""
+    defaults = TrainArgs.defaults(cli.algo, cli.faithful)
+    changed = []
+    for field in dataclasses.fields(TrainArgs):
+        if field.name in RESUMABLE:
+            continue
+        given, default, kept = (getattr(a, field.name) for a in (cli, defaults, saved))
+        if dataclasses.is_dataclass(given):
+            prefix = "" if field.name == "replay" else f"{field.name}."
+            changed += [f"--{prefix}{f.name.replace('_', '-')}" for f in dataclasses.fields(given)
+                        if getattr(given, f.name) != getattr(default, f.name)
+                        and getattr(given, f.name) != getattr(kept, f.name)]
+        elif given != default and given != kept:
+            changed.append(f"--{field.name.replace('_', '-')}")
+    return changed
+
+
+def cut_history(metrics: Path, env_steps: int) -> None:
+    """Drops the records written after the checkpoint a run resumes from (they are trained again)."""
+    if not metrics.is_file():
+        return
+    kept = [line for line in metrics.read_text().splitlines() if json.loads(line)["env_steps"] <= env_steps]
+    tmp = metrics.with_name(metrics.name + ".tmp")
+    tmp.write_text("".join(line + "\n" for line in kept))
+    tmp.replace(metrics)
+
+
+@contextlib.contextmanager
+def locked_run_dir(run_dir: Path):
+    """The run folder, created and checked writable, locked against other processes for the block."""
+    try:
+        (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+        probe = run_dir / "checkpoints" / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+        lock = RunLock(run_dir).__enter__()
+    except RunFolderLocked as error:
+        fail(str(error))
+    except OSError as error:
+        fail(f"cannot write into --run-dir {run_dir}: {error.strerror or error}")
+    try:
+        yield
+    finally:
+        lock.__exit__()
+
+
+def check_memory(args: TrainArgs, trainer: OffPolicyTrainer) -> None:
+    """One error line, before any allocation, if the run's state cannot fit in memory."""
+    need, available = state_bytes(abstract_state(trainer, args.num_seeds)), available_memory()
+    if available is not None and need > available:
+        fail(f"the run needs about {need / 1e9:.2f} GB of memory (its replay buffer: --buffer-size "
+             f"{args.replay.buffer_size} x {args.num_seeds} agent(s)), more than the {available / 1e9:.2f} GB "
+             "available")
+
+
+def check_disk(args: TrainArgs, trainer: OffPolicyTrainer) -> None:
+    """One error line, before training, if the run folder's disk cannot hold two more checkpoints."""
+    need, free = state_bytes(abstract_state(trainer, args.num_seeds)), shutil.disk_usage(args.run_dir).free
+    if free < 2 * need:
+        fail(f"{args.run_dir} has {free / 1e9:.2f} GB free; its checkpoints need about {2 * need / 1e9:.2f} GB "
+             f"(two of {need / 1e9:.2f} GB)")
 
 
 def train_brax(args: TrainArgs) -> int:
@@ -74,7 +176,6 @@ def train_brax(args: TrainArgs) -> int:
     if args.num_seeds != 1 or args.time_budget is not None:
         fail(f"--algo {args.algo} runs Brax's own loop: no --num-seeds or --time-budget")
     env = UAVLanding(args.env_params(action_dims=2))
-    args.run_dir.mkdir(parents=True, exist_ok=True)
     log, start = RunLog(args.run_dir), time.perf_counter()
 
     def on_eval(record):  # Brax's evaluator, greedy, on the training mix
@@ -99,7 +200,9 @@ def train_brax(args: TrainArgs) -> int:
 def train(args: TrainArgs, trainer: OffPolicyTrainer, eval_env: UAVLanding, state=None, saved_meta=None) -> int:
     """Runs (or, given a checkpoint's state and meta, continues) a training run; returns the exit code."""
     saved_meta = saved_meta or {}
-    wall_start = time.perf_counter()
+    # Wall time accumulates over the invocations of a resumed run; the time budget is this one's.
+    started = time.perf_counter()
+    wall_start = started - saved_meta.get("wall_s", 0.0)
     run_dir, checkpoints = args.run_dir, args.run_dir / "checkpoints"
     run_dir.mkdir(parents=True, exist_ok=True)
     if state is None:
@@ -117,13 +220,24 @@ def train(args: TrainArgs, trainer: OffPolicyTrainer, eval_env: UAVLanding, stat
         print(f"{run_dir} is already complete ({done_epochs * steps_per_epoch} env steps)")
         return 0
     log = RunLog(run_dir)
-    time_to_95 = None
-    last = {}
+    time_to_95 = saved_meta.get("time_to_95_sigma0_s")
+    last = {"saved_at": time.perf_counter(), "path": None}
     best = saved_meta.get("best") or [dict(score=-1.0, env_steps=0) for _ in range(args.num_seeds)]
 
     def checkpoint(epoch_index):
         env_steps = epoch_index * steps_per_epoch
-        return save(checkpoints, env_steps, state, dict(meta, env_steps=env_steps, eval=last.get("eval"), best=best))
+        record = dict(meta, env_steps=env_steps, eval=last.get("eval"), best=best,
+                      wall_s=time.perf_counter() - wall_start, time_to_95_sigma0_s=time_to_95)
+        last["path"], last["saved_at"] = save(checkpoints, env_steps, state, record), time.perf_counter()
+
+    def kept() -> str:
+        for step in steps(checkpoints):
+            try:
+                verify(checkpoints, step)
+                return f"the last good checkpoint is {checkpoints / str(step)}"
+            except CheckpointError:
+                continue
+        return "no checkpoint was written yet"
 
     with progress_bar(num_epochs * steps_per_epoch, done_epochs * steps_per_epoch) as bar:
         for epoch_index in range(done_epochs + 1, num_epochs + 1):
@@ -133,8 +247,8 @@ def train(args: TrainArgs, trainer: OffPolicyTrainer, eval_env: UAVLanding, stat
             seconds = time.perf_counter() - tick
             if not all(np.isfinite(stats[k]).all() for k in trainer.agent.loss_names):
                 bar.stop()
-                print(f"error: non-finite loss at {epoch_index * steps_per_epoch} env steps; stopped, "
-                      f"the last good checkpoint is kept in {checkpoints}", file=sys.stderr)
+                print(f"error: non-finite loss at {epoch_index * steps_per_epoch} env steps; stopped, {kept()}",
+                      file=sys.stderr)
                 return 1
             episodes = np.maximum(stats["episodes"], 1)
             record = dict(
@@ -144,7 +258,7 @@ def train(args: TrainArgs, trainer: OffPolicyTrainer, eval_env: UAVLanding, stat
                 train_landing=float((stats["landed"] / episodes).mean()),
                 **{k: float(stats[k].mean()) for k in trainer.agent.loss_names})
             final = epoch_index == num_epochs or (
-                args.time_budget is not None and time.perf_counter() - wall_start > args.time_budget)
+                args.time_budget is not None and time.perf_counter() - started > args.time_budget)
             if epoch_index % args.eval_every == 0 or final:
                 # (seeds, tasks, trajectories, sigmas)
                 scores = np.asarray(grid(trainer.policy_params(state), jax.random.PRNGKey(epoch_index)))
@@ -160,8 +274,16 @@ def train(args: TrainArgs, trainer: OffPolicyTrainer, eval_env: UAVLanding, stat
                     record["time_to_95_sigma0_s"] = time_to_95
             log.write(record)
             bar.update(record)
-            if epoch_index % args.checkpoint_every == 0 or final:
-                path = checkpoint(epoch_index)
+            due = time.perf_counter() - last["saved_at"] >= args.checkpoint_every_s
+            if epoch_index % args.checkpoint_every == 0 or due or final:
+                try:
+                    checkpoint(epoch_index)
+                except OSError as error:  # e.g. the disk filled up during the run
+                    bar.stop()
+                    print(f"error: cannot write the checkpoint at {epoch_index * steps_per_epoch} env steps "
+                          f"({error.strerror or error}); stopped, {kept()}; --resume continues from it",
+                          file=sys.stderr)
+                    return 1
             if final:
                 break
     log.close()
@@ -171,7 +293,7 @@ def train(args: TrainArgs, trainer: OffPolicyTrainer, eval_env: UAVLanding, stat
               f"{100 * b['score']:.1f} % over the grid at {b['env_steps']} env steps")
     if time_to_95 is not None:
         print(f"95 % landing at sigma 0 on every trajectory (in-training evaluation) after {time_to_95:.1f} s")
-    print(f"{time.perf_counter() - wall_start:.1f} s in all; final checkpoint: {path}")
+    print(f"{time.perf_counter() - wall_start:.1f} s in all; final checkpoint: {last['path']}")
     return 0
 
 

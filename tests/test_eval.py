@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import eval as eval_script
+from uavland_jax.checkpoint import seal
 from uavland_jax.control import pid_controller
 from uavland_jax.control.base import Controller
 from uavland_jax.evaluation.intervals import mean_interval, wilson_interval
@@ -121,10 +122,13 @@ def test_bad_checkpoints_give_one_line(tiny_run, tmp_path, capsys):
     meta = json.loads(meta_file.read_text())
     meta["args"]["ddpg"]["hidden"] = 24  # the saved networks are 30 wide
     meta_file.write_text(json.dumps(meta))
+    seal(step)  # an intact checkpoint, of settings that do not fit its state
     old = tmp_path / "old"
     shutil.copytree(tiny_run, old)
-    meta_file = max((old / "checkpoints").iterdir(), key=lambda p: int(p.name)) / "meta" / "metadata"
+    step = max((old / "checkpoints").iterdir(), key=lambda p: int(p.name))
+    meta_file = step / "meta" / "metadata"
     meta_file.write_text(json.dumps(dict(json.loads(meta_file.read_text()), format=1)))
+    seal(step)  # an intact checkpoint of an older run format
     for path in (tmp_path / "missing", tmp_path / "corrupt", incompatible, old):
         with pytest.raises(SystemExit) as exit_:
             eval_script.main(["--checkpoint", str(path), "--episodes", "2"])

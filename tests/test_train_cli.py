@@ -81,8 +81,10 @@ def test_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, caps
 
     trainer.epoch = poisoned
     assert train_script.train(args, trainer, eval_env) == 1
-    assert "non-finite loss" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "non-finite loss" in err and "the last good checkpoint is" in err
     assert latest_step(tmp_path / "run" / "checkpoints") == 160
+    assert str(tmp_path / "run" / "checkpoints" / "160") in err
     load_training(tmp_path / "run")  # still readable
 
 
@@ -95,7 +97,7 @@ def test_algo_and_num_seeds_reach_the_checkpoint_and_eval_reads_it(tmp_path, cap
     assert kernel.shape[0] == 2 and not np.allclose(kernel[0], kernel[1])
     saved = load_policy(run, agent=1)
     assert saved.algo == "td3" and saved.settings["twin_critics"] and saved.settings["policy_delay"] == 2
-    argv = ["--checkpoint", str(run), "--agent", "1", "--episodes", "4", "--trajectories", "linear"]
+    argv = ["--checkpoint", str(run), "--agent", "1", "--episodes", "4", "--trajectories", "linear", "--sigmas", "0"]
     assert eval_script.main(argv) == 0
     assert "| linear |" in capsys.readouterr().out
     with pytest.raises(SystemExit) as exit_:

@@ -68,6 +68,8 @@ class TrainArgs:
     """episodes per (task, trajectory, sigma) cell of the in-training evaluation"""
     checkpoint_every: int = 100
     """epochs between checkpoints (one is always written at the end)"""
+    checkpoint_every_s: float = 60.0
+    """seconds of training after which a checkpoint is written at the next epoch's end, whatever --checkpoint-every"""
     run_dir: Path = Path("runs/ddpg")
     resume: bool = False
     """continue the run in --run-dir from its last checkpoint (its saved settings win)"""
@@ -109,11 +111,19 @@ class TrainArgs:
         require(self.num_envs >= 1, f"--num-envs must be positive, got {self.num_envs}")
         require(self.total_steps >= 1, f"--total-steps must be positive, got {self.total_steps}")
         require(self.num_seeds >= 1, f"--num-seeds must be positive, got {self.num_seeds}")
+        require(0 <= self.seed < 2**31, f"--seed must be in [0, 2^31), got {self.seed}")
         require(self.steps_per_epoch >= 1, f"--steps-per-epoch must be positive, got {self.steps_per_epoch}")
         require(self.eval_every >= 1 and self.checkpoint_every >= 1,
                 "--eval-every and --checkpoint-every must be positive")
         require(self.eval_episodes >= 1, f"--eval-episodes must be positive, got {self.eval_episodes}")
         require(self.time_budget is None or self.time_budget > 0, "--time-budget must be positive")
+        require(self.checkpoint_every_s > 0, f"--checkpoint-every-s must be positive, got {self.checkpoint_every_s}")
+        require(str(self.run_dir) not in ("", "."), "--run-dir must name a folder for the run, not the current one")
+        # The env-step counters are int32: the run and one epoch past it must fit.
+        epoch_steps = self.num_envs * self.steps_per_epoch
+        require(self.total_steps + epoch_steps < 2**31,
+                f"--total-steps plus one epoch ({epoch_steps} env steps) must stay below 2^31, got {self.total_steps}")
+        require(self.eval_episodes <= 2**20, f"--eval-episodes must be at most 2^20, got {self.eval_episodes}")
         require(self.noise_inflation > 0, f"--noise-inflation must be positive, got {self.noise_inflation}")
         require(not self.faithful or self.family == "ddpg", "--faithful is a variant of the DDPG family's hybrid")
         unused = TrainArgs.defaults(self.algo, self.faithful)

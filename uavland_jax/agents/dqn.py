@@ -26,7 +26,7 @@ import numpy as np
 import optax
 from flax import struct
 
-from uavland_jax.agents.ddpg.agent import decaying, landing_reward
+from uavland_jax.agents.ddpg.agent import MAX_LR, decaying, landing_reward
 from uavland_jax.agents.ddpg.losses import soft_update
 from uavland_jax.agents.off_policy import Agent
 from uavland_jax.checks import require
@@ -64,7 +64,7 @@ class DQNConfig:
     def validate(self) -> None:
         require(self.hierarchy in HIERARCHIES, f"hierarchy must be one of {HIERARCHIES}, got {self.hierarchy!r}")
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
-        require(self.lr > 0, "the learning rate must be positive")
+        require(0 < self.lr <= MAX_LR, f"the learning rate must be in (0, {MAX_LR:g}], got {self.lr:g}")
         require(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
         require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
         require(0 <= self.epsilon_end <= 1 and 0 <= self.epsilon_start <= 1, "epsilon must be in [0, 1]")

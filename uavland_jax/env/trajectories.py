@@ -35,12 +35,55 @@ _REGISTRY: dict[str, Trajectory] = {}
 
 
 def register_trajectory(name: str, init: Callable, step: Callable, overwrite: bool = False) -> None:
-    """Adds a trajectory; environments constructed after this call can name it."""
+    """Adds a trajectory; environments constructed after this call can name it. Both functions
+    are traced once on placeholder inputs: a definition of the wrong form is refused with a
+    ValueError naming the trajectory and the form expected."""
     if not isinstance(name, str) or not name:
-        raise ValueError("a trajectory needs a non-empty name")
+        raise ValueError(f"a trajectory's name must be a non-empty string, got {name!r}")
     if name in _REGISTRY and not overwrite:
         raise ValueError(f"trajectory {name!r} is already registered (pass overwrite=True to replace it)")
+    for role, fn in (("init", init), ("step", step)):
+        if not callable(fn):
+            raise ValueError(f"trajectory {name!r}: {role} must be a function, got {fn!r}")
+    previous = _REGISTRY.get(name)
     _REGISTRY[name] = Trajectory(init, step)
+    try:
+        _check_form(name, init, step)
+    except ValueError:
+        if previous is None:
+            del _REGISTRY[name]
+        else:
+            _REGISTRY[name] = previous
+        raise
+
+
+def _check_form(name: str, init: Callable, step: Callable) -> None:
+    """Traces init and step on placeholders and checks what they return."""
+    from uavland_jax.env.params import EnvParams  # params validates names against this registry
+
+    params = EnvParams(trajectory=name)
+    f32 = jnp.float32
+    vector, aux, u_init, u_step = (jax.ShapeDtypeStruct(shape, f32) for shape in ((2,), (AUX_SIZE,), (INIT_RANDOMS,),
+                                                                                   (STEP_RANDOMS,)))
+    checks = (("init", "init(u, pos, params) -> (pos, vel, aux)", lambda u, p: init(u, p, params), (u_init, vector),
+               ((2,), (2,), (AUX_SIZE,))),
+              ("step", "step(aux, pos, vel, u, params) -> (aux, vel)", lambda a, p, v, u: step(a, p, v, u, params),
+               (aux, vector, vector, u_step), ((AUX_SIZE,), (2,))))
+    for role, form, fn, inputs, shapes in checks:
+        expected = f"{form}, shapes {', '.join(str(s) for s in shapes)}, floating point"
+        try:
+            out = jax.eval_shape(fn, *inputs)
+        except Exception as error:  # whatever the user's code raised while traced
+            raise ValueError(f"trajectory {name!r}: {role} failed when traced ({type(error).__name__}: "
+                             f"{str(error).splitlines()[0] if str(error) else ''}); expected {expected}") from None
+        leaves = out if isinstance(out, (tuple, list)) else (out,)
+        ok = len(leaves) == len(shapes) and all(
+            hasattr(x, "shape") and tuple(x.shape) == s and jnp.issubdtype(x.dtype, jnp.floating)
+            for x, s in zip(leaves, shapes))
+        if not ok:
+            got = ", ".join(f"{getattr(x, 'shape', type(x).__name__)} {getattr(x, 'dtype', '')}".strip()
+                            for x in leaves)
+            raise ValueError(f"trajectory {name!r}: {role} returned ({got}); expected {expected}")
 
 
 def registered_trajectories() -> tuple[str, ...]:

@@ -104,8 +104,9 @@ class UAVLanding(Env):
 
         step = sim.step + 1
         u = random.uniforms(sim.seed, step, _STEP_RANDOMS)
-        traj_aux, plat_v2 = self._trajectory_step(sim, u[OBS_SIZE : OBS_SIZE + STEP_RANDOMS])
-        plat_p2, plat_v2 = platform_step(sim.plat_pos[:2], plat_v2, p)
+        traj_aux, asked = self._trajectory_step(sim, u[OBS_SIZE : OBS_SIZE + STEP_RANDOMS])
+        plat_p2, plat_v2 = platform_step(sim.plat_pos[:2], asked, p)
+        clipped = jnp.any(plat_v2 != asked)  # the speed bound or a wall changed the trajectory's velocity
         plat_pos, plat_vel = _on_ground(plat_p2), _on_ground(plat_v2)
         # Without this barrier XLA recomputes the hash and trajectory inside every consumer.
         plat_pos, plat_vel, uav_pos, uav_vel = jax.lax.optimization_barrier((plat_pos, plat_vel, uav_pos, uav_vel))
@@ -122,13 +123,15 @@ class UAVLanding(Env):
         dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
         success = landed(height, dist, p) & (ep.mode == LANDING)
         crash = crashed(height, dist, p)
-        terminated = success | crash
+        # A trajectory that produced a non-finite platform ends its episode, as a failure of its own kind.
+        invalid = ~(jnp.isfinite(plat_pos).all() & jnp.isfinite(plat_vel).all())
+        terminated = success | crash | invalid
         truncated = (step >= p.max_steps) & ~terminated
         reward = tracking_reward(dist, p)
         done = (terminated | truncated).astype(jnp.float32)
         info = dict(state.info, truncation=truncated.astype(jnp.float32))
         # Keys that wrappers added to the metrics are kept (Brax's EvalWrapper scans over them).
-        metrics = dict(state.metrics, **self._metrics(sim, dist, height, success, crash))
+        metrics = dict(state.metrics, **self._metrics(sim, dist, height, success, crash, invalid, clipped))
         return State(sim, obs, reward, done, metrics, info)
 
     # Beyond the Brax interface.
@@ -172,7 +175,8 @@ class UAVLanding(Env):
         )
         dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
         zero = jnp.zeros((), jnp.float32)
-        metrics = self._metrics(sim, dist, height, jnp.zeros((), bool), jnp.zeros((), bool))
+        no = jnp.zeros((), bool)
+        metrics = self._metrics(sim, dist, height, no, no, no, no)
         return State(sim, reading, zero, zero, metrics, {"truncation": zero})
 
     def reset_with(self, rng: jax.Array, episode: EpisodeParams) -> State:
@@ -207,12 +211,13 @@ class UAVLanding(Env):
         branches = [lambda a, x, v, r, t=t: t.step(a, x, v, r, p) for t in self._trajectories]
         return _switch(sim.episode.trajectory, branches, sim.traj_aux, sim.plat_pos[:2], sim.plat_vel[:2], u)
 
-    def _metrics(self, sim, dist, height, success, crash):
+    def _metrics(self, sim, dist, height, success, crash, invalid, clipped):
         err = sim.uav_pos[:2] - sim.plat_pos[:2]
         f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
         return {
             "dist": f(dist), "height": f(height), "success": f(success), "crash": f(crash),
             "tracked": f(dist < self.params.track_dist), "err_x": f(err[0]), "err_y": f(err[1]),
+            "platform_invalid": f(invalid), "platform_clipped": f(clipped),
         }
 
 

@@ -11,7 +11,7 @@ def alive_mask(done):
 
 def episode_metrics(records):
     """RMSE x and y (m) and TSR (%, Eq. 10) over each episode's live steps after the initial
-    observation, and whether it landed or crashed. Returns arrays of shape (episodes,)."""
+    observation, and whether it landed, crashed or its platform went non-finite. Returns arrays of shape (episodes,)."""
     mask = alive_mask(records["done"])[1:]
     count = jnp.maximum(mask.sum(0), 1.0)
     mean = lambda x: (x[1:] * mask).sum(0) / count  # noqa: E731
@@ -21,5 +21,7 @@ def episode_metrics(records):
         "tsr": 100.0 * mean(records["tracked"]),
         "landed": (records["success"][1:] * mask).max(0),
         "crashed": (records["crash"][1:] * mask).max(0),
+        "platform_invalid": (records["platform_invalid"][1:] * mask).max(0),
+        "platform_clipped_steps": (records["platform_clipped"][1:] * mask).sum(0),
         "steps": mask.sum(0),
     }

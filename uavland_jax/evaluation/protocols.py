@@ -8,6 +8,7 @@ within the first landing_window_latest steps, so it falls while the UAV is in th
 from __future__ import annotations
 
 import dataclasses
+import sys
 from typing import Callable
 
 import jax
@@ -85,6 +86,7 @@ class Evaluator:
         self.env = UAVLanding((env_params or EnvParams()).replace(
             action_dims=3, trajectory=self.trajectories, mode=MODES, noise_std=0.0, window_len=0))
         self._compiled = {}
+        self._reported = set()  # trajectories whose clipped motion was reported
 
     def episodes_of(self, condition: Condition) -> tuple[jax.Array, EpisodeParams]:
         """The key and per-episode parameters of a condition (all trajectories, `episodes` each)."""
@@ -116,6 +118,7 @@ class Evaluator:
         key, episodes = self.episodes_of(condition)
         metrics, records = self._run(name, dump)(key, episodes)
         metrics = {k: np.asarray(v) for k, v in metrics.items()}
+        self._report_platform(metrics, condition)
         window_len, start = np.asarray(episodes.window_len), np.asarray(episodes.window_start)
         metrics["window_seen"] = (window_len > 0) & (start <= metrics["steps"])
         if records is not None:
@@ -123,6 +126,23 @@ class Evaluator:
             records["trajectory"] = np.asarray(episodes.trajectory)
             records["window_start"] = np.asarray(episodes.window_start)
         return metrics, records
+
+    def _report_platform(self, metrics: dict, condition: Condition) -> None:
+        """Says on stderr when a trajectory's platform went non-finite (every condition), and once
+        an evaluation when the env had to clip its velocity to the speed bound or turn it at a wall."""
+        for name, m in self.per_trajectory(metrics).items():
+            invalid = int(m["platform_invalid"].sum())
+            if invalid:
+                print(f"warning: trajectory {name!r} gave a non-finite platform state in {invalid} of "
+                      f"{self.episodes} episodes ({condition.mode}, sigma {condition.sigma:g}); they ended as "
+                      "failures", file=sys.stderr)
+            clipped = float(m["platform_clipped_steps"].sum())
+            if clipped and name not in self._reported:
+                self._reported.add(name)
+                print(f"note: trajectory {name!r} asked for motion the env changed (beyond the "
+                      f"{self.env.params.platform_v_max:g} m/s bound or the arena) in {clipped:.0f} of "
+                      f"{float(m['steps'].sum()):.0f} steps ({condition.mode}, sigma {condition.sigma:g})",
+                      file=sys.stderr)
 
     def per_trajectory(self, metrics: dict) -> dict:
         """Splits trajectory-major per-episode metrics into {trajectory: metrics}."""
@@ -140,12 +160,14 @@ def tracking_summary(m: dict) -> dict:
 
 
 def landing_summary(m: dict) -> dict:
-    """Landing success, crash and timeout (neither within the episode) rates (%), success with its
-    99.7 % Wilson interval, and the share of episodes that lived to their window (%)."""
+    """Landing success, crash, invalid-platform and timeout (none of them within the episode)
+    rates (%), success with its 99.7 % Wilson interval, and the share of episodes that lived to
+    their window (%)."""
     n = int(len(m["landed"]))
-    landed, crashed = m["landed"] > 0, m["crashed"] > 0
+    landed, crashed, invalid = m["landed"] > 0, m["crashed"] > 0, m["platform_invalid"] > 0
     successes = int(np.sum(landed))
     low, high = wilson_interval(successes, n)
     return {"success_rate": 100.0 * successes / n, "ci_low": 100.0 * low, "ci_high": 100.0 * high,
-            "crash_rate": 100.0 * float(np.mean(crashed)), "timeout_rate": 100.0 * float(np.mean(~landed & ~crashed)),
+            "crash_rate": 100.0 * float(np.mean(crashed)), "platform_invalid_rate": 100.0 * float(np.mean(invalid)),
+            "timeout_rate": 100.0 * float(np.mean(~landed & ~crashed & ~invalid)),
             "window_seen_rate": 100.0 * float(np.mean(m["window_seen"])), "episodes": n}

@@ -47,8 +47,10 @@ def _rate(s):
 
 
 def _outcomes(s):
-    """Landing success [Wilson interval] / crash / timeout (%) in one cell."""
-    return f"{_rate(s)} / {s['crash_rate']:.1f} / {s['timeout_rate']:.1f}"
+    """Landing success [Wilson interval] / crash / timeout (%) in one cell (and the episodes whose
+    platform went non-finite, where there were any)."""
+    invalid = f" / {s['platform_invalid_rate']:.1f} invalid platform" if s.get("platform_invalid_rate") else ""
+    return f"{_rate(s)} / {s['crash_rate']:.1f} / {s['timeout_rate']:.1f}{invalid}"
 
 
 def _paper_pm(pair):
@@ -73,23 +75,32 @@ def tracking_table(results: dict, section: str, paper_table: str | None, name: s
 SUCCESS = "landing success (%) [99.7 % Wilson]"
 
 
-def _outcome_cells(s: dict) -> list[str]:
-    """Success [interval], crash and timeout rates of a landing summary."""
-    return [_rate(s), f"{s['crash_rate']:.1f}", f"{s['timeout_rate']:.1f}"]
+INVALID = "invalid platform (%)"  # a column only where some episode's platform went non-finite
+
+
+def _outcome_cells(s: dict, invalid: bool) -> list[str]:
+    """Success [interval], crash and timeout rates of a landing summary (and the invalid-platform rate)."""
+    return [_rate(s), f"{s['crash_rate']:.1f}", f"{s['timeout_rate']:.1f}"] + \
+        [f"{s.get('platform_invalid_rate', 0.0):.1f}"] * invalid
+
+
+def _any_invalid(summaries) -> bool:
+    return any(s.get("platform_invalid_rate", 0.0) > 0 for s in summaries)
 
 
 def landing_table(results: dict, section: str, name: str, title: str, with_paper: bool) -> Table:
-    header = ["trajectory", "controller", SUCCESS, "crashes (%)", "timeouts (%)", "episodes"]
+    invalid = _any_invalid(s for per_traj in results[section].values() for s in per_traj.values())
+    header = ["trajectory", "controller", SUCCESS, "crashes (%)", "timeouts (%)"] + [INVALID] * invalid + ["episodes"]
     paper = paper_results()
     rows = []
     for controller, per_traj in results[section].items():
         for trajectory, s in per_traj.items():
-            rows.append([trajectory, controller, *_outcome_cells(s), s["episodes"]])
+            rows.append([trajectory, controller, *_outcome_cells(s, invalid), s["episodes"]])
             if with_paper and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
                 t = paper["trajectories"].index(trajectory)
                 published = paper["table5_landing"]
-                rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}", f"{published[controller][t]:g}", "", "",
-                             published["episodes"]])
+                rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}", f"{published[controller][t]:g}", "", ""]
+                            + [""] * invalid + [published["episodes"]])
     return Table(name, title, header, rows)
 
 
@@ -116,13 +127,15 @@ def noise_table(results: dict, metric: str, paper_table: str | None, name: str, 
 def landing_noise_table(results: dict, section: str, name: str, title: str, window: bool = False) -> Table:
     """One row per (trajectory, controller, sigma): success, crash and timeout rates; with
     `window`, the share of episodes that lived to their window's first held reading."""
-    header = ["trajectory", "controller", "sigma", SUCCESS, "crashes (%)", "timeouts (%)"]
+    invalid = _any_invalid(s for per_traj in results[section].values() for cells in per_traj.values()
+                           for s in cells.values())
+    header = ["trajectory", "controller", "sigma", SUCCESS, "crashes (%)", "timeouts (%)"] + [INVALID] * invalid
     header += ["window seen (%)"] * window + ["episodes"]
     rows = []
     for controller, per_traj in results[section].items():
         for trajectory, cells in per_traj.items():
             for sigma, s in sorted(cells.items(), key=lambda item: float(item[0])):
-                row = [trajectory, controller, f"{float(sigma):g}", *_outcome_cells(s)]
+                row = [trajectory, controller, f"{float(sigma):g}", *_outcome_cells(s, invalid)]
                 rows.append(row + [f"{s['window_seen_rate']:.1f}"] * window + [s["episodes"]])
     return Table(name, title, header, rows)
 

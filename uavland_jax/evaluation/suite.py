@@ -36,9 +36,17 @@ class EvalSpec:
 
     def validate(self) -> None:
         require(self.episodes >= 1, f"--episodes must be positive, got {self.episodes}")
+        require(0 <= self.seed < 2**31, f"--seed must be in [0, 2^31), got {self.seed}")
+        require(self.episodes * len(self.trajectories) < 2**31, f"--episodes is too large: {self.episodes}")
         require(self.dump is None or not self.dump.exists() or self.dump.is_dir(),
                 f"--dump {self.dump} is a file, not a folder")
         EnvParams(trajectory=self.trajectories, noise_std=self.noise_sweep, window_len=self.window_len)
+
+    def rollout_bytes(self, max_steps: int) -> int:
+        """About what one condition's rollout holds: every step's records of every episode
+        (10 float32 values a step, 45 with --dump), on the device and copied to the host."""
+        values = 45 if self.dump is not None else 10
+        return 2 * (max_steps + 1) * self.episodes * len(self.trajectories) * values * 4
 
     @property
     def noise_sweep(self) -> tuple[float, ...]:

@@ -27,6 +27,7 @@ REWARDS = ("env", "landing")
 # 10 a step for being low while aligned, a landing bonus worth tracking at 20 a step for ever at
 # gamma 0.95, and a crash penalty.
 DESCENT_REWARD, LANDING_BONUS, CRASH_PENALTY = 10.0, 400.0, 100.0
+MAX_LR = 1.0  # Adam steps each weight by about the learning rate: beyond 1 a 30-unit network only diverges
 # The paper's variant of the hybrid (train.py --faithful): memoryless raw readings, a symmetric
 # critic, no vertical priority.
 FAITHFUL_CHANGES = dict(filter="none", asymmetric=False, vertical_priority=False)
@@ -81,7 +82,8 @@ class DDPGConfig:
         require(self.policy_delay >= 1, f"policy_delay must be positive, got {self.policy_delay}")
         require(self.target_noise >= 0 and self.target_noise_clip >= 0, "target noise must be >= 0")
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
-        require(self.actor_lr > 0 and self.critic_lr > 0, "learning rates must be positive")
+        require(0 < self.actor_lr <= MAX_LR and 0 < self.critic_lr <= MAX_LR,
+                f"learning rates must be in (0, {MAX_LR:g}], got {self.actor_lr:g} and {self.critic_lr:g}")
         require(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
         require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
         require(self.explore_std_start >= 0 and self.explore_std_end >= 0, "exploration noise must be >= 0")
