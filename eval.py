@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -113,8 +114,13 @@ def tables(args: EvalArgs, runs: list, mesh) -> int:
     return 0
 
 
-def writable(folder: Path | None) -> None:
-    """Creates `folder` and checks that files can be written into it (before any evaluation)."""
+OUT_BYTES = 50e6  # results.json, the CSVs and the figures take a few MB
+DUMP_BYTES_PER_EPISODE = 60e3  # compressed per-step records of one episode
+
+
+def writable(folder: Path | None, need: float) -> None:
+    """Creates `folder` and checks that files can be written into it and that `need` bytes are
+    free there (before any evaluation)."""
     if folder is None:
         return
     try:
@@ -122,8 +128,12 @@ def writable(folder: Path | None) -> None:
         probe = folder / ".write-test"
         probe.write_text("")
         probe.unlink()
+        free = shutil.disk_usage(folder).free
     except OSError as error:
         raise ValueError(f"cannot write into {folder}: {error.strerror or error}") from None
+    if free < need:
+        raise ValueError(f"{folder} has {free / 1e9:.2f} GB free; this evaluation writes about {need / 1e9:.2f} GB "
+                         "there")
 
 
 def main(argv=None) -> int:
@@ -140,8 +150,11 @@ def main(argv=None) -> int:
         if available is not None and need > available:
             raise ValueError(f"--episodes {args.spec.episodes} x {len(args.spec.trajectories)} trajectories needs "
                              f"about {need / 1e9:.1f} GB a condition, more than the {available / 1e9:.1f} GB available")
-        for folder in (args.out, args.spec.dump):
-            writable(folder)
+        writable(args.out, OUT_BYTES)
+        controllers = len(args.compare or args.checkpoint) + len(args.controller or ("pid",))
+        conditions = 3 * len(args.spec.noise_sweep) + 1  # tracking, landing, landing with the window; Table 4
+        writable(args.spec.dump, DUMP_BYTES_PER_EPISODE * args.spec.episodes * len(args.spec.trajectories)
+                 * conditions * controllers)
         mesh = make_mesh(args.devices)
         runs = [load_policy(path, args.agent, args.policy) for path in args.compare or args.checkpoint]
     except (ValueError, CheckpointError) as error:
