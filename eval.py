@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -24,7 +23,7 @@ import jax
 import tyro
 
 from uavland_jax.checkpoint import CheckpointError
-from uavland_jax.checks import available_memory
+from uavland_jax.checks import require_memory, require_room
 from uavland_jax.cli import fail, parse
 from uavland_jax.control import pid_controller, pid_kf_controller
 from uavland_jax.env import EnvParams
@@ -118,24 +117,6 @@ OUT_BYTES = 50e6  # results.json, the CSVs and the figures take a few MB
 DUMP_BYTES_PER_EPISODE = 60e3  # compressed per-step records of one episode
 
 
-def writable(folder: Path | None, need: float) -> None:
-    """Creates `folder` and checks that files can be written into it and that `need` bytes are
-    free there (before any evaluation)."""
-    if folder is None:
-        return
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-        free = shutil.disk_usage(folder).free
-    except OSError as error:
-        raise ValueError(f"cannot write into {folder}: {error.strerror or error}") from None
-    if free < need:
-        raise ValueError(f"{folder} has {free / 1e9:.2f} GB free; this evaluation writes about {need / 1e9:.2f} GB "
-                         "there")
-
-
 def main(argv=None) -> int:
     args = parse(EvalArgs, argv, prog="eval.py")
     if args.out is not None and args.out.exists() and not args.out.is_dir():
@@ -146,15 +127,16 @@ def main(argv=None) -> int:
         fail("give --checkpoint RUN (a train.py run), --controller pid or --compare RUN ...")
     try:
         args.spec.validate()
-        need, available = args.spec.rollout_bytes(EnvParams().max_steps), available_memory()
-        if available is not None and need > available:
-            raise ValueError(f"--episodes {args.spec.episodes} x {len(args.spec.trajectories)} trajectories needs "
-                             f"about {need / 1e9:.1f} GB a condition, more than the {available / 1e9:.1f} GB available")
-        writable(args.out, OUT_BYTES)
-        controllers = len(args.compare or args.checkpoint) + len(args.controller or ("pid",))
-        conditions = 3 * len(args.spec.noise_sweep) + 1  # tracking, landing, landing with the window; Table 4
-        writable(args.spec.dump, DUMP_BYTES_PER_EPISODE * args.spec.episodes * len(args.spec.trajectories)
-                 * conditions * controllers)
+        require_memory(args.spec.rollout_bytes(EnvParams().max_steps),
+                       f"one condition's rollout (--episodes {args.spec.episodes} x {len(args.spec.trajectories)} "
+                       "trajectories)")
+        if args.out is not None:
+            require_room(args.out, OUT_BYTES, "the results")
+        if args.spec.dump is not None:
+            controllers = len(args.compare or args.checkpoint) + len(args.controller or ("pid",))
+            conditions = 3 * len(args.spec.noise_sweep) + 1  # tracking, landing, landing with the window; Table 4
+            require_room(args.spec.dump, DUMP_BYTES_PER_EPISODE * args.spec.episodes * len(args.spec.trajectories)
+                         * conditions * controllers, "the dumped episodes")
         mesh = make_mesh(args.devices)
         runs = [load_policy(path, args.agent, args.policy) for path in args.compare or args.checkpoint]
     except (ValueError, CheckpointError) as error:

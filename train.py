@@ -14,7 +14,6 @@ import contextlib
 import dataclasses
 import json
 import math
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -24,15 +23,24 @@ import numpy as np
 
 from uavland_jax.agents import brax_peers
 from uavland_jax.agents.off_policy import OffPolicyTrainer
-from uavland_jax.checkpoint import CheckpointError, latest_step, load_meta, save, set_aside, state_bytes, steps, verify
-from uavland_jax.checks import available_memory
+from uavland_jax.checkpoint import (
+    CheckpointError,
+    latest_step,
+    load_meta,
+    newest_intact,
+    save,
+    set_aside,
+    state_bytes,
+    steps,
+)
+from uavland_jax.checks import require_memory, require_room
 from uavland_jax.cli import fail, parse
 from uavland_jax.env import UAVLanding
 from uavland_jax.env.params import LANDING, TRACKING
 from uavland_jax.evaluation.protocols import task_grid
 from uavland_jax.run_lock import RunFolderLocked, RunLock
 from uavland_jax.run_log import RunLog, progress_bar
-from uavland_jax.runs import load_training
+from uavland_jax.runs import restore_training
 from uavland_jax.training import TrainArgs, abstract_state, args_from_meta, build, run_meta
 
 EVAL_SIGMAS = (0.0, 1.0, 2.0, 4.0)
@@ -64,14 +72,24 @@ def main(argv=None) -> int:
     except ValueError as error:
         fail(str(error))
     if trainer is not None:
-        check_memory(args, trainer)
+        need = state_bytes(abstract_state(trainer, args.num_seeds))
+        checked(require_memory, need, f"the run (its replay buffer: --buffer-size {args.replay.buffer_size} x "
+                                      f"{args.num_seeds} agent(s))")
     with locked_run_dir(run_dir):
         if latest_step(run_dir / "checkpoints") is not None:
             fail(f"{run_dir} already holds a run; pass --resume to continue it or choose another --run-dir")
         if trainer is None:
             return train_brax(args)
-        check_disk(args, trainer)
+        checked(require_room, run_dir / "checkpoints", 2 * need, f"its checkpoints (two of {need / 1e9:.2f} GB)")
         return train(args, trainer, eval_env)
+
+
+def checked(check, *args) -> None:
+    """Runs a checks.require_* and turns its ValueError into one error line."""
+    try:
+        check(*args)
+    except ValueError as error:
+        fail(str(error))
 
 
 def resume(cli: TrainArgs) -> int:
@@ -93,12 +111,13 @@ def resume(cli: TrainArgs) -> int:
                  f"{', '.join(changed)} (only --time-budget and --devices may change)")
         for newer in (s for s in steps(checkpoints) if s > step):  # damaged: out of the way of new saves
             print(f"warning: set aside checkpoint {newer} as {set_aside(checkpoints, newer).name}", file=sys.stderr)
+        args = dataclasses.replace(saved, run_dir=run_dir, time_budget=cli.time_budget, devices=cli.devices)
         try:
-            trainer, state, args, meta = load_training(checkpoints / str(step), run_dir=run_dir,
-                                                       time_budget=cli.time_budget, devices=cli.devices)
+            trainer, state = restore_training(checkpoints, step, args)
         except CheckpointError as error:
             fail(f"cannot resume: {error}")
-        check_disk(args, trainer)
+        need = state_bytes(state)
+        checked(require_room, checkpoints, 2 * need, f"its checkpoints (two of {need / 1e9:.2f} GB)")
         cut_history(run_dir / "metrics.jsonl", step)
         return train(args, trainer, UAVLanding(trainer.env.params), state, meta)
 
@@ -137,37 +156,15 @@ def cut_history(metrics: Path, env_steps: int) -> None:
 @contextlib.contextmanager
 def locked_run_dir(run_dir: Path):
     """The run folder, created and checked writable, locked against other processes for the block."""
+    checked(require_room, run_dir / "checkpoints", 0, "the run")
     try:
-        (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-        probe = run_dir / "checkpoints" / ".write-test"
-        probe.write_text("")
-        probe.unlink()
         lock = RunLock(run_dir).__enter__()
     except RunFolderLocked as error:
         fail(str(error))
-    except OSError as error:
-        fail(f"cannot write into --run-dir {run_dir}: {error.strerror or error}")
     try:
         yield
     finally:
         lock.__exit__()
-
-
-def check_memory(args: TrainArgs, trainer: OffPolicyTrainer) -> None:
-    """One error line, before any allocation, if the run's state cannot fit in memory."""
-    need, available = state_bytes(abstract_state(trainer, args.num_seeds)), available_memory()
-    if available is not None and need > available:
-        fail(f"the run needs about {need / 1e9:.2f} GB of memory (its replay buffer: --buffer-size "
-             f"{args.replay.buffer_size} x {args.num_seeds} agent(s)), more than the {available / 1e9:.2f} GB "
-             "available")
-
-
-def check_disk(args: TrainArgs, trainer: OffPolicyTrainer) -> None:
-    """One error line, before training, if the run folder's disk cannot hold two more checkpoints."""
-    need, free = state_bytes(abstract_state(trainer, args.num_seeds)), shutil.disk_usage(args.run_dir).free
-    if free < 2 * need:
-        fail(f"{args.run_dir} has {free / 1e9:.2f} GB free; its checkpoints need about {2 * need / 1e9:.2f} GB "
-             f"(two of {need / 1e9:.2f} GB)")
 
 
 def train_brax(args: TrainArgs) -> int:
@@ -231,13 +228,9 @@ def train(args: TrainArgs, trainer: OffPolicyTrainer, eval_env: UAVLanding, stat
         last["path"], last["saved_at"] = save(checkpoints, env_steps, state, record), time.perf_counter()
 
     def kept() -> str:
-        for step in steps(checkpoints):
-            try:
-                verify(checkpoints, step)
-                return f"the last good checkpoint is {checkpoints / str(step)}"
-            except CheckpointError:
-                continue
-        return "no checkpoint was written yet"
+        step, _ = newest_intact(checkpoints)
+        return f"the last good checkpoint is {checkpoints / str(step)}" if step is not None else \
+            "no checkpoint was written yet"
 
     with progress_bar(num_epochs * steps_per_epoch, done_epochs * steps_per_epoch) as bar:
         for epoch_index in range(done_epochs + 1, num_epochs + 1):

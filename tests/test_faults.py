@@ -189,7 +189,7 @@ def test_eval_argument_errors_are_one_line(argv, says, capsys):
 
 
 def test_a_full_disk_is_found_before_evaluating(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(eval_script.shutil, "disk_usage", lambda path: shutil._ntuple_diskusage(10**9, 10**9, 10**6))
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: shutil._ntuple_diskusage(10**9, 10**9, 10**6))
     exits(2, eval_script.main, ["--controller", "pid", "--episodes", "100", "--dump", str(tmp_path / "dump")])
     assert "GB free" in error_line(capsys)
     assert not any((tmp_path / "dump").iterdir())

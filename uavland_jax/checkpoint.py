@@ -90,21 +90,28 @@ def latest_step(directory: Path) -> int | None:
     return found[0] if found else None
 
 
-def latest_verified_step(directory: Path) -> int:
-    """The newest checkpoint that verifies; each newer one skipped is named on stderr, one line each."""
-    found, skipped = steps(directory), []
-    if not found:
-        raise CheckpointError(f"no checkpoint in {directory}")
-    for step in found:
+def newest_intact(directory: Path) -> tuple[int | None, list[CheckpointError]]:
+    """(the newest checkpoint step that verifies or None, why each newer one did not)."""
+    skipped = []
+    for step in steps(directory):
         try:
             verify(directory, step)
+            return step, skipped
         except CheckpointError as error:
             skipped.append(error)
-            continue
-        for error in skipped:
-            print(f"warning: skipped {error}", file=sys.stderr)
-        return step
-    raise CheckpointError(f"no checkpoint in {directory} verifies ({len(found)} found; the newest: {skipped[0]})")
+    return None, skipped
+
+
+def latest_verified_step(directory: Path) -> int:
+    """The newest checkpoint that verifies; each newer one skipped is named on stderr, one line each."""
+    step, skipped = newest_intact(directory)
+    if step is None:
+        if not skipped:
+            raise CheckpointError(f"no checkpoint in {directory}")
+        raise CheckpointError(f"no checkpoint in {directory} verifies ({len(skipped)} found; the newest: {skipped[0]})")
+    for error in skipped:
+        print(f"warning: skipped {error}", file=sys.stderr)
+    return step
 
 
 def set_aside(directory: Path, step: int) -> Path:
@@ -140,8 +147,8 @@ def load_meta(directory: Path, step: int | None = None) -> tuple[int, dict]:
 
 
 def load_state(directory: Path, step: int, abstract_state):
-    """The state of checkpoint `step` (verified), shaped like `abstract_state` (e.g. from jax.eval_shape)."""
-    verify(directory, step)
+    """The state of checkpoint `step`, shaped like `abstract_state` (e.g. from jax.eval_shape). Read its
+    meta with load_meta first: that verifies the checkpoint's files."""
     try:
         with _manager(directory, None) as manager:
             restored = manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract_state)))

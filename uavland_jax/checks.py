@@ -1,6 +1,7 @@
 """The one validation helper (settings checks raise ValueError, which the CLIs print as one line),
-and what the machine has to give."""
+and checks of what the machine has to give: memory, a writable folder, disk space."""
 
+import shutil
 from pathlib import Path
 
 
@@ -18,3 +19,24 @@ def available_memory() -> int | None:
     except OSError:
         pass
     return None
+
+
+def require_memory(need: float, what: str) -> None:
+    """ValueError if `need` bytes exceed the memory available now (`what` names who needs them)."""
+    available = available_memory()
+    require(available is None or need <= available, f"{what} needs about {need / 1e9:.2f} GB of memory, more than "
+            f"the {(available or 0) / 1e9:.2f} GB available")
+
+
+def require_room(folder: Path, need: float, what: str) -> None:
+    """Creates `folder`; ValueError unless a file can be written into it and `need` bytes are free
+    there (`what` names what will be written)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+        free = shutil.disk_usage(folder).free
+    except OSError as error:
+        raise ValueError(f"cannot write into {folder}: {error.strerror or error}") from None
+    require(free >= need, f"{folder} has {free / 1e9:.2f} GB free; {what} need about {need / 1e9:.2f} GB")

@@ -50,7 +50,11 @@ def _open(path: Path) -> tuple[Path, int, dict, TrainArgs]:
         raise CheckpointError(f"cannot use the checkpoint in {directory}: {error}") from None
 
 
-def _restore(directory: Path, step: int, args: TrainArgs) -> tuple[OffPolicyTrainer, TrainState]:
+def restore_training(directory: Path, step: int, args: TrainArgs) -> tuple[OffPolicyTrainer, TrainState]:
+    """The trainer `args` build and the state of checkpoint `step` of `directory` (its meta already
+    read, and so verified, by load_meta)."""
+    if args.family == "brax":
+        raise CheckpointError(f"{directory} holds a Brax run: Brax's own loop cannot resume")
     try:
         trainer, _ = build(args)
     except ValueError as error:
@@ -62,10 +66,8 @@ def load_training(path: Path, **overrides) -> tuple[OffPolicyTrainer, TrainState
     """(trainer, state batched over the run's seeds, settings, meta) of an off-policy run's
     checkpoint at `path`; `overrides` replace saved settings (train.py --resume: time budget, devices)."""
     directory, step, meta, args = _open(path)
-    if args.family == "brax":
-        raise CheckpointError(f"{directory} holds a Brax run: Brax's own loop cannot resume")
     args = dataclasses.replace(args, **overrides)
-    return (*_restore(directory, step, args), args, meta)
+    return (*restore_training(directory, step, args), args, meta)
 
 
 def load_policy(path: Path, agent: int = 0, which: str = "best") -> SavedPolicy:
@@ -83,7 +85,8 @@ def load_policy(path: Path, agent: int = 0, which: str = "best") -> SavedPolicy:
                            env_params, directory.parent, meta)
     if not 0 <= agent < args.num_seeds:
         raise ValueError(f"--agent must be in [0, {args.num_seeds}), got {agent}")
-    trainer, state = _restore(directory, step, dataclasses.replace(args, devices=1))  # evaluation: no training mesh
+    evaluation = dataclasses.replace(args, devices=1)  # no training mesh
+    trainer, state = restore_training(directory, step, evaluation)
     params = state.best.params if which == "best" else trainer.policy_params(state)
     params = jax.tree.map(lambda x: x[agent], params)
     return SavedPolicy(args.algo, lambda env: trainer.controller(params, env), dataclasses.asdict(args.agent_config),
