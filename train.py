@@ -168,11 +168,12 @@ def locked_run_dir(run_dir: Path):
 
 
 def train_brax(args: TrainArgs) -> int:
-    """Brax's SAC or PPO, unchanged (agents/brax_peers.py), on the same env mix; the final policy
+    """Brax's SAC or PPO, unchanged (agents/brax_peers.py), on the same env mix, on raw readings or
+    on our filter's estimate (the --algo's perception); the final policy
     is saved as a checkpoint that eval.py reads like any other run."""
     if args.num_seeds != 1 or args.time_budget is not None:
         fail(f"--algo {args.algo} runs Brax's own loop: no --num-seeds or --time-budget")
-    env = UAVLanding(args.env_params(action_dims=2))
+    env = UAVLanding(brax_peers.env_params(args.algo, args.env_params()))
     log, start = RunLog(args.run_dir), time.perf_counter()
 
     def on_eval(record):  # Brax's evaluator, greedy, on the training mix
@@ -186,7 +187,7 @@ def train_brax(args: TrainArgs) -> int:
     progress = brax_peers.timed_progress(env.trajectory_names, float("inf"), float("inf"), on_eval)
     overrides = {} if args.num_envs == TrainArgs.num_envs else dict(num_envs=args.num_envs)  # else Brax's settings'
     _, params, _ = brax_peers.train(args.algo, env, args.total_steps, num_evals, seed=args.seed, num_eval_envs=256,
-                                    progress=progress, **overrides)
+                                    progress=progress, kalman=args.kalman(), **overrides)
     log.close()
     path = save(args.run_dir / "checkpoints", args.total_steps, brax_peers.policy_state(params),
                 run_meta(args, env.params))

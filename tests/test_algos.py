@@ -11,6 +11,7 @@ import pytest
 import eval as eval_script
 from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import registry
+from uavland_jax.agents.ddpg.agent import landing_reward
 from uavland_jax.agents.ddpg.losses import td3_critic_loss
 from uavland_jax.agents.dqn import ActionSet, DQNConfig
 from uavland_jax.agents.off_policy import OffPolicyTrainer, Transition
@@ -145,9 +146,12 @@ def test_compare_refuses_mixed_flags(tiny_run, capsys):
     assert exit_.value.code == 2 and capsys.readouterr().err.count("\n") == 1
 
 
+COARSE = (-6.0, -3.0, -1.0, 0.0, 1.0, 3.0, 6.0)  # m/s, the absolute set before tuning
+
+
 def test_dqn_action_sets():
     params = EnvParams(action_dims=3)
-    single, multi = ActionSet("single", params), ActionSet("multi", params)
+    single, multi = ActionSet("single", params, COARSE, False), ActionSet("multi", params, COARSE, False)
     assert single.sizes == {"q": 49 * 3} and multi.sizes == {"align": 49, "descend": 3}
     x = jnp.zeros(8).at[2].set(1.0)  # right over the platform, 5 m up
     low = EnvParams().vz_up_limits[0]  # -3 m/s: the actor-vertical unit of a descent
@@ -157,6 +161,36 @@ def test_dqn_action_sets():
     assert float(multi.action(jnp.array([24, 2]), x.at[0].set(1.0))[2]) == 0.0  # 5 m off: altitude held
     lost_high = x.at[0].set(1.6).at[2].set(1.4)  # 8 m off (lost) at 7 m: climbs back down at 1 m/s
     assert float(multi.action(jnp.array([24, 2]), lost_high)[2]) == pytest.approx(-1.0 / -low)
+
+
+def test_dqn_speeds_set_the_horizontal_actions():
+    params = EnvParams(action_dims=3)
+    assert ActionSet("multi", params, (-1.0, 0.0, 1.0)).sizes == {"align": 9, "descend": 3}
+    # Relative speeds: offsets from the platform velocity the estimate holds (inputs 6, 7 / 5 m/s).
+    x = jnp.zeros(8).at[2].set(1.0).at[6].set(0.6)  # the platform moves at +3 m/s in x
+    relative = ActionSet("multi", params, (-1.0, 0.0, 1.0))
+    np.testing.assert_allclose(relative.action(jnp.array([5, 0]), x)[:2], [0.3, 0.1], atol=1e-6)  # (0, +1) m/s more
+    with pytest.raises(ValueError, match="speeds"):
+        ActionSet("multi", params, (0.0, 20.0))
+    with pytest.raises(ValueError, match="speeds"):
+        DQNConfig(speeds=(1.0, 1.0), epsilon_decay_steps=1).validate()
+
+
+def test_speed_shaping_pays_descending_not_hovering_low():
+    """The landing reward's "height" shaping pays a UAV hovering low over the platform nearly what
+    landing is worth; "speed" pays it no more than hovering high, so only descending and landing earn."""
+    env = UAVLanding(EnvParams(action_dims=3))
+    state = env.reset(jax.random.key(0))
+    sim = state.pipeline_state
+
+    def reward(height, vz, shaping):
+        placed = sim.replace(uav_pos=sim.plat_pos.at[2].set(height), uav_vel=jnp.array([0.0, 0.0, vz]))
+        stepped = env.step(state.replace(pipeline_state=placed), env.velocity_to_action(jnp.array([0.0, 0.0, vz])))
+        return float(landing_reward(stepped, env.params, 1000.0, 100.0, shaping))
+
+    assert reward(0.5, 0.0, "height") > reward(4.5, 0.0, "height") + 5.0
+    assert reward(0.5, 0.0, "speed") == pytest.approx(reward(4.5, 0.0, "speed"), abs=0.5)
+    assert reward(2.0, -1.0, "speed") > reward(2.0, 0.0, "speed") + 5.0
 
 
 def test_dqn_state_holds_only_q_networks_targets_and_their_optimiser():

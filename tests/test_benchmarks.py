@@ -23,3 +23,22 @@ def test_a_run_that_never_reaches_the_target():
     evals = [dict(step=s, train_s=0.01 * s, landing={"a": 0.5}) for s in (100, 200)]
     r = summarize(dict(evals=evals, eval_every_steps=100))
     assert r["time_to_target_s"] is None and r["startup_s"] is None and r["train_s"] == pytest.approx(2.0)
+
+
+def test_every_sweep_row_sets_every_flag_its_sweep_varies():
+    """A tuning row that left a swept flag to the registry's defaults would change meaning when
+    the defaults move to the best row (they did): every row names the same flags."""
+    from tune_baselines import SWEEPS
+
+    for algo, rows in SWEEPS.items():
+        names = [sorted(f.replace(".no-", ".") for f in flags if f.startswith("--")) for _, flags in rows]
+        assert all(n == names[0] for n in names), algo
+        assert len({name for name, _ in rows}) == len(rows), algo  # one run folder a row
+
+
+def test_every_registered_algorithm_is_a_comparison_row():
+    from comparison import ROWS
+
+    from uavland_jax.agents.registry import ALGOS
+
+    assert set(ROWS) == set(ALGOS)

@@ -38,9 +38,9 @@ def learner_controllers():
     for algo, entry in registry.ALGOS.items():
         if entry.family in registry.FAMILIES:
             made[algo] = greedy(algo)
+        else:
+            made[algo] = brax_peers.brax_controller(algo, brax_peers.policy_template(algo), ENV)
     made["ddpg --faithful"] = greedy("ddpg", dataclasses.replace(registry.default_config("ddpg"), **FAITHFUL_CHANGES))
-    for algo in brax_peers.TRAINERS:
-        made[algo] = brax_peers.brax_controller(algo, brax_peers.policy_template(algo, ENV.observation_size), ENV)
     return made
 
 

@@ -1,6 +1,8 @@
 """train.py end to end on tiny runs: bad input, checkpoints, resume, non-finite losses; eval.py
 on the checkpoint."""
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -11,7 +13,7 @@ import train as train_script
 from conftest import TINY
 from uavland_jax.checkpoint import latest_step
 from uavland_jax.runs import load_policy, load_training
-from uavland_jax.training import build
+from uavland_jax.training import TrainArgs, args_from_meta, build, run_meta
 
 
 def one_error_line(capsys):
@@ -104,3 +106,12 @@ def test_algo_and_num_seeds_reach_the_checkpoint_and_eval_reads_it(tmp_path, cap
         eval_script.main(["--checkpoint", str(tmp_path / "nowhere"), "--episodes", "4"])
     assert exit_.value.code == 2
     one_error_line(capsys)
+
+
+@pytest.mark.parametrize("algo", ["ddpg-3d", "dqn-multi"])
+def test_saved_settings_rebuild_the_same_args(algo):
+    """A checkpoint's settings (JSON: tuples come back as lists) rebuild the TrainArgs that wrote
+    them, for every family's config (a list would otherwise differ from the tuple default)."""
+    args = TrainArgs.defaults(algo)
+    meta = json.loads(json.dumps(run_meta(args, args.env_params())))
+    assert args_from_meta(meta) == args

@@ -12,7 +12,7 @@ import jax
 from uavland_jax.agents import brax_peers
 from uavland_jax.agents.off_policy import OffPolicyTrainer, TrainState
 from uavland_jax.checkpoint import CheckpointError, load_meta, load_state
-from uavland_jax.env import EnvParams, UAVLanding
+from uavland_jax.env import EnvParams
 from uavland_jax.training import TrainArgs, abstract_state, args_from_meta, build
 
 POLICIES = ("best", "last")
@@ -77,12 +77,11 @@ def load_policy(path: Path, agent: int = 0, which: str = "best") -> SavedPolicy:
         raise ValueError(f"the policy must be one of {POLICIES}, got {which!r}")
     directory, step, meta, args = _open(path)
     if args.family == "brax":
-        env_params = args.env_params(action_dims=2)
-        template = brax_peers.policy_template(args.algo, UAVLanding(env_params).observation_size)
-        state = load_state(directory, step, jax.eval_shape(lambda: template))
-        settings = {k: v for k, v in brax_peers.TRAINERS[args.algo][1].items() if k != "network_factory"}
-        return SavedPolicy(args.algo, lambda env: brax_peers.brax_controller(args.algo, state, env), settings,
-                           env_params, directory.parent, meta)
+        env_params = brax_peers.env_params(args.algo, args.env_params())
+        state = load_state(directory, step, jax.eval_shape(lambda: brax_peers.policy_template(args.algo)))
+        settings = {k: v for k, v in brax_peers.settings(args.algo).items() if k != "network_factory"}
+        return SavedPolicy(args.algo, lambda env: brax_peers.brax_controller(args.algo, state, env, args.kalman()),
+                           settings, env_params, directory.parent, meta)
     if not 0 <= agent < args.num_seeds:
         raise ValueError(f"--agent must be in [0, {args.num_seeds}), got {agent}")
     evaluation = dataclasses.replace(args, devices=1)  # no training mesh

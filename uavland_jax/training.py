@@ -21,7 +21,9 @@ from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, UAVLanding
 from uavland_jax.parallel import make_mesh
 
-RUN_FORMAT = 2  # checkpoints' layout: 2 = learner / runner / buffer / best (agents/off_policy.py)
+# Checkpoints' layout: 2 = learner / runner / buffer / best (agents/off_policy.py); 3 = the same, with
+# the DQN's relative speeds and the landing reward's settings (older DQN runs would fly other actions).
+RUN_FORMAT = 3
 AlgoName = Literal[tuple(registry.ALGOS)]
 TrajectoryName = Literal[("all",) + PAPER_TRAJECTORIES]
 ALGO_HELP = ("; ".join(f"{name}: {algo.about}" for name, algo in registry.ALGOS.items())
@@ -164,8 +166,13 @@ def args_from_meta(meta: dict) -> TrainArgs:
         for name in ("noise_std", "window_len", "task"):
             saved[name] = tuple(saved[name])
         saved["replay"] = ReplayConfig(**saved["replay"])
+        unused = TrainArgs.defaults(saved["algo"], saved["faithful"])
         for name, family in registry.FAMILIES.items():
-            saved[name] = family.config(**saved[name])
+            if name == registry.family_of(saved["algo"]):  # JSON gave lists where the configs hold tuples
+                saved[name] = family.config(**{k: tuple(v) if isinstance(v, list) else v
+                                               for k, v in saved[name].items()})
+            else:  # another family's settings never shaped this run: today's defaults, whatever they were then
+                saved[name] = getattr(unused, name)
         return TrainArgs(**saved)
     except (KeyError, TypeError) as error:
         raise ValueError(f"its settings do not fit this version of train.py ({error})") from None

@@ -9,9 +9,11 @@ DQN with a soft-updated target network and uniform replay, as an `Agent` of the 
   vertical commands, learning from the landing reward), consulted while the estimate puts the
   UAV within land_dist of the platform; otherwise the altitude is held (climbing back when lost).
 
-The originals moved 0.5 m/s at a time after a slow platform; ours must follow 3-5 m/s, so the
-horizontal set spans 0, +-1 (fine corrections), +-3 and +-6 m/s per axis (catching a 5 m/s
-platform); the UAV's velocity lag smooths the switching between them.
+The originals moved 0.5 m/s at a time after a slow platform; ours must follow 3-5 m/s. The
+horizontal velocities are offsets (0, +-0.3, +-1, +-3 m/s an axis) from the platform velocity the
+filter estimates, so the DQN corrects the position around a feedforward, as the PID does; with
+absolute velocities (`relative=False`; 0, +-1, +-3, +-6 m/s before tuning) it dithered about 1 m
+from a 3 m/s platform, outside the 0.8 m that landing needs (docs/tuning.md).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 import optax
 from flax import struct
 
-from uavland_jax.agents.ddpg.agent import MAX_LR, decaying, landing_reward
+from uavland_jax.agents.ddpg.agent import DESCENT_SHAPINGS, MAX_LR, decaying, landing_reward
 from uavland_jax.agents.ddpg.losses import soft_update
 from uavland_jax.agents.off_policy import Agent
 from uavland_jax.checks import require
@@ -35,7 +37,7 @@ from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env.landing_rules import climb_back_vz
 from uavland_jax.env.params import EnvParams
 
-HORIZONTAL_SPEEDS = (-6.0, -3.0, -1.0, 0.0, 1.0, 3.0, 6.0)  # m/s, per axis
+HORIZONTAL_SPEEDS = (-3.0, -1.0, -0.3, 0.0, 0.3, 1.0, 3.0)  # m/s per axis, offsets from the platform's velocity
 VERTICAL_SPEEDS = (0.0, -1.0, -3.0)  # m/s in our frame (negative descends): hold, descend, land
 HIERARCHIES = ("single", "multi")
 
@@ -48,26 +50,42 @@ class DQNConfig:
     """single: one joint network; multi: an align/descend pair"""
     hidden: int = 64
     """width of the two hidden layers (147 outputs want more than Table 1's 30 units)"""
-    lr: float = 1e-3
+    speeds: tuple[float, ...] = HORIZONTAL_SPEEDS
+    """the horizontal velocities (m/s) of each axis; the actions are their pairs"""
+    relative: bool = True
+    """the speeds are offsets from the platform velocity the filter estimates (a feedforward, as the PID's)"""
+    lr: float = 3e-4
     """Adam learning rate of the Q-networks"""
     gamma: float = 0.95
     """discount per 0.05 s step"""
-    tau: float = 0.005
+    tau: float = 0.001
     """soft target update"""
     epsilon_start: float = 1.0
     """epsilon-greedy exploration at the start of its linear decay"""
     epsilon_end: float = 0.05
     """... and at its end"""
-    epsilon_decay_steps: int | None = None
+    epsilon_decay_steps: int | None = 1_000_000
     """env steps over which epsilon decays (None: the whole run)"""
+    landing_bonus: float = 1000.0
+    """the landing reward's bonus for touching down"""
+    crash_penalty: float = 100.0
+    """the landing reward's penalty for touching the ground off the platform"""
+    descent_shaping: Literal[DESCENT_SHAPINGS] = "speed"
+    """the landing reward's pay while aligned: for being low (height), for descending (speed), or for
+    descending no faster than half the height per second (glide)"""
 
     def validate(self) -> None:
         require(self.hierarchy in HIERARCHIES, f"hierarchy must be one of {HIERARCHIES}, got {self.hierarchy!r}")
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
+        require(len(self.speeds) >= 2 and len(set(self.speeds)) == len(self.speeds),
+                f"speeds must hold two or more distinct velocities, got {self.speeds}")
         require(0 < self.lr <= MAX_LR, f"the learning rate must be in (0, {MAX_LR:g}], got {self.lr:g}")
         require(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
         require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
         require(0 <= self.epsilon_end <= 1 and 0 <= self.epsilon_start <= 1, "epsilon must be in [0, 1]")
+        require(self.landing_bonus >= 0 and self.crash_penalty >= 0, "landing_bonus and crash_penalty must be >= 0")
+        require(self.descent_shaping in DESCENT_SHAPINGS,
+                f"descent_shaping must be one of {DESCENT_SHAPINGS}, got {self.descent_shaping!r}")
         require(self.epsilon_decay_steps is not None and self.epsilon_decay_steps >= 1,
                 "epsilon_decay_steps must be positive (the registry sets it to the run's length)")
 
@@ -93,9 +111,11 @@ class DQNState:
 class ActionSet:
     """The discrete actions and how an index pair becomes the hybrid policy's 3-D action."""
 
-    def __init__(self, hierarchy: str, params: EnvParams):
-        self.hierarchy, self.params = hierarchy, params
-        grid = np.array([(vx, vy) for vx in HORIZONTAL_SPEEDS for vy in HORIZONTAL_SPEEDS], np.float32)
+    def __init__(self, hierarchy: str, params: EnvParams, speeds=HORIZONTAL_SPEEDS, relative: bool = True):
+        require(max(map(abs, speeds)) <= params.uav_vxy_max,
+                f"speeds must be within the UAV's +-{params.uav_vxy_max:g} m/s, got {speeds}")
+        self.hierarchy, self.params, self.relative = hierarchy, params, relative
+        grid = np.array([(vx, vy) for vx in speeds for vy in speeds], np.float32)
         grid = grid / params.uav_vxy_max
         self.horizontal = jnp.asarray(grid)
         self.vertical = vz_to_actor(jnp.asarray(VERTICAL_SPEEDS, jnp.float32), params)  # in the actor-vertical's units
@@ -104,16 +124,17 @@ class ActionSet:
 
     def action(self, indices, x):
         """The 3-D action for (first, second) indices, from the actor input x (the estimate, scaled
-        by INPUT_SCALE)."""
+        by INPUT_SCALE; x[6:8] is the platform's estimated velocity)."""
+        p = self.params
+        offset = x[6:8] * INPUT_SCALE / p.uav_vxy_max if self.relative else 0.0
         if self.hierarchy == "single":
             n_v = self.vertical.shape[0]
             h, v = self.horizontal[indices[0] // n_v], self.vertical[indices[0] % n_v]
-            return jnp.concatenate([h, v[None]])
-        p = self.params
+            return jnp.concatenate([h + offset, v[None]])
         height, dist = x[2] * INPUT_SCALE, jnp.sqrt(jnp.sum(x[:2] ** 2)) * INPUT_SCALE
         fallback = vz_to_actor(jnp.where(dist > p.lost_dist, climb_back_vz(height, p), 0.0), p)  # as Table 2 when lost
         v = jnp.where(dist < p.land_dist, self.vertical[indices[1]], fallback)
-        return jnp.concatenate([self.horizontal[indices[0]], v[None]])
+        return jnp.concatenate([self.horizontal[indices[0]] + offset, v[None]])
 
 
 def make_agent(config: DQNConfig, env_params: EnvParams, kalman: KalmanConfig = KalmanConfig()) -> Agent:
@@ -123,7 +144,7 @@ def make_agent(config: DQNConfig, env_params: EnvParams, kalman: KalmanConfig = 
     c = config
     # The actions' vertical goes through the actor-vertical path; the inputs are the Kalman estimate's.
     policy = HybridPolicy(env_params, filter="kalman", kalman=kalman, vertical="actor")
-    actions = ActionSet(c.hierarchy, env_params)
+    actions = ActionSet(c.hierarchy, env_params, c.speeds, c.relative)
     nets = {name: QNetwork(n, c.hidden) for name, n in actions.sizes.items()}
     opt = optax.adam(c.lr)
 
@@ -155,7 +176,8 @@ def make_agent(config: DQNConfig, env_params: EnvParams, kalman: KalmanConfig = 
     def reward(stepped):
         """(Eq. 3, landing reward) and their discounts (a crash ends both; a landing the second)."""
         crash, landing = stepped.metrics["crash"], stepped.metrics["success"]
-        rewards = jnp.stack([stepped.reward, landing_reward(stepped, env_params)], -1)
+        shaped = landing_reward(stepped, env_params, c.landing_bonus, c.crash_penalty, c.descent_shaping)
+        rewards = jnp.stack([stepped.reward, shaped], -1)
         return rewards, jnp.stack([1.0 - crash, 1.0 - crash - landing], -1)
 
     def update(state: DQNState, batch, key):

@@ -31,15 +31,23 @@ FAMILIES = {
     "dqn": Family(dqn.DQNConfig, dqn.make_agent, "epsilon_decay_steps"),
 }
 
+TD3_CRITICS = dict(twin_critics=True, policy_delay=2, target_noise=0.2)  # TD3's changes to DDPG
 ALGOS = {
     "ddpg": Algo("ddpg", {}, "the paper's hybrid: DDPG flies vx, vy; Table 2 flies vz"),
     "ddpg-2d": Algo("ddpg", dict(vertical="fixed"), "DDPG flies vx, vy; a fixed-rate descent while aligned"),
-    "ddpg-3d": Algo("ddpg", dict(vertical="actor", reward="landing", terminal="both"), "DDPG flies vz too, no rules"),
-    "td3": Algo("ddpg", dict(twin_critics=True, policy_delay=2, target_noise=0.2), "the hybrid, learned by TD3"),
+    # ddpg-3d learns with TD3's critics: with one critic it crashed or hovered (docs/tuning.md).
+    "ddpg-3d": Algo("ddpg", dict(vertical="actor", reward="landing", terminal="both", **TD3_CRITICS),
+                    "the actor flies vz too, no rules (TD3's critics)"),
+    "td3": Algo("ddpg", TD3_CRITICS, "the hybrid, learned by TD3"),
     "dqn-single": Algo("dqn", dict(hierarchy="single"), "one DQN over discrete velocity commands"),
     "dqn-multi": Algo("dqn", dict(hierarchy="multi"), "an align/descend pair of DQNs"),
-    "brax-sac": Algo("brax", {}, "Brax's SAC, its own settings, raw readings, Table 2 in the env"),
-    "brax-ppo": Algo("brax", {}, "Brax's PPO, its own settings, raw readings, Table 2 in the env"),
+    # Brax's presets name its learner and perception (agents/brax_peers.py).
+    "brax-sac": Algo("brax", dict(learner="sac", perception="raw"), "Brax's SAC, raw readings, Table 2 in the env"),
+    "brax-ppo": Algo("brax", dict(learner="ppo", perception="raw"), "Brax's PPO, raw readings, Table 2 in the env"),
+    "brax-sac-kf": Algo("brax", dict(learner="sac", perception="kalman"),
+                        "Brax's SAC on our perception: the filter's estimate, Table 2 on it"),
+    "brax-ppo-kf": Algo("brax", dict(learner="ppo", perception="kalman"),
+                        "Brax's PPO on our perception: the filter's estimate, Table 2 on it"),
 }
 
 
@@ -50,7 +58,8 @@ def family_of(algo: str) -> str:
 
 
 def default_config(algo: str):
-    """The algorithm's config: its family's defaults with its preset (None for Brax's)."""
+    """The algorithm's config: its family's defaults with its preset (None for Brax's, whose preset
+    is read by agents/brax_peers.py)."""
     family = family_of(algo)
     if family not in FAMILIES:
         return None

@@ -23,10 +23,12 @@ from uavland_jax.env.params import EnvParams
 
 TERMINALS = ("none", "crash", "both")
 REWARDS = ("env", "landing")
-# The "landing" reward (for a vertical the actor flies; see docs/modelling.md): Eq. 3, plus up to
-# 10 a step for being low while aligned, a landing bonus worth tracking at 20 a step for ever at
-# gamma 0.95, and a crash penalty.
-DESCENT_REWARD, LANDING_BONUS, CRASH_PENALTY = 10.0, 400.0, 100.0
+# The "landing" reward (for a vertical the actor flies; see docs/modelling.md): Eq. 3, a descent
+# reward while aligned (DESCENT_SHAPINGS), a landing bonus and a crash penalty (the configs'
+# landing_bonus, crash_penalty). "height": up to 10 a step for being low; "speed": 10 a step per
+# m/s of descent; "glide": the same, for descent up to half the height per second (Table 2's slope).
+DESCENT_SHAPINGS = ("height", "speed", "glide")
+DESCENT_REWARD = 10.0
 MAX_LR = 1.0  # Adam steps each weight by about the learning rate: beyond 1 a 30-unit network only diverges
 # The paper's variant of the hybrid (train.py --faithful): memoryless raw readings, a symmetric
 # critic, no vertical priority.
@@ -65,6 +67,13 @@ class DDPGConfig:
     """who flies vz: Table 2 (rules), a fixed descent when aligned (fixed), or the actor"""
     reward: Literal[REWARDS] = "env"
     """env (Eq. 3) or landing (Eq. 3 with descent shaping, landing bonus, crash penalty)"""
+    landing_bonus: float = 1000.0
+    """the landing reward's bonus for touching down"""
+    crash_penalty: float = 100.0
+    """the landing reward's penalty for touching the ground off the platform"""
+    descent_shaping: Literal[DESCENT_SHAPINGS] = "speed"
+    """the landing reward's pay while aligned: for being low (height), for descending (speed), or for
+    descending no faster than half the height per second (glide)"""
     twin_critics: bool = False
     """TD3: two critics, the target takes their minimum"""
     policy_delay: int = 1
@@ -79,6 +88,9 @@ class DDPGConfig:
         require(self.vertical in VERTICALS, f"vertical must be one of {VERTICALS}, got {self.vertical!r}")
         require(self.terminal in TERMINALS, f"terminal must be one of {TERMINALS}, got {self.terminal!r}")
         require(self.reward in REWARDS, f"reward must be one of {REWARDS}, got {self.reward!r}")
+        require(self.landing_bonus >= 0 and self.crash_penalty >= 0, "landing_bonus and crash_penalty must be >= 0")
+        require(self.descent_shaping in DESCENT_SHAPINGS,
+                f"descent_shaping must be one of {DESCENT_SHAPINGS}, got {self.descent_shaping!r}")
         require(self.policy_delay >= 1, f"policy_delay must be positive, got {self.policy_delay}")
         require(self.target_noise >= 0 and self.target_noise_clip >= 0, "target noise must be >= 0")
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
@@ -108,12 +120,18 @@ def decaying(env_steps, start: float, end: float, decay_steps: int):
     return start + frac * (end - start)
 
 
-def landing_reward(stepped, params: EnvParams):
-    """Eq. 3 with descent shaping, a landing bonus and a crash penalty (the "landing" reward)."""
+def landing_reward(stepped, params: EnvParams, bonus: float, crash: float, shaping: str):
+    """Eq. 3 with descent shaping, a landing bonus and a crash penalty (the "landing" reward).
+    Paid for being low, hovering low earns as much as landing; paid for descending, it does not."""
     m = stepped.metrics
-    low = 1.0 - jnp.clip(m["height"] / params.start_altitude, 0.0, 1.0)
-    return (stepped.reward + DESCENT_REWARD * (m["dist"] < params.land_dist) * low
-            + LANDING_BONUS * m["success"] - CRASH_PENALTY * m["crash"])
+    if shaping == "height":
+        pay = 1.0 - jnp.clip(m["height"] / params.start_altitude, 0.0, 1.0)
+    else:
+        pay = jnp.maximum(-stepped.pipeline_state.uav_vel[..., 2], 0.0)  # m/s of descent
+        if shaping == "glide":  # a faster final approach earns nothing more
+            pay = jnp.minimum(pay, 0.5 * m["height"])
+    return (stepped.reward + DESCENT_REWARD * (m["dist"] < params.land_dist) * pay
+            + bonus * m["success"] - crash * m["crash"])
 
 
 def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig = KalmanConfig()) -> Agent:
@@ -150,7 +168,10 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
         # count as continued tracking (the actor flies only the horizontal).
         crash, landing = stepped.metrics["crash"], stepped.metrics["success"]
         terminal = {"none": 0.0 * crash, "crash": crash, "both": crash + landing}[c.terminal]
-        r = stepped.reward if c.reward == "env" else landing_reward(stepped, env_params)
+        if c.reward == "env":
+            r = stepped.reward
+        else:
+            r = landing_reward(stepped, env_params, c.landing_bonus, c.crash_penalty, c.descent_shaping)
         return r, 1.0 - terminal
 
     def update(state: DDPGState, batch, key):

@@ -1,0 +1,45 @@
+"""Trains every row of the comparison with its registry defaults (runs/cmp/<algo>, reused when
+complete) and evaluates them all with the PIDs: `eval.py --compare`'s table (docs/comparison.md).
+
+    python benchmarks/comparison.py                       # every row, 1000 episodes a cell
+    python benchmarks/comparison.py --algos ddpg dqn-multi --episodes 200
+
+Brax's raw-reading agents train at sigma 0 without windows (a memoryless policy gains nothing from
+noisy episodes); every other row, the Brax agents on the filter's estimate included, trains on
+train.py's default mix.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
+from tune_baselines import train  # noqa: E402
+
+import eval as eval_script  # noqa: E402
+
+RAW_MIX = ["--noise-std", "0", "--window-len", "0"]
+DQN_STEPS = ["--total-steps", "8000000"]  # the DQNs were still improving at 4 M (docs/tuning.md)
+ROWS = {  # algo -> train.py flags beyond its defaults
+    "ddpg": [], "ddpg-2d": [], "ddpg-3d": [], "td3": [], "dqn-single": DQN_STEPS, "dqn-multi": DQN_STEPS,
+    "brax-sac": ["--total-steps", "600000", *RAW_MIX], "brax-ppo": ["--total-steps", "25000000", *RAW_MIX],
+    "brax-sac-kf": ["--total-steps", "600000"], "brax-ppo-kf": ["--total-steps", "25000000"],
+}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--algos", nargs="+", choices=list(ROWS), default=list(ROWS))
+    parser.add_argument("--episodes", type=int, default=1000, help="episodes per cell")
+    parser.add_argument("--runs", type=Path, default=Path("runs/cmp"), help="where the rows' runs go")
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/compare"), help="eval.py --compare --out")
+    args = parser.parse_args()
+    runs = [train(algo, ROWS[algo], args.runs / algo) for algo in args.algos]
+    return eval_script.main(["--compare", *map(str, runs), "--episodes", str(args.episodes), "--out", str(args.out)])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
