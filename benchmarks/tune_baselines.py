@@ -72,7 +72,6 @@ SWEEPS = {
         ("gamma 0.98, TD3's critics", ddpg3d(gamma="0.98", twin=True)),
     ],
 }
-ALGOS = ("dqn-single", "dqn-multi", "ddpg-3d")
 
 
 def train(algo: str, flags: list[str], run_dir: Path) -> Path:
@@ -121,7 +120,7 @@ def markdown(algo: str, rows: list[dict], episodes: int) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("algos", nargs="+", choices=ALGOS)
+    parser.add_argument("algos", nargs="+", choices=list(SWEEPS))
     parser.add_argument("--episodes", type=int, default=1000, help="episodes per evaluation cell")
     parser.add_argument("--runs", type=Path, default=Path("runs/tune"), help="where the sweep's runs go")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/tuning"), help="tables (md, csv, json)")
