@@ -111,7 +111,12 @@ def test_algo_and_num_seeds_reach_the_checkpoint_and_eval_reads_it(tmp_path, cap
 @pytest.mark.parametrize("algo", ["ddpg-3d", "dqn-multi"])
 def test_saved_settings_rebuild_the_same_args(algo):
     """A checkpoint's settings (JSON: tuples come back as lists) rebuild the TrainArgs that wrote
-    them, for every family's config (a list would otherwise differ from the tuple default)."""
+    them, for every family's config (a list would otherwise differ from the tuple default), and
+    another version's defaults of the family the run did not use do not stop it loading."""
     args = TrainArgs.defaults(algo)
     meta = json.loads(json.dumps(run_meta(args, args.env_params())))
+    assert args_from_meta(meta) == args
+    # The other family's saved settings never shaped the run: other defaults then still load.
+    other = "dqn" if args.family == "ddpg" else "ddpg"
+    meta["args"][other]["gamma"] = 0.5
     assert args_from_meta(meta) == args
