@@ -13,7 +13,6 @@ reproducible when the registry's defaults change.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import subprocess
 import sys
@@ -25,7 +24,7 @@ sys.path[:0] = [str(ROOT)]
 from uavland_jax.checkpoint import latest_step  # noqa: E402
 from uavland_jax.env import PAPER_TRAJECTORIES  # noqa: E402
 from uavland_jax.evaluation.compare import compare  # noqa: E402
-from uavland_jax.evaluation.report import _outcomes  # noqa: E402
+from uavland_jax.evaluation.report import Table, _outcomes, write_atomically, write_results  # noqa: E402
 from uavland_jax.runs import load_policy  # noqa: E402
 
 # (name, train.py flags). The first row of each sweep is the configuration before tuning.
@@ -93,9 +92,10 @@ def folder(name: str) -> str:
 def row(algo: str, name: str, flags: list[str], run_dir: Path, episodes: int) -> dict:
     """The row's evaluation, kept in the run folder for the next pass (`episodes` must match)."""
     kept = run_dir / "tuning_row.json"
-    if kept.is_file() and json.loads(kept.read_text()).get("episodes") == episodes:
+    earlier = json.loads(kept.read_text()) if kept.is_file() else {}
+    if earlier.get("episodes") == episodes:
         # train() resumed the run with these flags, so they are the ones it was trained with.
-        return dict(json.loads(kept.read_text()), configuration=name, flags=" ".join(flags))
+        return dict(earlier, configuration=name, flags=" ".join(flags))
     saved = load_policy(run_dir)
     results = compare({algo: saved.controller}, episodes, seed=0, sigmas=(0.0,))
     best = saved.meta["best"][0]
@@ -106,16 +106,14 @@ def row(algo: str, name: str, flags: list[str], run_dir: Path, episodes: int) ->
     return result
 
 
-def markdown(algo: str, rows: list[dict], episodes: int) -> str:
-    lines = [f"{algo}: landing success [99.7 % Wilson] / crash / timeout (%), {episodes} episodes a cell",
-             "", "| configuration | Fig. 10 | " + " | ".join(f"{t} sigma 0" for t in PAPER_TRAJECTORIES)
-             + " | best policy at (env steps) | flags |",
-             "|" + "---|" * (4 + len(PAPER_TRAJECTORIES))]
-    for r in rows:
-        cells = " | ".join(_outcomes(r["table5_sigma0"][t]) for t in PAPER_TRAJECTORIES)
-        lines.append(f"| {r['configuration']} | {_outcomes(r['fig10'])} | {cells} | {r['best_env_steps']} | "
-                     f"`{r['flags']}` |")
-    return "\n".join(lines)
+def table(algo: str, rows: list[dict], episodes: int) -> Table:
+    header = ["configuration", "Fig. 10", *(f"{t} sigma 0" for t in PAPER_TRAJECTORIES), "best policy at (env steps)",
+              "flags"]
+    cells = [[r["configuration"], _outcomes(r["fig10"]),
+              *(_outcomes(r["table5_sigma0"][t]) for t in PAPER_TRAJECTORIES), r["best_env_steps"], f"`{r['flags']}`"]
+             for r in rows]
+    return Table(algo, f"{algo}: landing success [99.7 % Wilson] / crash / timeout (%), {episodes} episodes a cell",
+                 header, cells)
 
 
 def main() -> int:
@@ -125,24 +123,16 @@ def main() -> int:
     parser.add_argument("--runs", type=Path, default=Path("runs/tune"), help="where the sweep's runs go")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/tuning"), help="tables (md, csv, json)")
     args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
     for algo in args.algos:
         start, rows = time.perf_counter(), []
         for name, flags in SWEEPS[algo]:
             run_dir = train(algo, flags, args.runs / algo / folder(name))
             rows.append(row(algo, name, flags, run_dir, args.episodes))
-            print(markdown(algo, rows[-1:], args.episodes).splitlines()[-1], flush=True)
-        table = markdown(algo, rows, args.episodes)
-        print("\n" + table + f"\n\n{time.perf_counter() - start:.0f} s for the sweep\n")
-        (args.out / f"{algo}.md").write_text(table + "\n")
-        (args.out / f"{algo}.json").write_text(json.dumps(rows, indent=1))
-        with open(args.out / f"{algo}.csv", "w", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(["configuration", "fig10_success", *PAPER_TRAJECTORIES, "best_env_steps", "flags"])
-            for r in rows:
-                writer.writerow([r["configuration"], r["fig10"]["success_rate"],
-                                 *(r["table5_sigma0"][t]["success_rate"] for t in PAPER_TRAJECTORIES),
-                                 r["best_env_steps"], r["flags"]])
+            print(table(algo, rows[-1:], args.episodes).markdown().splitlines()[-1], flush=True)
+        done = table(algo, rows, args.episodes)
+        print("\n" + done.markdown() + f"\n\n{time.perf_counter() - start:.0f} s for the sweep\n")
+        write_results(args.out, rows, [done], f"{algo}.json")  # the table's CSV and every row's numbers
+        write_atomically(args.out / f"{algo}.md", done.markdown() + "\n")
     return 0
 
 

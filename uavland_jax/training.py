@@ -166,13 +166,12 @@ def args_from_meta(meta: dict) -> TrainArgs:
         for name in ("noise_std", "window_len", "task"):
             saved[name] = tuple(saved[name])
         saved["replay"] = ReplayConfig(**saved["replay"])
-        unused = TrainArgs.defaults(saved["algo"], saved["faithful"])
+        # The run's own family config comes back with JSON's lists as the tuples it holds; another
+        # family's settings never shaped the run: today's defaults, whatever they were then.
+        own, unused = registry.family_of(saved["algo"]), TrainArgs.defaults(saved["algo"], saved["faithful"])
         for name, family in registry.FAMILIES.items():
-            if name == registry.family_of(saved["algo"]):  # JSON gave lists where the configs hold tuples
-                saved[name] = family.config(**{k: tuple(v) if isinstance(v, list) else v
-                                               for k, v in saved[name].items()})
-            else:  # another family's settings never shaped this run: today's defaults, whatever they were then
-                saved[name] = getattr(unused, name)
+            saved[name] = (family.config(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved[name].items()})
+                           if name == own else getattr(unused, name))
         return TrainArgs(**saved)
     except (KeyError, TypeError) as error:
         raise ValueError(f"its settings do not fit this version of train.py ({error})") from None

@@ -28,7 +28,7 @@ import numpy as np
 import optax
 from flax import struct
 
-from uavland_jax.agents.ddpg.agent import DESCENT_SHAPINGS, MAX_LR, decaying, landing_reward
+from uavland_jax.agents.ddpg.agent import DESCENT_SHAPINGS, MAX_LR, decaying, landing_reward, require_landing_reward
 from uavland_jax.agents.ddpg.losses import soft_update
 from uavland_jax.agents.off_policy import Agent
 from uavland_jax.checks import require
@@ -83,9 +83,7 @@ class DQNConfig:
         require(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
         require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
         require(0 <= self.epsilon_end <= 1 and 0 <= self.epsilon_start <= 1, "epsilon must be in [0, 1]")
-        require(self.landing_bonus >= 0 and self.crash_penalty >= 0, "landing_bonus and crash_penalty must be >= 0")
-        require(self.descent_shaping in DESCENT_SHAPINGS,
-                f"descent_shaping must be one of {DESCENT_SHAPINGS}, got {self.descent_shaping!r}")
+        require_landing_reward(self.landing_bonus, self.crash_penalty, self.descent_shaping)
         require(self.epsilon_decay_steps is not None and self.epsilon_decay_steps >= 1,
                 "epsilon_decay_steps must be positive (the registry sets it to the run's length)")
 

@@ -88,9 +88,7 @@ class DDPGConfig:
         require(self.vertical in VERTICALS, f"vertical must be one of {VERTICALS}, got {self.vertical!r}")
         require(self.terminal in TERMINALS, f"terminal must be one of {TERMINALS}, got {self.terminal!r}")
         require(self.reward in REWARDS, f"reward must be one of {REWARDS}, got {self.reward!r}")
-        require(self.landing_bonus >= 0 and self.crash_penalty >= 0, "landing_bonus and crash_penalty must be >= 0")
-        require(self.descent_shaping in DESCENT_SHAPINGS,
-                f"descent_shaping must be one of {DESCENT_SHAPINGS}, got {self.descent_shaping!r}")
+        require_landing_reward(self.landing_bonus, self.crash_penalty, self.descent_shaping)
         require(self.policy_delay >= 1, f"policy_delay must be positive, got {self.policy_delay}")
         require(self.target_noise >= 0 and self.target_noise_clip >= 0, "target noise must be >= 0")
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
@@ -132,6 +130,12 @@ def landing_reward(stepped, params: EnvParams, bonus: float, crash: float, shapi
             pay = jnp.minimum(pay, 0.5 * m["height"])
     return (stepped.reward + DESCENT_REWARD * (m["dist"] < params.land_dist) * pay
             + bonus * m["success"] - crash * m["crash"])
+
+
+def require_landing_reward(bonus: float, crash: float, shaping: str) -> None:
+    """Checks the landing reward's settings (both families' configs hold them)."""
+    require(bonus >= 0 and crash >= 0, "landing_bonus and crash_penalty must be >= 0")
+    require(shaping in DESCENT_SHAPINGS, f"descent_shaping must be one of {DESCENT_SHAPINGS}, got {shaping!r}")
 
 
 def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig = KalmanConfig()) -> Agent:
