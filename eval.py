@@ -5,6 +5,8 @@ paper's published numbers:
     python eval.py --checkpoint runs/ddpg --out results  # also results.json, CSVs and PNG figures
     python eval.py --controller pid                      # the PID baseline alone
     python eval.py --compare runs/ddpg runs/td3 ...      # Fig. 10 and Table 5 for every controller
+    python eval.py --policy-file pretrained/ddpg         # an exported controller (export.py), no checkpoint
+    python eval.py --policy-file pretrained/ddpg --runtime numpy c   # ... and its NumPy and C code beside
 
 Every condition (tracking or landing; sigma; intermittent window) runs all its episodes, of all
 trajectories, in one vectorised, jitted rollout, and every controller sees the same episodes.
@@ -26,6 +28,8 @@ from uavland_jax.checkpoint import CheckpointError
 from uavland_jax.checks import require_memory, require_room
 from uavland_jax.cli import fail, parse
 from uavland_jax.control import pid_controller, pid_kf_controller
+from uavland_jax.deploy.c_source import CompileError
+from uavland_jax.deploy.export import RUNTIMES, exported_policy, host_controller
 from uavland_jax.env import EnvParams
 from uavland_jax.evaluation import plots
 from uavland_jax.evaluation.compare import compare, comparison_table
@@ -47,6 +51,10 @@ class EvalArgs:
     """classical controllers: alone, or beside --checkpoint (default there: pid)"""
     compare: tuple[Path, ...] = ()
     """train.py runs, with pid and pid-kf: Fig. 10 (line at 3 m/s) and Table 5 at sigma 0 and 2, in one table"""
+    policy_file: tuple[Path, ...] = ()
+    """exported controllers (export.py's folders), like --checkpoint: flown by the same JAX code"""
+    runtime: tuple[Literal[RUNTIMES], ...] = ()
+    """also fly the first --policy-file with its NumPy reference and/or its compiled C code (closed loop)"""
     agent: int = 0
     """which of a --num-seeds run's agents to evaluate"""
     policy: Literal["best", "last"] = "best"
@@ -87,17 +95,21 @@ def training_seconds(run_dir: Path) -> float | None:
         return None
 
 
-def tables(args: EvalArgs, runs: list, mesh) -> int:
-    """Every table for the first --checkpoint's policy (Table A5 for all of them) and the PIDs."""
+def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
+    """Every table for the first --checkpoint's (or --policy-file's) policy, Table A5 for all of them,
+    the first's --runtime rows and the PIDs."""
     controllers, widths, env_params, run_dir = {}, {}, EnvParams(), None
-    for i, (path, saved) in enumerate(zip(args.checkpoint, runs)):
+    for i, (path, saved) in enumerate(zip(args.checkpoint + args.policy_file, runs)):
         if i == 0:
             controllers["policy"], env_params, run_dir = saved.controller, saved.env_params, saved.run_dir
         widths[f"hidden {saved.settings.get('hidden', saved.algo)}: {path}"] = saved.controller
+    for runtime, host in hosts.items():
+        controllers[f"policy ({runtime})"] = lambda env, host=host: host
     for name in args.controller or ("pid",):
         controllers[name] = CLASSICAL[name]
     start = time.perf_counter()
-    about = dict(checkpoints=[str(p) for p in args.checkpoint], agent=args.agent, policy=args.policy)
+    about = dict(checkpoints=[str(p) for p in args.checkpoint], policy_files=[str(p) for p in args.policy_file],
+                 runtimes=list(args.runtime), agent=args.agent, policy=args.policy)
     results = evaluate(controllers, widths if len(widths) > 1 else {}, env_params, args.spec, mesh, about)
     result_tables = all_tables(results)
     print(f"{', '.join(controllers)}: {args.spec.episodes} episodes per trajectory and condition, "
@@ -121,10 +133,13 @@ def main(argv=None) -> int:
     args = parse(EvalArgs, argv, prog="eval.py")
     if args.out is not None and args.out.exists() and not args.out.is_dir():
         fail(f"--out {args.out} is a file, not a folder")
-    if args.compare and (args.checkpoint or args.controller):
-        fail("--compare takes the runs itself (and adds pid and pid-kf); drop --checkpoint/--controller")
-    if not (args.compare or args.checkpoint or args.controller):
-        fail("give --checkpoint RUN (a train.py run), --controller pid or --compare RUN ...")
+    if args.compare and (args.checkpoint or args.controller or args.policy_file):
+        fail("--compare takes the runs itself (and adds pid and pid-kf); drop --checkpoint/--policy-file/--controller")
+    if not (args.compare or args.checkpoint or args.controller or args.policy_file):
+        fail("give --checkpoint RUN (a train.py run), --policy-file DIR (an exported controller), --controller pid "
+             "or --compare RUN ...")
+    if args.runtime and not args.policy_file:
+        fail("--runtime flies an exported controller: give --policy-file DIR (export.py writes one from a run)")
     try:
         args.spec.validate()
         require_memory(args.spec.rollout_bytes(EnvParams().max_steps),
@@ -133,15 +148,18 @@ def main(argv=None) -> int:
         if args.out is not None:
             require_room(args.out, OUT_BYTES, "the results")
         if args.spec.dump is not None:
-            controllers = len(args.compare or args.checkpoint) + len(args.controller or ("pid",))
+            controllers = (len(args.compare or args.checkpoint + args.policy_file) + len(args.runtime)
+                           + len(args.controller or ("pid",)))
             conditions = 3 * len(args.spec.noise_sweep) + 1  # tracking, landing, landing with the window; Table 4
             require_room(args.spec.dump, DUMP_BYTES_PER_EPISODE * args.spec.episodes * len(args.spec.trajectories)
                          * conditions * controllers, "the dumped episodes")
         mesh = make_mesh(args.devices)
         runs = [load_policy(path, args.agent, args.policy) for path in args.compare or args.checkpoint]
-    except (ValueError, CheckpointError) as error:
+        runs += [exported_policy(path) for path in args.policy_file]
+        hosts = {runtime: host_controller(args.policy_file[0], runtime) for runtime in dict.fromkeys(args.runtime)}
+    except (ValueError, CheckpointError, CompileError) as error:
         fail(str(error))
-    return compare_runs(args, runs, mesh) if args.compare else tables(args, runs, mesh)
+    return compare_runs(args, runs, mesh) if args.compare else tables(args, runs, hosts, mesh)
 
 
 if __name__ == "__main__":

@@ -42,13 +42,15 @@ def help_text(main) -> str:
 def cli_reference() -> str:
     sys.path.insert(0, str(ROOT))
     import eval as eval_script
+    import export as export_script
     import train as train_script
 
     parts = ["# Command-line reference\n",
-             "Every flag of the two scripts, as their `--help` prints it. `train.py`'s `--ddpg.*` and `--dqn.*`",
+             "Every flag of the three scripts, as their `--help` prints it. `train.py`'s `--ddpg.*` and `--dqn.*`",
              "defaults are the chosen `--algo`'s (`python train.py --help --algo td3` shows TD3's); the defaults",
              "below are `--algo ddpg`'s.\n"]
-    for name, main in (("train.py", train_script.main), ("eval.py", eval_script.main)):
+    for name, main in (("train.py", train_script.main), ("eval.py", eval_script.main),
+                       ("export.py", export_script.main)):
         parts += [f"## `{name}`\n", "```", help_text(main), "```\n"]
     return "\n".join(parts)
 
@@ -60,7 +62,7 @@ def flags(text: str) -> list[str]:
 def test_cli_reference_is_current():
     """The same flags in the same order (the help's layout depends on the terminal)."""
     expected = flags(cli_reference())
-    assert "--ddpg.gamma" in expected and "--dqn.lr" in expected and "--episodes" in expected
+    assert "--ddpg.gamma" in expected and "--dqn.lr" in expected and "--episodes" in expected and "--out" in expected
     assert flags(CLI_DOC.read_text()) == expected, "docs/cli.md is stale: run python tests/test_docs.py"
 
 

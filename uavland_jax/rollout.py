@@ -6,8 +6,9 @@ from typing import Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from uavland_jax.control.base import Controller
+from uavland_jax.control.base import Controller, HostController
 from uavland_jax.env.uav_landing import EpisodeParams, UAVLanding
 from uavland_jax.parallel import shard_batch
 
@@ -50,3 +51,33 @@ def rollout(env: UAVLanding, controller: Controller, key: jax.Array, num_envs: i
 
     (_, _), rows = jax.lax.scan(body, (states, carry), None, length=num_steps)
     return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rows)
+
+
+class HostRollout:
+    """`rollout` for a HostController (NumPy, or C through ctypes): the same episodes, the env
+    jitted and vmapped, the controller called on NumPy batches in a Python loop over the steps."""
+
+    def __init__(self, env: UAVLanding, controller: HostController, record: Callable = record_metrics):
+        self.env, self.controller = env, controller
+
+        def reset(keys, episodes):
+            states = jax.vmap(env.reset_with)(keys, episodes)
+            return states, jax.vmap(record)(states, jnp.zeros((keys.shape[0], env.action_size), jnp.float32))
+
+        def step(states, command):
+            action = jax.vmap(env.velocity_to_action)(command)
+            states = jax.vmap(env.step)(states, action)
+            return states, jax.vmap(record)(states, action)
+
+        self._reset, self._step = jax.jit(reset), jax.jit(step)
+
+    def __call__(self, key: jax.Array, num_envs: int, num_steps: int, episodes: EpisodeParams):
+        """Records stacked as (num_steps + 1, num_envs, ...), as `rollout` returns them."""
+        states, first = self._reset(jax.random.split(key, num_envs), episodes)
+        carry = self.controller.init(np.asarray(states.obs), np.asarray(episodes.mode))
+        rows = [first]
+        for _ in range(num_steps):
+            carry, command = self.controller.act(carry, np.asarray(states.obs))
+            states, row = self._step(states, jnp.asarray(command))
+            rows.append(row)
+        return jax.tree.map(lambda *r: jnp.stack(r), *rows)

@@ -12,6 +12,7 @@ import jax
 from uavland_jax.agents import brax_peers
 from uavland_jax.agents.off_policy import OffPolicyTrainer, TrainState
 from uavland_jax.checkpoint import CheckpointError, load_meta, load_state
+from uavland_jax.control.hybrid import HybridPolicy
 from uavland_jax.env import EnvParams
 from uavland_jax.training import TrainArgs, abstract_state, args_from_meta, build
 
@@ -23,8 +24,10 @@ class SavedPolicy(NamedTuple):
     controller: Callable  # make(env) -> Controller, the greedy policy on an env with action_dims=3
     settings: dict  # the agent's config as trained (Brax's: its algorithm's settings)
     env_params: EnvParams  # the training mix
-    run_dir: Path
+    run_dir: Path | None  # None: an exported controller (deploy/), no run
     meta: dict  # the checkpoint's record (args, env, in-training evaluation, best)
+    params: object = None  # the greedy policy's parameters (an off-policy run's; deploy/export.py reads them)
+    hybrid: HybridPolicy | None = None  # its perception and command (the same)
 
 
 def resolve(path: Path) -> tuple[Path, int | None]:
@@ -89,4 +92,4 @@ def load_policy(path: Path, agent: int = 0, which: str = "best") -> SavedPolicy:
     params = state.best.params if which == "best" else trainer.policy_params(state)
     params = jax.tree.map(lambda x: x[agent], params)
     return SavedPolicy(args.algo, lambda env: trainer.controller(params, env), dataclasses.asdict(args.agent_config),
-                       trainer.env.params, directory.parent, meta)
+                       trainer.env.params, directory.parent, meta, params, trainer.policy)

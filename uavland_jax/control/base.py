@@ -26,6 +26,15 @@ class Controller(NamedTuple):
     act: Callable
 
 
+class HostController(NamedTuple):
+    """A controller that runs outside JAX (an exported one: NumPy, or C through ctypes), on NumPy
+    batches: init(readings (n, 12), modes (n,)) -> carry; act(carry, readings) -> (carry, velocity
+    commands (n, 3), m/s). It reads the task of the episode's protocol, nothing else."""
+
+    init: Callable
+    act: Callable
+
+
 def pid_controller(env: UAVLanding, derivative_tau: float = 2.0, feedforward: bool = True) -> Controller:
     """Appendix A's PID with Table A1 gains for the episode's trajectory; Table 2 gives the
     vertical speed (inside the env with action_dims=2, here with action_dims=3)."""

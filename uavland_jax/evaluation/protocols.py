@@ -15,13 +15,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from uavland_jax.control.base import Controller
+from uavland_jax.control.base import Controller, HostController
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, EpisodeParams, UAVLanding
 from uavland_jax.env.params import LANDING, MODES, TRACKING
 from uavland_jax.env.sensors import window_start
 from uavland_jax.evaluation.intervals import mean_interval, wilson_interval
 from uavland_jax.evaluation.metrics import episode_metrics
-from uavland_jax.rollout import record_everything, record_metrics, rollout
+from uavland_jax.rollout import HostRollout, record_everything, record_metrics, rollout
 
 
 def episode_batch(params: EnvParams, trajectory, noise_std, mode, window_len=0, window_u=0.0) -> EpisodeParams:
@@ -74,7 +74,7 @@ class Condition:
 class Evaluator:
     """Runs conditions for named controllers over `episodes` episodes per trajectory.
 
-    `controllers` maps a name to `make(env) -> Controller`; the envs take 3-D actions, so the
+    `controllers` maps a name to `make(env) -> Controller` (or HostController); the envs take 3-D actions, so the
     hybrid policy's rules and the PID's Table 2 both run outside the env."""
 
     def __init__(self, controllers: dict[str, Callable], episodes: int, seed: int = 0,
@@ -104,6 +104,16 @@ class Evaluator:
             controller = self.controllers[name](env)
             n = len(self.trajectories) * self.episodes
             record = record_everything if dump else record_metrics
+            if isinstance(controller, HostController):  # outside JAX: the env jitted, the loop in Python
+                host = HostRollout(env, controller, record)
+                metrics = jax.jit(episode_metrics)
+
+                def run(key, episodes):
+                    records = host(key, n, env.params.max_steps, episodes)
+                    return metrics(records), (records if dump else None)
+
+                self._compiled[cache_key] = run
+                return run
 
             def run(key, episodes):
                 records = rollout(env, controller, key, n, env.params.max_steps, episodes, record, self.mesh)

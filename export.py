@@ -1,0 +1,93 @@
+"""Export a trained controller for a vehicle: python export.py --checkpoint runs/ddpg --out export/ddpg
+
+Writes the whole per-step controller (the Kalman filter with its noise estimate, the actor,
+Table 2, vertical priority, the held-reading rule), not the network alone:
+
+    controller.json, controller.npz  settings and weights, read by uavland_jax/deploy/numpy_controller.py
+                                     (NumPy only) and by eval.py --policy-file
+    uavland.h, uavland.c             C99, float32, no allocation, <math.h> only
+    actor.onnx                       the actor network alone (needs the export extra)
+
+`--policy-file DIR` writes the C and ONNX files of an exported controller again. The DDPG
+family's runs (ddpg, ddpg-2d, ddpg-3d, td3) are exportable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+from typing import Literal
+
+from uavland_jax.checkpoint import CheckpointError
+from uavland_jax.cli import fail, parse
+from uavland_jax.deploy import c_source, export, numpy_controller, onnx_actor
+from uavland_jax.evaluation.report import write_atomically
+from uavland_jax.runs import load_policy
+
+FLASH_BUDGET, RAM_BUDGET = 1024 * 1024, 192 * 1024  # bytes: an STM32F405 (Crazyflie 2.1's flight MCU)
+
+
+@dataclasses.dataclass(frozen=True)
+class ExportArgs:
+    """Export a trained controller: C99, the actor as ONNX, and the NumPy reference's settings and weights."""
+
+    out: Path
+    """folder to write into (created; files in it of the same names are replaced)"""
+    checkpoint: Path | None = None
+    """train.py run folder or checkpoint (a DDPG-family run)"""
+    policy_file: Path | None = None
+    """instead: an exported controller's folder, whose C and ONNX files to write again"""
+    agent: int = 0
+    """which of a --num-seeds run's agents"""
+    policy: Literal["best", "last"] = "best"
+    """the checkpoint's best-evaluated policy or its last one"""
+    onnx: bool = True
+    """also write actor.onnx (jax2onnx and onnxruntime: pip install -e ".[export]")"""
+
+
+def main(argv=None) -> int:
+    args = parse(ExportArgs, argv, prog="export.py")
+    if (args.checkpoint is None) == (args.policy_file is None):
+        fail("give one of --checkpoint RUN (a train.py run) or --policy-file DIR (an exported controller)")
+    if args.out.exists() and not args.out.is_dir():
+        fail(f"--out {args.out} is a file, not a folder")
+    try:  # everything is made in memory first: a failure writes nothing
+        if args.checkpoint is not None:
+            saved = load_policy(args.checkpoint, args.agent, args.policy)
+            source = dict(checkpoint=str(args.checkpoint), env_steps=saved.meta.get("env_steps"), agent=args.agent,
+                          policy=args.policy, best=saved.meta.get("best"), trained_with=saved.meta.get("args"))
+            settings, weights = export.controller_files(saved, source)
+            controller = numpy_controller.NumpyController(settings, numpy_controller.layers_of(settings, weights))
+            files = export.controller_bytes(settings, weights)
+        else:
+            controller = numpy_controller.load(args.policy_file)
+            files = {name: (args.policy_file / name).read_bytes()
+                     for name in (numpy_controller.SETTINGS_FILE, numpy_controller.WEIGHTS_FILE)}
+        files.update(c_source.c_files(controller))
+        if args.onnx:
+            files[onnx_actor.ONNX_FILE] = onnx_actor.actor_onnx(controller)
+    except (ValueError, OSError, CheckpointError, onnx_actor.MissingExtra) as error:
+        fail(str(error))
+    written = [args.out / name for name in files]
+    try:  # each file written whole, then renamed into place
+        args.out.mkdir(parents=True, exist_ok=True)
+        for path, data in zip(written, files.values()):
+            write_atomically(path, data)
+    except OSError as error:
+        fail(f"cannot write into --out {args.out}: {error.strerror or error}")
+    print(f"wrote {', '.join(str(p) for p in written)}")
+    try:
+        size, state = c_source.object_size(args.out), c_source.CLibrary(args.out).state_bytes
+    except c_source.CompileError as error:
+        print(f"warning: the C files are written but did not compile here: {error}", file=sys.stderr)
+        return 1
+    flash = size["text"] + size["data"]
+    print(f"C (cc {' '.join(c_source.CFLAGS)}): flash {flash} B (code and weights; {100 * flash / FLASH_BUDGET:.2f} % "
+          f"of an STM32F405's 1 MB), RAM {state} B a UAV (the state struct; {100 * state / RAM_BUDGET:.2f} % of its "
+          f"192 kB), no heap, {size['bss']} B of globals")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

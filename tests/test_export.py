@@ -1,0 +1,194 @@
+"""The exported controller (uavland_jax/deploy/, export.py, eval.py --policy-file): the NumPy and C
+controllers against the JAX one, open and closed loop, on the shipped pretrained policy and on
+every perception and vertical; the shipped files; bad input."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import eval as eval_script
+import export as export_script
+from uavland_jax.agents.ddpg.networks import Actor
+from uavland_jax.deploy import c_source, export, numpy_controller, onnx_actor
+from uavland_jax.deploy.parity import command_gaps, record_jax, replay
+from uavland_jax.evaluation.protocols import Condition, Evaluator
+from uavland_jax.evaluation.report import write_atomically
+from uavland_jax.runs import SavedPolicy, load_policy
+
+PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained" / "ddpg"
+WINDOW = 50
+
+
+def hosts(path: Path) -> dict:
+    return {runtime: export.host_controller(path, runtime) for runtime in export.RUNTIMES}
+
+
+def synthetic_readings(n=16, steps=60, seed=0) -> dict:
+    """Readings of UAVs closing in on and descending onto platforms in straight lines, with noise
+    (sigma 1) and every 7th reading held, in parity.record_jax's layout: they take every branch
+    of the rules (far, near, high, low) without an env to compile."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(steps)[:, None, None] * 0.05
+    plat = rng.uniform(-10, 10, (1, n, 2)) + rng.uniform(-3, 3, (1, n, 2)) * t
+    start = plat[:1] + rng.uniform(-6, 6, (1, n, 2))
+    blend = np.minimum(t / (0.6 * t[-1]), 1.0)
+    uav = start + (plat - start) * blend
+    height = np.broadcast_to(5.0 * (1 - t[..., 0] / t[-1, 0]) + 0.05, (steps, n))
+    velocity = np.gradient(uav, 0.05, axis=0)
+    truth = np.concatenate([uav, height[..., None], velocity, np.gradient(height, 0.05, axis=0)[..., None], plat,
+                            np.zeros((steps, n, 1)), np.gradient(plat, 0.05, axis=0), np.zeros((steps, n, 1))], -1)
+    readings = (truth + rng.normal(0, 1.0, truth.shape)).astype(np.float32)
+    readings[0, :, 2], readings[0, :, 3:6] = 5.0, 0.0
+    for step in range(7, steps, 7):
+        readings[step] = readings[step - 1]
+    return dict(reading=readings, modes=np.zeros(n, np.int32), alive=np.ones((steps, n), bool))
+
+
+def replay_jax(saved, recorded) -> np.ndarray:
+    """The JAX controller's commands for the recorded readings (its step jitted; no env compiled)."""
+    env = Evaluator({}, 1).env
+    controller = saved.controller(env)
+    readings, n = recorded["reading"], recorded["modes"].shape[0]
+    episode = Evaluator({}, 1).episodes_of(Condition("landing", 0.0))[1]
+    episode = jax.tree.map(lambda x: jnp.broadcast_to(x[:1], (n,)), episode)
+    carry = jax.jit(jax.vmap(controller.init))(jnp.asarray(readings[0]), episode)
+    act = jax.jit(jax.vmap(controller.act))
+    commands = []
+    for reading in readings:
+        carry, _ = act(carry, jnp.asarray(reading))
+        commands.append(np.asarray(carry[1]))
+    return np.stack(commands)
+
+
+def error_lines(capsys) -> list[str]:
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return [line for line in err.splitlines() if line.startswith("error:")]
+
+
+def test_the_shipped_policy_loads_and_its_c_files_are_the_exporters():
+    controller = numpy_controller.load(PRETRAINED)
+    assert controller.settings["format_version"] == numpy_controller.FORMAT_VERSION
+    for name, text in c_source.c_files(controller).items():
+        assert (PRETRAINED / name).read_text() == text, f"pretrained/ddpg/{name} is stale: run export.py again"
+    assert (PRETRAINED / "MODEL_CARD.md").is_file()
+
+
+def test_the_exported_controllers_fly_the_jax_controllers_episodes():
+    """Open loop: the JAX episodes' readings through NumPy and C give its commands to float32
+    rounding; closed loop: each flies its own episodes to the same landings; the ONNX actor is Flax's."""
+    saved = export.exported_policy(PRETRAINED)
+    runtimes = hosts(PRETRAINED)
+    evaluator = Evaluator({k: (lambda env, h=h: h) for k, h in runtimes.items()}, 8)
+    inputs = []
+    for sigma in (0.0, 2.0):
+        condition = Condition("landing", sigma, WINDOW)
+        recorded = record_jax(saved, evaluator, condition)
+        inputs.append(recorded["actor_input"][recorded["alive"]])
+        landed_jax = recorded["landed"].reshape(4, -1).sum(1)
+        for name, host in runtimes.items():
+            gaps = command_gaps(replay(host, recorded), recorded, 1e-4)
+            # float32's own rounding here is about 4e-4 m/s (benchmarks/export_parity.py).
+            assert gaps["max"] < 1e-3 and gaps["within"] > 0.99, (name, sigma, gaps)
+            landed = evaluator.run(name, condition)[0]["landed"].reshape(4, -1).sum(1)
+            assert np.abs(landed - landed_jax).max() <= 1, (name, sigma, landed, landed_jax)
+    sample = np.concatenate(inputs)[:2000]
+    actor = Actor(hidden=saved.settings["hidden"])
+    flax = np.asarray(actor.apply(saved.params, jnp.asarray(sample)))
+    assert np.abs(onnx_actor.run_onnx(PRETRAINED / onnx_actor.ONNX_FILE, sample) - flax).max() < 1e-5
+
+
+@pytest.mark.parametrize("filter_, vertical", [("kalman", "fixed"), ("kalman", "actor"), ("none", "rules")])
+def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter_, vertical):
+    """The branches the pretrained policy does not take, with a random actor of the right shape."""
+    settings = json.loads((PRETRAINED / numpy_controller.SETTINGS_FILE).read_text())
+    inputs, outputs = (12 if filter_ == "none" else 8), (3 if vertical == "actor" else 2)
+    settings["policy"] = dict(filter=filter_, vertical=vertical, vertical_priority=filter_ == "kalman")
+    settings["actor"].update(input_size=inputs, output_size=outputs)
+    params = Actor(hidden=16, action_size=outputs).init(jax.random.key(3), jnp.zeros(inputs))["params"]
+    settings["actor"]["hidden"] = 16
+    weights = {f"{layer}_{kind}": np.asarray(params[layer][kind])
+               for layer in ("fc1", "fc2") for kind in ("kernel", "bias")}
+    for name, data in export.controller_bytes(settings, weights).items():
+        write_atomically(tmp_path / name, data)
+    saved = export.exported_policy(tmp_path)
+    recorded = synthetic_readings()
+    recorded["command"] = replay_jax(saved, recorded)
+    for name, host in hosts(tmp_path).items():
+        gaps = command_gaps(replay(host, recorded), recorded, 1e-4)
+        assert gaps["max"] < 1e-3 and gaps["within"] > 0.99, (name, gaps)
+
+
+def test_export_writes_a_runs_controller_that_flies_as_the_run(tiny_run, tmp_path, capsys):
+    out = tmp_path / "export"
+    assert export_script.main(["--checkpoint", str(tiny_run), "--out", str(out), "--no-onnx"]) == 0
+    assert "flash" in capsys.readouterr().out
+    for name in ("controller.json", "controller.npz", "uavland.h", "uavland.c"):
+        assert (out / name).is_file()
+    from_run, from_file = load_policy(tiny_run), export.exported_policy(out)
+    recorded = synthetic_readings()
+    np.testing.assert_array_equal(replay_jax(from_run, recorded), replay_jax(from_file, recorded))  # the same bits
+    # Writing the C files of an exported controller again gives the same files.
+    again = tmp_path / "again"
+    assert export_script.main(["--policy-file", str(out), "--out", str(again), "--no-onnx"]) == 0
+    for name in ("controller.json", "uavland.c", "uavland.h"):
+        assert (again / name).read_text() == (out / name).read_text()
+
+
+def test_the_numpy_reference_runs_without_jax():
+    script = f"""
+import importlib.util, sys
+sys.modules["jax"] = None  # importing jax now fails
+spec = importlib.util.spec_from_file_location("reference", {str(numpy_controller.__file__)!r})
+module = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(module)
+controller = module.load({str(PRETRAINED)!r})
+reading = [[1.0, 2.0, 5.0, 0, 0, 0, 1.5, 2.0, 0, 1.0, 0, 0]]
+state = controller.init(reading)
+for _ in range(3):
+    state, command = controller.step(state, reading)
+print(command.shape, command.dtype)
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "(1, 3) float32"
+
+
+def test_bad_exports_get_one_error_line(tmp_path, capsys, monkeypatch):
+    other = tmp_path / "other"
+    shutil.copytree(PRETRAINED, other)
+    settings = json.loads((other / "controller.json").read_text())
+    (other / "controller.json").write_text(json.dumps(dict(settings, format_version=99)))
+    for main, argv in ((eval_script.main, ["--policy-file", str(other)]),
+                       (export_script.main, ["--policy-file", str(other), "--out", str(tmp_path / "o")]),
+                       (eval_script.main, ["--policy-file", str(tmp_path / "missing")]),
+                       (eval_script.main, ["--controller", "pid", "--runtime", "c"]),
+                       (export_script.main, ["--out", str(tmp_path / "o")])):
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        assert exit_.value.code == 2
+        assert len(error_lines(capsys)) == 1, argv
+    assert not (tmp_path / "o").exists()  # nothing written
+
+    dqn = SavedPolicy("dqn-multi", None, {}, None, None, {})
+    monkeypatch.setattr(export_script, "load_policy", lambda *args: dqn)
+    with pytest.raises(SystemExit):
+        export_script.main(["--checkpoint", str(tmp_path), "--out", str(tmp_path / "o")])
+    (line,) = error_lines(capsys)
+    assert "dqn-multi" in line and "ddpg, ddpg-2d, ddpg-3d, td3" in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_c_compiler_that_refuses_gets_one_line(tmp_path):
+    (tmp_path / "uavland.h").write_text("")
+    (tmp_path / "uavland.c").write_text("int f(void) { return; }\n")  # -Werror: a return without a value
+    with pytest.raises(c_source.CompileError, match="failed"):
+        c_source.CLibrary(tmp_path)
+

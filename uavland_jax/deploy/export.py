@@ -1,0 +1,117 @@
+"""A trained hybrid controller out of JAX and back: the settings and weights an exported
+controller is (numpy_controller.py's format), and the JAX controller an exported file flies.
+
+What is exported is the whole per-step controller a run's greedy policy is: the perception
+(Kalman filter with its online noise estimate, or the raw readings), Table 1's actor, the
+vertical (Table 2, the fixed descent or the actor's), vertical priority and the held-reading
+rule. Only the DDPG family's runs are exportable (their actor is Table 1's two-layer network);
+a DQN or Brax run gets an ExportError saying so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import tempfile
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+
+import uavland_jax
+from uavland_jax.agents import registry
+from uavland_jax.agents.ddpg.networks import Actor
+from uavland_jax.control.base import HostController
+from uavland_jax.control.hybrid import FIXED_DESCENT, INPUT_SCALE, HybridPolicy, hybrid_controller
+from uavland_jax.control.kalman import KalmanConfig
+from uavland_jax.deploy import numpy_controller as fmt
+from uavland_jax.deploy.c_source import CLibrary, write_c_files
+from uavland_jax.env.dynamics import lag_gain
+from uavland_jax.env.params import EnvParams
+from uavland_jax.runs import SavedPolicy
+
+EXPORTABLE = tuple(name for name, algo in registry.ALGOS.items() if algo.family == "ddpg")
+# What the controller reads of the simulator's constants: the vehicle's limits and lag, the arena
+# (the raw perception's input scale) and Table 2's thresholds.
+ENV_FIELDS = ("dt", "tau", "accel_max", "uav_vxy_max", "uav_vz_paper", "start_altitude", "arena_size",
+              "noise_on_uav", "land_height", "land_dist", "lost_dist")
+ACTOR_LAYERS = (("fc1", "relu"), ("fc2", "tanh"))  # Table 1's actor (agents/ddpg/networks.py)
+
+
+class ExportError(ValueError):
+    """A run this code cannot export."""
+
+
+def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, np.ndarray]]:
+    """(settings, weights) of a saved run's greedy controller; `source` (what was exported, from
+    where) goes into the settings."""
+    if saved.algo not in EXPORTABLE:
+        raise ExportError(f"cannot export a {saved.algo} run: export.py exports the DDPG family's runs "
+                          f"({', '.join(EXPORTABLE)})")
+    hybrid, params = saved.hybrid, saved.params["params"]
+    weights, layers = {}, []
+    for name, activation in ACTOR_LAYERS:
+        weights[f"{name}_kernel"] = np.asarray(params[name]["kernel"], np.float32)
+        weights[f"{name}_bias"] = np.asarray(params[name]["bias"], np.float32)
+        layers.append(dict(kernel=f"{name}_kernel", bias=f"{name}_bias", activation=activation))
+    p = hybrid.params
+    settings = {
+        "format": fmt.FORMAT, "format_version": fmt.FORMAT_VERSION, "algo": saved.algo,
+        "source": dict(source, package_version=uavland_jax.__version__),
+        "policy": dict(filter=hybrid.filter, vertical=hybrid.vertical, vertical_priority=hybrid.vertical_priority),
+        "env": {name: _plain(getattr(p, name)) for name in ENV_FIELDS},
+        "kalman": dataclasses.asdict(hybrid.kalman),
+        # float32 values as the JAX code computes them, so that NumPy and C use the same bits.
+        "constants": dict(lag_gain=float(jnp.float32(lag_gain(p))), lag_keep=float(jnp.exp(jnp.float32(-p.dt / p.tau))),
+                          input_scale=INPUT_SCALE, fixed_descent=FIXED_DESCENT),
+        "actor": dict(input_size=hybrid.actor_input_size, hidden=int(weights["fc1_bias"].shape[0]),
+                      output_size=hybrid.action_size, layers=layers),
+    }
+    return settings, weights
+
+
+def controller_bytes(settings: dict, weights: dict[str, np.ndarray]) -> dict[str, str | bytes]:
+    """{file name: contents} of controller.json and controller.npz."""
+    buffer = io.BytesIO()
+    np.savez(buffer, **weights)
+    return {fmt.SETTINGS_FILE: json.dumps(settings, indent=1) + "\n", fmt.WEIGHTS_FILE: buffer.getvalue()}
+
+
+def flax_params(layers) -> dict:
+    """Table 1's actor parameters (flax) from an exported file's layers."""
+    return {"params": {name: {"kernel": jnp.asarray(kernel), "bias": jnp.asarray(bias)}
+                       for (name, _), (kernel, bias, _) in zip(ACTOR_LAYERS, layers)}}
+
+
+def exported_policy(path: Path) -> SavedPolicy:
+    """The JAX controller of the exported controller at `path` (numpy_controller's FormatError if it
+    cannot be read): the same code as a checkpoint's, with the file's weights and settings."""
+    settings = fmt.read_settings(path)
+    layers = fmt.read_layers(path, settings)
+    env_params = EnvParams(**settings["env"])
+    policy = HybridPolicy(env_params, **settings["policy"], kalman=KalmanConfig(**settings["kalman"]))
+    actor_settings = settings["actor"]
+    if len(layers) != len(ACTOR_LAYERS) or actor_settings["output_size"] != policy.action_size:
+        raise fmt.FormatError(f"{path}: the actor is not Table 1's network for this policy")
+    actor, params = Actor(hidden=actor_settings["hidden"], action_size=policy.action_size), flax_params(layers)
+    return SavedPolicy(settings["algo"], lambda env: hybrid_controller(env, policy, lambda x: actor.apply(params, x)),
+                       dict(hidden=actor_settings["hidden"]), env_params, None, settings, params, policy)
+
+
+def _plain(value):
+    return list(value) if isinstance(value, tuple) else value
+
+
+RUNTIMES = ("numpy", "c")  # what else flies an exported controller beside JAX
+
+
+def host_controller(path: Path, runtime: str) -> HostController:
+    """The exported controller at `path` flown by the NumPy reference or by its C code, compiled
+    here (c_source.CompileError if the system's cc is missing or refuses it)."""
+    controller = fmt.load(path)
+    if runtime == "numpy":
+        return HostController(controller.init, controller.step)
+    with tempfile.TemporaryDirectory() as tmp:
+        write_c_files(Path(tmp), controller)
+        return CLibrary(Path(tmp)).host_controller()

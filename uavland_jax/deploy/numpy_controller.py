@@ -1,0 +1,284 @@
+"""The whole exported controller in NumPy: noise estimator and Kalman filter, actor, Table 2 (or
+the run's other vertical), vertical priority and the held-reading rule, for a batch of UAVs.
+
+This file imports NumPy and the standard library only (no JAX, nothing else of uavland_jax), so
+it can be copied onto a companion computer beside an exported controller's two files:
+
+    controller.json  settings (format_version, the vehicle, the filter, the policy) and the layers
+    controller.npz   the actor's weights, float32
+
+    ctrl = load("pretrained/ddpg")
+    state = ctrl.init(first_reading)               # readings: (n, 12), Eq. 1 order, m and m/s
+    state, command = ctrl.step(state, reading)     # every dt; command: (n, 3) velocity, m/s
+
+Frame of readings and commands: world frame, x east, y north, z up, m and m/s. The first step
+after init flies from init's reading (it fuses nothing); every later step fuses the reading
+that came back after the previous command. All arithmetic is float32, in the JAX code's order
+(uavland_jax.control.hybrid and .kalman), so the commands agree with the JAX controller's to
+float32 rounding.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+FORMAT = "uavland_jax controller"
+FORMAT_VERSION = 1
+SETTINGS_FILE, WEIGHTS_FILE = "controller.json", "controller.npz"
+LANDING, TRACKING = 0, 1  # the task, as the env's MODES index it
+F = np.float32
+
+# Eq. 1 indices of the six (position, velocity) filters: UAV x, y, z, then platform x, y, z.
+POSITION_INDEX = np.array([0, 1, 2, 6, 7, 8])
+VELOCITY_INDEX = np.array([3, 4, 5, 9, 10, 11])
+# The channels whose innovations estimate the noise (control/kalman.py).
+NOISE_POSITIONS = np.array([0, 0, 1, 0, 0, 1], F)
+NOISE_VELOCITIES = np.array([1, 1, 1, 0, 0, 1], F)
+ACTIVATIONS = {"relu": lambda x: np.maximum(x, F(0)), "tanh": np.tanh}
+
+
+class FormatError(ValueError):
+    """An exported controller this code cannot read."""
+
+
+class State(NamedTuple):
+    """One controller state per UAV (leading axis n)."""
+
+    mean: np.ndarray  # (n, 12) the estimate, Eq. 1 order
+    cov: np.ndarray  # (n, 6, 3) each filter's covariance [[a, b], [b, d]] as (a, b, d)
+    last_obs: np.ndarray  # (n, 12) the last reading, to recognise a held one
+    noise_sum: np.ndarray  # (n,) sum of the noise samples, m^2
+    noise_count: np.ndarray  # (n,)
+    command: np.ndarray  # (n, 3) the last command, m/s
+    mode: np.ndarray  # (n,) int32 task: LANDING or TRACKING (altitude held)
+    started: np.ndarray  # (n,) bool: a step has been taken since init
+
+
+def read_settings(path) -> dict:
+    """The settings of the exported controller in folder `path` (or of its controller.json)."""
+    path = Path(path)
+    file = path / SETTINGS_FILE if path.is_dir() else path
+    try:
+        settings = json.loads(file.read_text())
+    except FileNotFoundError:
+        raise FormatError(f"no exported controller at {path} (expected {SETTINGS_FILE})") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise FormatError(f"cannot read {file}: {error}") from None
+    if not isinstance(settings, dict) or settings.get("format") != FORMAT:
+        raise FormatError(f"{file} is not an exported uavland_jax controller")
+    if settings.get("format_version") != FORMAT_VERSION:
+        raise FormatError(f"{file} has format version {settings.get('format_version')}; this version of "
+                          f"uavland_jax reads version {FORMAT_VERSION} (export the run again with export.py)")
+    return settings
+
+
+def layers_of(settings: dict, weights, where: str = "the weights") -> list[tuple[np.ndarray, np.ndarray, str]]:
+    """The actor's (kernel, bias, activation) layers, as the settings name them in `weights`."""
+    try:
+        layers = [(np.asarray(weights[layer["kernel"]], F), np.asarray(weights[layer["bias"]], F),
+                   layer["activation"]) for layer in settings["actor"]["layers"]]
+        width = settings["actor"]["input_size"]
+    except (KeyError, TypeError) as error:
+        raise FormatError(f"{where}: no {error} in the actor's layers") from None
+    for kernel, bias, activation in layers:
+        if kernel.shape != (width, bias.shape[0]) or activation not in ACTIVATIONS:
+            raise FormatError(f"{where}: the actor's layers do not chain (a {kernel.shape} kernel after width {width})")
+        width = bias.shape[0]
+    return layers
+
+
+def read_layers(path, settings: dict) -> list[tuple[np.ndarray, np.ndarray, str]]:
+    """The actor's layers from the controller.npz beside `path`."""
+    path = Path(path)
+    file = (path if path.is_dir() else path.parent) / WEIGHTS_FILE
+    try:
+        with np.load(file) as weights:
+            return layers_of(settings, weights, str(file))
+    except (OSError, ValueError) as error:
+        if isinstance(error, FormatError):
+            raise
+        raise FormatError(f"cannot read the actor's weights in {file}: {error}") from None
+
+
+def load(path) -> "NumpyController":
+    """The exported controller in folder `path` (controller.json and controller.npz)."""
+    settings = read_settings(path)
+    return NumpyController(settings, read_layers(path, settings))
+
+
+class NumpyController:
+    """The exported controller (see the module docstring)."""
+
+    def __init__(self, settings: dict, layers):
+        self.settings, self.layers = settings, layers
+        env, k, c = settings["env"], settings["kalman"], settings["constants"]
+        self.policy = settings["policy"]
+        self.dt, self.accel_max, self.vxy_max = F(env["dt"]), F(env["accel_max"]), F(env["uav_vxy_max"])
+        climb_paper, descend_paper = env["uav_vz_paper"]
+        self.vz_low, self.vz_high = F(-descend_paper), F(-climb_paper)
+        self.low = np.array([-self.vxy_max, -self.vxy_max, self.vz_low], F)
+        self.high = np.array([self.vxy_max, self.vxy_max, self.vz_high], F)
+        self.start_altitude, self.land_height = F(env["start_altitude"]), F(env["land_height"])
+        self.land_dist, self.lost_dist = F(env["land_dist"]), F(env["lost_dist"])
+        self.half_arena = (F(env["arena_size"][0] / 2), F(env["arena_size"][1] / 2))
+        self.noise_mask = np.array([1.0 if env["noise_on_uav"] else 0.0] * 6 + [1.0] * 6, F)
+        self.k = k
+        self.lag_gain, self.lag_keep = F(c["lag_gain"]), F(c["lag_keep"])
+        self.input_scale, self.fixed_descent = F(c["input_scale"]), F(c["fixed_descent"])
+        keep = self.lag_keep
+        self.e = np.array([keep, keep, keep, 1.0, 1.0, 1.0], F)
+        self.q = np.array([k["uav_vel_std"]] * 3 + [k["platform_accel_std"] * env["dt"]] * 2
+                          + [k["platform_z_accel_std"] * env["dt"]], F) ** 2
+        noisy = self.noise_mask[POSITION_INDEX]
+        self.w_pos, self.w_vel = NOISE_POSITIONS * noisy, NOISE_VELOCITIES * noisy
+        self.floor_var, self.inflation = F(k["floor_std"] ** 2), F(k["noise_inflation"])
+        self.prior_count = F(k["noise_prior_count"])
+        self.prior_sum = self.prior_count * F(k["noise_prior_std"] ** 2)
+
+    # The actor.
+    def actor(self, x: np.ndarray) -> np.ndarray:
+        for kernel, bias, activation in self.layers:
+            x = ACTIVATIONS[activation](x @ kernel + bias)
+        return x
+
+    def actor_input(self, mean: np.ndarray) -> np.ndarray:
+        if self.policy["filter"] == "none":  # the 12 readings, scaled to about [-1, 1]
+            hx, hy = self.half_arena
+            alt, s = self.start_altitude, self.input_scale
+            return mean / np.array([hx, hy, alt, s, s, s, hx, hy, alt, s, s, s], F)
+        m = mean  # the estimate as the actor reads it: relative position, height, own and platform velocity
+        relative = np.concatenate([m[:, 6:8] - m[:, 0:2], m[:, 2:3] - m[:, 8:9], m[:, 3:6], m[:, 9:11]], 1)
+        return relative / self.input_scale
+
+    # The filter.
+    def _measurement_var(self, noise_sum, noise_count):
+        sigma = self.inflation * np.sqrt(np.maximum(noise_sum / noise_count, F(0)))
+        var = (sigma[:, None] * self.noise_mask) ** 2 + self.floor_var
+        return var[:, POSITION_INDEX], var[:, VELOCITY_INDEX]
+
+    def init(self, first_reading, mode=LANDING) -> State:
+        """The state after the first reading (n, 12), for the task `mode` (scalar or (n,))."""
+        obs = np.asarray(first_reading, F).reshape(-1, 12)
+        n, k = obs.shape[0], self.k
+        floor = self.floor_var
+        count, noise_sum = np.full(n, self.prior_count), np.full(n, self.prior_sum)
+        r_pos, r_vel = self._measurement_var(noise_sum, count)
+        r_vel[:, 5] = floor
+        mean = obs.copy()
+        mean[:, 11] = 0.0
+        if k["platform_top"] is not None:
+            r_pos[:, 5], mean[:, 8] = floor, k["platform_top"]
+        if k["known_start"]:
+            r_pos[:, 2], mean[:, 2] = floor, self.start_altitude
+            r_vel[:, 0:3], mean[:, 3:6] = floor, 0.0
+        cov = np.stack([r_pos, np.zeros_like(r_pos), r_vel], -1)
+        if self.policy["filter"] == "none":
+            mean = obs.copy()
+        return State(mean, cov, obs.copy(), noise_sum, count, np.zeros((n, 3), F),
+                     np.broadcast_to(np.asarray(mode, np.int32), (n,)).copy(), np.zeros(n, bool))
+
+    def _uav_step(self, pos, vel, command):
+        command = np.clip(command, self.low, self.high)
+        accel = self.lag_gain * (command - vel)
+        norm = np.sqrt(np.sum(accel**2, -1, keepdims=True))
+        accel = accel * np.minimum(F(1), self.accel_max / np.maximum(norm, F(1e-9)))
+        vel = np.clip(vel + accel * self.dt, self.low, self.high)
+        pos = pos + vel * self.dt
+        pos[:, 2] = np.maximum(pos[:, 2], F(0))
+        return pos, vel
+
+    def _predict(self, s: State):
+        m, dt = s.mean, self.dt
+        uav_pos, uav_vel = self._uav_step(m[:, 0:3], m[:, 3:6], s.command)
+        plat_vel = m[:, 9:12]
+        mean = np.concatenate([uav_pos, uav_vel, m[:, 6:9] + dt * plat_vel, plat_vel], 1)
+        e, q = self.e, self.q
+        a, b, d = s.cov[..., 0], s.cov[..., 1], s.cov[..., 2]
+        c = dt * e
+        cov = np.stack([a + 2 * c * b + c * c * d + q * dt * dt, e * b + c * e * d + q * dt, e * e * d + q], -1)
+        return s._replace(mean=mean, cov=cov)
+
+    def _correct(self, s: State, obs):
+        r_pos, r_vel = self._measurement_var(s.noise_sum, s.noise_count)
+        a, b, d = s.cov[..., 0], s.cov[..., 1], s.cov[..., 2]
+        det = (a + r_pos) * (d + r_vel) - b * b
+        k11, k12 = (a * (d + r_vel) - b * b) / det, b * r_pos / det
+        k21, k22 = b * r_vel / det, (d * (a + r_pos) - b * b) / det
+        innov_p = obs[:, POSITION_INDEX] - s.mean[:, POSITION_INDEX]
+        innov_v = obs[:, VELOCITY_INDEX] - s.mean[:, VELOCITY_INDEX]
+        mean = s.mean.copy()
+        mean[:, POSITION_INDEX] += k11 * innov_p + k12 * innov_v
+        mean[:, VELOCITY_INDEX] += k21 * innov_p + k22 * innov_v
+        new_a = (1 - k11) * a - k12 * b
+        new_b = F(0.5) * (((1 - k11) * b - k12 * d) + (-k21 * a + (1 - k22) * b))
+        new_d = -k21 * b + (1 - k22) * d
+        w_pos, w_vel = self.w_pos, self.w_vel
+        samples = w_pos * (innov_p**2 - a) + w_vel * (innov_v**2 - d)
+        held = np.all(obs == s.last_obs, -1)  # the sensor repeated its last reading: nothing new to fuse
+        fused = ~held
+        keep = lambda new, old: np.where(fused.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)  # noqa: E731
+        return s._replace(mean=keep(mean, s.mean), cov=keep(np.stack([new_a, new_b, new_d], -1), s.cov),
+                          last_obs=keep(obs, s.last_obs),
+                          noise_sum=keep(s.noise_sum + samples.sum(-1), s.noise_sum),
+                          noise_count=keep(s.noise_count + w_pos.sum() + w_vel.sum(), s.noise_count))
+
+    def _perceive(self, s: State, obs):
+        if self.policy["filter"] == "none":
+            return s._replace(mean=obs, last_obs=obs)
+        return self._correct(self._predict(s), obs)
+
+    # The command.
+    def _climb_back(self, height):
+        return np.clip(self.start_altitude - height, F(-1), F(1))
+
+    def _landing_vz(self, height, dist):
+        """Table 2 in our frame (positive = climb), climbing back when lost (dist > lost_dist)."""
+        descend = F(0.5) * height
+        vz = np.where(dist > 4.0, np.where(height > 3.5, F(0), F(-1)), descend)
+        vz = np.where((height <= self.land_height) & (dist < self.land_dist), F(0), vz)
+        vz = np.where(dist > self.lost_dist, self._climb_back(height), -vz)
+        return np.clip(vz, self.vz_low, self.vz_high)
+
+    def command(self, action, mean, mode):
+        """Velocity command (n, 3), m/s, from the actor's action in [-1, 1] and the estimate."""
+        action = np.clip(np.nan_to_num(action), F(-1), F(1))
+        height = mean[:, 2] - mean[:, 8]
+        dist = np.sqrt(np.sum((mean[:, 0:2] - mean[:, 6:8]) ** 2, -1))
+        vertical = self.policy["vertical"]
+        if vertical == "actor":  # piecewise linear onto the vz limits, 0 hovering
+            a = action[:, 2]
+            vz = a * np.where(a > 0, self.vz_high, -self.vz_low)
+        elif vertical == "fixed":
+            held = np.where(dist > self.lost_dist, self._climb_back(height), F(0))
+            vz = np.where(dist < self.land_dist, -self.fixed_descent, held)
+        else:
+            vz = self._landing_vz(height, dist)
+        vz = np.where(mode == TRACKING, F(0), vz).astype(F)
+        vxy = action[:, :2] * self.vxy_max
+        if self.policy["vertical_priority"]:
+            vxy = self._leave_room_for_vz(vxy, vz, mean[:, 3:6])
+        return np.concatenate([vxy, vz[:, None]], 1)
+
+    def _leave_room_for_vz(self, vxy, vz, velocity):
+        gain = self.lag_gain
+        accel_z = gain * (vz - velocity[:, 2])
+        room = np.sqrt(np.maximum(self.accel_max**2 - accel_z**2, F(0)))
+        accel_xy = gain * (vxy - velocity[:, :2])
+        norm = np.sqrt(np.sum(accel_xy**2, -1))
+        accel_xy = accel_xy * np.minimum(F(1), room / np.maximum(norm, F(1e-9)))[:, None]
+        return velocity[:, :2] + accel_xy / gain
+
+    def step(self, state: State, reading) -> tuple[State, np.ndarray]:
+        """Fuses `reading` (n, 12) (after the first step) and returns the next command (n, 3), m/s."""
+        obs = np.asarray(reading, F).reshape(-1, 12)
+        updated = self._perceive(state, obs)
+        started = state.started
+        pick = lambda new, old: np.where(started.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)  # noqa: E731
+        state = state._replace(**{f: pick(getattr(updated, f), getattr(state, f))
+                                  for f in ("mean", "cov", "last_obs", "noise_sum", "noise_count")})
+        command = self.command(self.actor(self.actor_input(state.mean)), state.mean, state.mode)
+        return state._replace(command=command, started=np.ones_like(started)), command
