@@ -76,7 +76,7 @@ def c_files(controller: NumpyController) -> dict[str, str]:
         start_altitude=c_float(alt), land_height=c_float(c.land_height), land_dist=c_float(c.land_dist),
         lost_dist=c_float(c.lost_dist), fixed_descent=c_float(c.fixed_descent), input_scale=c_float(scale),
         raw_scale=", ".join(map(c_float, [hx, hy, alt, scale, scale, scale, hx, hy, alt, scale, scale, scale])),
-        keep=", ".join(map(c_float, c.e)), q=", ".join(map(c_float, c.q)),
+        keep=", ".join(map(c_float, c.keep)), q=", ".join(map(c_float, c.q)),
         noise_mask=", ".join(map(c_float, c.noise_mask)),
         w_pos=", ".join(map(c_float, c.w_pos)), w_vel=", ".join(map(c_float, c.w_vel)),
         floor_var=c_float(c.floor_var), inflation=c_float(k["noise_inflation"]),

@@ -126,11 +126,11 @@ class NumpyController:
         self.land_dist, self.lost_dist = F(env["land_dist"]), F(env["lost_dist"])
         self.half_arena = (F(env["arena_size"][0] / 2), F(env["arena_size"][1] / 2))
         self.noise_mask = np.array([1.0 if env["noise_on_uav"] else 0.0] * 6 + [1.0] * 6, F)
-        self.k = k
+        self.kalman = k
         self.lag_gain, self.lag_keep = F(c["lag_gain"]), F(c["lag_keep"])
         self.input_scale, self.fixed_descent = F(c["input_scale"]), F(c["fixed_descent"])
-        keep = self.lag_keep
-        self.e = np.array([keep, keep, keep, 1.0, 1.0, 1.0], F)
+        keep = self.lag_keep  # the share of velocity each filter's model keeps a step (1: the platform's)
+        self.keep = np.array([keep, keep, keep, 1.0, 1.0, 1.0], F)
         self.q = np.array([k["uav_vel_std"]] * 3 + [k["platform_accel_std"] * env["dt"]] * 2
                           + [k["platform_z_accel_std"] * env["dt"]], F) ** 2
         noisy = self.noise_mask[POSITION_INDEX]
@@ -163,7 +163,7 @@ class NumpyController:
     def init(self, first_reading, mode=LANDING) -> State:
         """The state after the first reading (n, 12), for the task `mode` (scalar or (n,))."""
         obs = np.asarray(first_reading, F).reshape(-1, 12)
-        n, k = obs.shape[0], self.k
+        n, k = obs.shape[0], self.kalman
         floor = self.floor_var
         count, noise_sum = np.full(n, self.prior_count), np.full(n, self.prior_sum)
         r_pos, r_vel = self._measurement_var(noise_sum, count)
@@ -196,7 +196,7 @@ class NumpyController:
         uav_pos, uav_vel = self._uav_step(m[:, 0:3], m[:, 3:6], s.command)
         plat_vel = m[:, 9:12]
         mean = np.concatenate([uav_pos, uav_vel, m[:, 6:9] + dt * plat_vel, plat_vel], 1)
-        e, q = self.e, self.q
+        e, q = self.keep, self.q
         a, b, d = s.cov[..., 0], s.cov[..., 1], s.cov[..., 2]
         c = dt * e
         cov = np.stack([a + 2 * c * b + c * c * d + q * dt * dt, e * b + c * e * d + q * dt, e * e * d + q], -1)
