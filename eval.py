@@ -15,6 +15,7 @@ trajectories, in one vectorised, jitted rollout, and every controller sees the s
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import sys
 import time
@@ -30,15 +31,23 @@ from uavland_jax.cli import fail, parse
 from uavland_jax.control import pid_controller, pid_kf_controller
 from uavland_jax.deploy.c_source import CompileError
 from uavland_jax.deploy.export import RUNTIMES, exported_policy, host_controller
-from uavland_jax.env import EnvParams
+from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams
+from uavland_jax.env.trajectories import load_trajectory_module
 from uavland_jax.evaluation import plots
+from uavland_jax.evaluation.animation import animate_episode
 from uavland_jax.evaluation.compare import compare, comparison_table
+from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.evaluation.report import all_tables, write_results
 from uavland_jax.evaluation.suite import EvalSpec, evaluate, write_figures
 from uavland_jax.parallel import make_mesh
 from uavland_jax.runs import load_policy
 
 CLASSICAL = {"pid": pid_controller, "pid-kf": pid_kf_controller}  # Appendix A's PID; the same on the Kalman estimate
+
+
+def classical(args: "EvalArgs") -> dict:
+    """The classical controllers, flying --pid-row's gains on a trajectory outside Table A1."""
+    return {name: functools.partial(make, other_row=args.pid_row) for name, make in CLASSICAL.items()}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,10 +64,19 @@ class EvalArgs:
     """exported controllers (export.py's folders), like --checkpoint: flown by the same JAX code"""
     runtime: tuple[Literal[RUNTIMES], ...] = ()
     """also fly the first --policy-file with its NumPy reference and/or its compiled C code (closed loop)"""
+    trajectory_module: tuple[str, ...] = ()
+    """Python files or modules that register trajectories, for --trajectories (a run's own are imported with it)"""
+    pid_row: Literal[PAPER_TRAJECTORIES] = "linear"
+    """Table A1's row of gains the PIDs fly on a trajectory outside Table A1 (it tunes one row per paper trajectory)"""
     agent: int = 0
     """which of a --num-seeds run's agents to evaluate"""
     policy: Literal["best", "last"] = "best"
     """the checkpoint's best-evaluated policy or its last one"""
+    animate: int = 0
+    """also write a GIF of each of the first N landing episodes at --animate-sigma, the window on, on the first of
+    --trajectories, every controller side by side (into --out)"""
+    animate_sigma: float = 2.0
+    """the sensor sigma of the animated episodes"""
     spec: Annotated[EvalSpec, tyro.conf.OmitArgPrefixes] = EvalSpec()
     out: Path | None = None
     """write results.json, one CSV per table and PNG figures here"""
@@ -72,7 +90,7 @@ def compare_runs(args: EvalArgs, runs: list, mesh) -> int:
     for path, saved in zip(args.compare, runs):
         name = saved.algo if saved.algo not in controllers else f"{saved.algo} ({path})"
         controllers[name], seconds[name] = saved.controller, training_seconds(saved.run_dir)
-    controllers.update(CLASSICAL)
+    controllers.update(classical(args))
     start = time.perf_counter()
     results = compare(controllers, args.spec.episodes, args.spec.seed, mesh=mesh)
     results["training_seconds"] = seconds
@@ -106,7 +124,7 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
     for runtime, host in hosts.items():
         controllers[f"policy ({runtime})"] = lambda env, host=host: host
     for name in args.controller or ("pid",):
-        controllers[name] = CLASSICAL[name]
+        controllers[name] = classical(args)[name]
     start = time.perf_counter()
     about = dict(checkpoints=[str(p) for p in args.checkpoint], policy_files=[str(p) for p in args.policy_file],
                  runtimes=list(args.runtime), agent=args.agent, policy=args.policy)
@@ -121,8 +139,25 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
         write_results(args.out, results, result_tables)
         write_figures(controllers, env_params, args.spec, results, args.out, run_dir)
         print(f"wrote {args.out / 'results.json'}, {len(result_tables)} CSVs and the figures")
+        if args.animate:
+            write_animations(args, controllers, env_params)
     print(f"{time.perf_counter() - start:.1f} s on {mesh.size} {jax.default_backend()} device(s), compilation included")
     return 0
+
+
+def write_animations(args: EvalArgs, controllers: dict, env_params: EnvParams) -> None:
+    """--animate: the first N landing episodes of the first trajectory at --animate-sigma with the window,
+    the very episodes of the landing table's cell, one GIF each."""
+    spec, trajectory = args.spec, args.spec.trajectories[0]
+    evaluator = Evaluator(controllers, spec.episodes, spec.seed, spec.trajectories, env_params)
+    condition = Condition("landing", args.animate_sigma, spec.window_len)
+    records = {name: evaluator.run_episodes(name, condition, range(args.animate)) for name in controllers}
+    for i in range(args.animate):
+        path = args.out / f"landing_{trajectory}_sigma{args.animate_sigma:g}_L{spec.window_len}_episode{i}.gif"
+        title = (f"landing on {trajectory}, sigma {args.animate_sigma:g}, window L = {spec.window_len} steps "
+                 f"(episode {i} of the table's cell)")
+        frames = animate_episode(records, i, title, path)
+        print(f"wrote {path} ({frames} frames)")
 
 
 OUT_BYTES = 50e6  # results.json, the CSVs and the figures take a few MB
@@ -138,9 +173,17 @@ def main(argv=None) -> int:
     if not (args.compare or args.checkpoint or args.controller or args.policy_file):
         fail("give --checkpoint RUN (a train.py run), --policy-file DIR (an exported controller), --controller pid "
              "or --compare RUN ...")
+    if args.animate and (args.out is None or args.compare):
+        fail("--animate writes into --out, beside the tables of --checkpoint, --policy-file or --controller")
+    if not 0 <= args.animate <= args.spec.episodes:
+        fail(f"--animate must be in [0, --episodes = {args.spec.episodes}], got {args.animate}")
     if args.runtime and not args.policy_file:
         fail("--runtime flies an exported controller: give --policy-file DIR (export.py writes one from a run)")
     try:
+        for module in args.trajectory_module:
+            load_trajectory_module(module)
+        runs = [load_policy(path, args.agent, args.policy) for path in args.compare or args.checkpoint]
+        runs += [exported_policy(path) for path in args.policy_file]  # (a run's trajectory modules are now imported)
         args.spec.validate()
         require_memory(args.spec.rollout_bytes(EnvParams().max_steps),
                        f"one condition's rollout (--episodes {args.spec.episodes} x {len(args.spec.trajectories)} "
@@ -154,8 +197,6 @@ def main(argv=None) -> int:
             require_room(args.spec.dump, DUMP_BYTES_PER_EPISODE * args.spec.episodes * len(args.spec.trajectories)
                          * conditions * controllers, "the dumped episodes")
         mesh = make_mesh(args.devices)
-        runs = [load_policy(path, args.agent, args.policy) for path in args.compare or args.checkpoint]
-        runs += [exported_policy(path) for path in args.policy_file]
         hosts = {runtime: host_controller(args.policy_file[0], runtime) for runtime in dict.fromkeys(args.runtime)}
     except (ValueError, CheckpointError, CompileError) as error:
         fail(str(error))

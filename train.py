@@ -37,6 +37,7 @@ from uavland_jax.checks import require_memory, require_room
 from uavland_jax.cli import fail, parse
 from uavland_jax.env import UAVLanding
 from uavland_jax.env.params import LANDING, TRACKING
+from uavland_jax.env.trajectories import trajectory_module_name
 from uavland_jax.evaluation.protocols import task_grid
 from uavland_jax.run_lock import RunFolderLocked, RunLock
 from uavland_jax.run_log import RunLog, progress_bar
@@ -56,7 +57,9 @@ def parse_args(argv=None) -> TrainArgs:
         default = TrainArgs.defaults(known.algo, known.faithful)
     except ValueError:  # an unknown --algo: tyro names the choices
         default = TrainArgs()
-    return parse(TrainArgs, argv, prog="train.py", default=default)
+    args = parse(TrainArgs, argv, prog="train.py", default=default)
+    # Files are recorded by absolute path, so eval.py and --resume find them from any folder.
+    return dataclasses.replace(args, trajectory_module=tuple(map(trajectory_module_name, args.trajectory_module)))
 
 
 def main(argv=None) -> int:
@@ -68,6 +71,7 @@ def main(argv=None) -> int:
         return resume(args)
     try:
         args.validate()
+        args.env_params()  # the trajectory exists (a user's module is imported here)
         trainer, eval_env = build(args) if args.family != "brax" else (None, None)
     except ValueError as error:
         fail(str(error))

@@ -27,14 +27,21 @@ def record_everything(state, action):
     )
 
 
+def env_keys(key: jax.Array, num_envs: int) -> jax.Array:
+    """One key per env: `key` split num_envs ways, or `key` itself if it already holds one per env
+    (so that a few of a batch's episodes can be flown again, the same)."""
+    typed = jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key)
+    return key if key.ndim == (1 if typed else 2) else jax.random.split(key, num_envs)
+
+
 def rollout(env: UAVLanding, controller: Controller, key: jax.Array, num_envs: int, num_steps: int,
             episodes: EpisodeParams | None = None, record: Callable = record_metrics, mesh=None):
     """Runs num_envs episodes of num_steps steps (no reset: steps after `done` are to be masked,
-    see evaluation.metrics.alive_mask). `episodes`, batched over envs, fixes the per-episode
-    parameters; otherwise each env draws them from the env's mix. Returns records stacked as
-    (num_steps, num_envs, ...), with the initial state's record first (num_steps + 1 rows).
-    With a `mesh` (parallel.make_mesh), the envs are split over its devices."""
-    keys = jax.random.split(key, num_envs)
+    see evaluation.metrics.alive_mask), from `key` (see env_keys). `episodes`, batched over envs,
+    fixes the per-episode parameters; otherwise each env draws them from the env's mix. Returns
+    records stacked as (num_steps, num_envs, ...), with the initial state's record first
+    (num_steps + 1 rows). With a `mesh` (parallel.make_mesh), the envs are split over its devices."""
+    keys = env_keys(key, num_envs)
     if episodes is None:
         states = jax.vmap(env.reset)(keys)
     else:
@@ -73,7 +80,7 @@ class HostRollout:
 
     def __call__(self, key: jax.Array, num_envs: int, num_steps: int, episodes: EpisodeParams):
         """Records stacked as (num_steps + 1, num_envs, ...), as `rollout` returns them."""
-        states, first = self._reset(jax.random.split(key, num_envs), episodes)
+        states, first = self._reset(env_keys(key, num_envs), episodes)
         carry = self.controller.init(np.asarray(states.obs), np.asarray(episodes.mode))
         rows = [first]
         for _ in range(num_steps):

@@ -19,13 +19,13 @@ from uavland_jax.agents.off_policy import OffPolicyTrainer, ReplayConfig
 from uavland_jax.checks import require
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, UAVLanding
+from uavland_jax.env.trajectories import load_trajectory_module
 from uavland_jax.parallel import make_mesh
 
 # Checkpoints' layout: 2 = learner / runner / buffer / best (agents/off_policy.py); 3 = the same, with
 # the DQN's relative speeds and the landing reward's settings (older DQN runs would fly other actions).
 RUN_FORMAT = 3
 AlgoName = Literal[tuple(registry.ALGOS)]
-TrajectoryName = Literal[("all",) + PAPER_TRAJECTORIES]
 ALGO_HELP = ("; ".join(f"{name}: {algo.about}" for name, algo in registry.ALGOS.items())
              + " (Brax's: a --num-envs other than 256 overrides theirs). The --ddpg.* and --dqn.* defaults shown are"
              " the chosen algorithm's")
@@ -46,8 +46,12 @@ class TrainArgs:
     """seed of the networks, the envs and the exploration"""
     num_seeds: int = 1
     """independent agents trained at once in one vmapped jit"""
-    trajectory: TrajectoryName = "all"
-    """platform trajectory; 'all' mixes the four per episode"""
+    trajectory: str = "all"
+    """platform trajectory: 'all' mixes the paper's four per episode (linear, circular, random1, random2), or one
+    trajectory by name (yours with --trajectory-module)"""
+    trajectory_module: tuple[str, ...] = ()
+    """Python files or modules that register trajectories (register_trajectory); the run records them, so eval.py
+    and --resume import them again"""
     noise_std: tuple[float, ...] = (0.0, 1.0, 2.0, 3.0, 4.0)
     """sensor noise sigma (m, m/s), one drawn per episode"""
     window_len: tuple[int, ...] = (0, 20, 50)
@@ -101,6 +105,8 @@ class TrainArgs:
         return getattr(self, self.family) if self.family in registry.FAMILIES else None
 
     def env_params(self, action_dims: int = 3) -> EnvParams:
+        for module in self.trajectory_module:  # a user's trajectory is registered before EnvParams checks its name
+            load_trajectory_module(module)
         trajectory = PAPER_TRAJECTORIES if self.trajectory == "all" else (self.trajectory,)
         return EnvParams(mode=self.task, action_dims=action_dims, trajectory=trajectory,
                          noise_std=self.noise_std, window_len=self.window_len)
@@ -165,6 +171,7 @@ def args_from_meta(meta: dict) -> TrainArgs:
         saved["run_dir"] = Path(saved["run_dir"])
         for name in ("noise_std", "window_len", "task"):
             saved[name] = tuple(saved[name])
+        saved["trajectory_module"] = tuple(saved.get("trajectory_module", ()))
         saved["replay"] = ReplayConfig(**saved["replay"])
         # The run's own family config comes back with JSON's lists as the tuples it holds; another
         # family's settings never shaped the run: today's defaults, whatever they were then.

@@ -35,10 +35,12 @@ class HostController(NamedTuple):
     act: Callable
 
 
-def pid_controller(env: UAVLanding, derivative_tau: float = 2.0, feedforward: bool = True) -> Controller:
-    """Appendix A's PID with Table A1 gains for the episode's trajectory; Table 2 gives the
-    vertical speed (inside the env with action_dims=2, here with action_dims=3)."""
-    table = gains_table(env.trajectory_names)
+def pid_controller(env: UAVLanding, derivative_tau: float = 2.0, feedforward: bool = True,
+                   other_row: str = "linear") -> Controller:
+    """Appendix A's PID with Table A1 gains for the episode's trajectory (`other_row`'s for a
+    trajectory outside Table A1); Table 2 gives the vertical speed (inside the env with
+    action_dims=2, here with action_dims=3)."""
+    table = gains_table(env.trajectory_names, other_row)
     p = env.params
 
     def init(obs, episode):

@@ -45,7 +45,11 @@ class PIDState:
 
 
 def gains_table(trajectory_names, default: str = "linear") -> PIDGains:
-    """Gains per trajectory index; a trajectory outside Table A1 gets the `default` row."""
+    """Gains per trajectory index; a trajectory outside Table A1 gets the `default` row (Appendix A
+    tunes one row per trajectory of the paper; a new trajectory has none: eval.py --pid-row picks)."""
+    if default not in TABLE_A1:
+        raise ValueError(f"the PID's row for other trajectories must be one of Table A1's {tuple(TABLE_A1)}, "
+                         f"got {default!r}")
     rows = jnp.array([TABLE_A1.get(name, TABLE_A1[default]) for name in trajectory_names], jnp.float32)
     return PIDGains(rows[:, 0], rows[:, 1], rows[:, 2])
 

@@ -18,14 +18,15 @@ from uavland_jax.control.pid import gains_table, pid_init, pid_velocity
 from uavland_jax.env.uav_landing import UAVLanding
 
 
-def pid_kf_controller(env: UAVLanding, kalman: KalmanConfig = KalmanConfig(),
-                      derivative_tau: float = 2.0) -> Controller:
-    """Table A1's gains for the episode's trajectory, on the filtered 12-value estimate."""
+def pid_kf_controller(env: UAVLanding, kalman: KalmanConfig = KalmanConfig(), derivative_tau: float = 2.0,
+                      other_row: str = "linear") -> Controller:
+    """Table A1's gains for the episode's trajectory (`other_row`'s outside it), on the filtered
+    12-value estimate."""
     if env.params.action_dims != 3:
         raise ValueError("the filtered PID needs an env with action_dims=3 (it gives vz itself)")
     p = env.params
     policy = HybridPolicy(p, filter="kalman", kalman=kalman)
-    table = gains_table(env.trajectory_names)
+    table = gains_table(env.trajectory_names, other_row)
 
     def init(obs, episode):
         gains = type(table)(*(g[episode.trajectory] for g in table))

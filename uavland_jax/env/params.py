@@ -109,7 +109,8 @@ class EnvParams:
         known = registered_trajectories()
         require(len(self.trajectory) > 0, "trajectory must name at least one trajectory")
         for name in self.trajectory:
-            require(name in known, f"unknown trajectory {name!r}; known: {', '.join(known)}")
+            require(name in known, f"unknown trajectory {name!r}; known: {', '.join(known)} (one of your own: "
+                                   "--trajectory-module FILE, or register_trajectory)")
         _check_range(self.linear_speed, "linear_speed", 0.0, self.platform_v_max)
         _check_range(self.circle_speed, "circle_speed", 0.0, self.platform_v_max)
         _check_range(self.circle_radius, "circle_radius", 0.0, min(self.arena_size) / 2 - 0.5)

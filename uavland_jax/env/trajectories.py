@@ -12,10 +12,15 @@ inverse CDF in the step costs more than the rest of a trajectory.) `step` return
 the next dt; the environment then clips it to the platform's speed limits, reflects it at the
 arena walls and integrates the position.
 `register_trajectory` adds a trajectory by name; environments built afterwards can use it.
+`load_trajectory_module` imports a user's file or module that registers some (train.py's and
+eval.py's --trajectory-module).
 """
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
+from pathlib import Path
 from typing import Callable, NamedTuple
 
 import jax
@@ -84,6 +89,39 @@ def _check_form(name: str, init: Callable, step: Callable) -> None:
             got = ", ".join(f"{getattr(x, 'shape', type(x).__name__)} {getattr(x, 'dtype', '')}".strip()
                             for x in leaves)
             raise ValueError(f"trajectory {name!r}: {role} returned ({got}); expected {expected}")
+
+
+_LOADED: set[str] = set()  # the modules load_trajectory_module imported (each once a process)
+
+
+def trajectory_module_name(spec: str) -> str:
+    """How a run records `spec`: a file as its absolute path (so that a run found again from
+    another folder still finds it), a module by its dotted name."""
+    return str(Path(spec).resolve()) if spec.endswith(".py") or Path(spec).is_file() else spec
+
+
+def load_trajectory_module(spec: str) -> None:
+    """Imports the file (a path) or module (a dotted name) `spec`, which registers trajectories
+    with register_trajectory; a file or module already imported is not imported again.
+    ValueError, in one line, if it is missing or fails."""
+    name = trajectory_module_name(spec)
+    if name in _LOADED:
+        return
+    is_file = name.endswith(".py") or Path(name).is_file()
+    if is_file and not Path(name).is_file():
+        raise ValueError(f"trajectory module {spec} not found (no such file)")
+    try:
+        if is_file:
+            module_spec = importlib.util.spec_from_file_location(f"uavland_trajectories_{Path(name).stem}", name)
+            module_spec.loader.exec_module(importlib.util.module_from_spec(module_spec))
+        else:
+            importlib.import_module(name)
+    except ModuleNotFoundError as error:
+        raise ValueError(f"trajectory module {spec} not found ({error})") from None
+    except Exception as error:  # whatever the user's code raised, register_trajectory's refusals included
+        first = (str(error).strip().splitlines() or [""])[0]
+        raise ValueError(f"trajectory module {spec} failed: {type(error).__name__}: {first}") from None
+    _LOADED.add(name)
 
 
 def registered_trajectories() -> tuple[str, ...]:

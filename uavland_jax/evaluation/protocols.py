@@ -137,6 +137,21 @@ class Evaluator:
             records["window_start"] = np.asarray(episodes.window_start)
         return metrics, records
 
+    def run_episodes(self, name: str, condition: Condition, indices) -> dict:
+        """Every per-step record (numpy) of a few of the condition's episodes (`indices` into its
+        trajectory-major batch), the very episodes `run` flies: their own keys and parameters."""
+        key, episodes = self.episodes_of(condition)
+        indices = jnp.asarray(indices)
+        keys = jax.random.split(key, len(self.trajectories) * self.episodes)[indices]
+        few = jax.tree.map(lambda x: x[indices], episodes)
+        controller, steps = self.controllers[name](self.env), self.env.params.max_steps
+        if isinstance(controller, HostController):
+            records = HostRollout(self.env, controller, record_everything)(keys, len(indices), steps, few)
+        else:
+            records = jax.jit(lambda k, e: rollout(self.env, controller, k, len(indices), steps, e,
+                                                   record_everything))(keys, few)
+        return {k: np.asarray(v) for k, v in records.items()}
+
     def _report_platform(self, metrics: dict, condition: Condition) -> None:
         """Says on stderr when a trajectory's platform went non-finite (every condition), and once
         an evaluation when the env had to clip its velocity to the speed bound or turn it at a wall."""
