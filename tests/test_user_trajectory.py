@@ -35,11 +35,12 @@ def test_a_trajectory_module_is_trained_on_recorded_and_found_again(tmp_path, ca
     assert meta["args"]["trajectory_module"] == [str(module.resolve())]
     assert "figure8" in (run / "metrics.jsonl").read_text()  # the in-training evaluation flew it
     # eval.py imports the run's module itself; the PIDs fly Table A1's random1 row on it.
+    out = tmp_path / "out"
     argv = ["--checkpoint", str(run), "--trajectories", "figure8", "--episodes", "2", "--sigmas", "0",
-            "--pid-row", "random1"]
+            "--pid-row", "random1", "--out", str(out)]
     assert eval_script.main(argv) == 0
-    out = capsys.readouterr().out
-    assert "| figure8 | policy |" in out and "| figure8 | pid |" in out
+    results = json.loads((out / "results.json").read_text())
+    assert results["meta"]["trajectories"] == ["figure8"] and set(results["landing"]["policy"]) == {"figure8"}
     module.unlink()  # the run's module has gone (in a new process: this one has imported it): one line naming it
     monkeypatch.setattr(trajectories, "_LOADED", set())
     with pytest.raises(SystemExit) as exit_:
