@@ -51,20 +51,27 @@ def action_space(params: EnvParams) -> spaces.Box:
     return spaces.Box(-1.0, 1.0, (params.action_dims,), np.float32)
 
 
+def _flags(state) -> tuple[jax.Array, jax.Array]:
+    """(terminated, truncated) as Gymnasium means them."""
+    truncated = state.info["truncation"] > 0
+    return (state.done > 0) & ~truncated, truncated
+
+
 @functools.lru_cache(maxsize=16)
 def _jitted(params: EnvParams):
-    """(env, jitted reset_from_seed, jitted step) of one env's settings, compiled once a process
-    however many envs are made with them (a SyncVectorEnv of N makes N)."""
+    """(env, jitted reset_from_seed, jitted step giving the state and its flags) of one env's settings,
+    compiled once a process however many envs are made with them (a SyncVectorEnv of N makes N)."""
     uav = UAVLanding(params)
-    return uav, jax.jit(uav.reset_from_seed), jax.jit(uav.step)
+
+    def step(state, action):
+        state = uav.step(state, action)
+        return state, *_flags(state)
+
+    return uav, jax.jit(uav.reset_from_seed), jax.jit(step)
 
 
-def _terminated(state) -> jax.Array:
-    return (state.done > 0) & ~(state.info["truncation"] > 0)
-
-
-def _info(state) -> dict:
-    return {k: np.asarray(v) for k, v in state.metrics.items()}
+def _info(metrics: dict) -> dict:
+    return {k: float(v) for k, v in jax.device_get(metrics).items()}
 
 
 def _vector_info(metrics: dict) -> dict:
@@ -87,13 +94,13 @@ class UAVLandingEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self._state = self._reset(jnp.uint32(self.np_random.integers(2**32)))
-        return np.asarray(self._state.obs), {k: float(v) for k, v in _info(self._state).items()}
+        return np.asarray(self._state.obs), _info(self._state.metrics)
 
     def step(self, action):
-        self._state = self._step(self._state, jnp.asarray(action, jnp.float32))
-        s = self._state
-        return (np.asarray(s.obs), float(s.reward), bool(_terminated(s)), bool(s.info["truncation"] > 0),
-                {k: float(v) for k, v in _info(s).items()})
+        state, terminated, truncated = self._step(self._state, jnp.asarray(action, jnp.float32))
+        self._state = state
+        obs, reward, terminated, truncated = jax.device_get((state.obs, state.reward, terminated, truncated))
+        return obs, float(reward), bool(terminated), bool(truncated), _info(state.metrics)
 
 
 class UAVLandingVectorEnv(VectorEnv):
@@ -121,10 +128,10 @@ class UAVLandingVectorEnv(VectorEnv):
             fresh = reset(env_random.hash32(states.pipeline_state.seed + jnp.uint32(0x9E3779B9)))
             pick = lambda a, b: jnp.where(finished.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)  # noqa: E731
             s = jax.tree.map(pick, fresh, stepped)
-            truncated = s.info["truncation"] > 0
-            return s, (s.obs, s.reward, _terminated(s), truncated, s.metrics)
+            terminated, truncated = _flags(s)
+            return s, terminated | truncated, (s.obs, s.reward, terminated, truncated, s.metrics)
 
-        # The old states' buffers are given to the new ones (a fifth off a step's cost at 256 envs).
+        # The old states' buffers are given to the new ones (17 % off a step at 256 envs).
         self._reset, self._step = jax.jit(reset), jax.jit(step_or_reset, donate_argnums=(0,))
         self._states, self._finished = None, None
 
@@ -143,9 +150,8 @@ class UAVLandingVectorEnv(VectorEnv):
         return np.asarray(self._states.obs), _vector_info(jax.device_get(self._states.metrics))
 
     def step(self, actions):
-        self._states, out = self._step(self._states, jnp.asarray(actions, jnp.float32), self._finished)
+        self._states, self._finished, out = self._step(self._states, jnp.asarray(actions, jnp.float32), self._finished)
         obs, reward, terminated, truncated, metrics = jax.device_get(out)  # one transfer of everything
-        self._finished = out[2] | out[3]  # stays on the device
         return obs, reward, terminated, truncated, _vector_info(metrics)
 
 
