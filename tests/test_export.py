@@ -166,7 +166,11 @@ def test_bad_exports_get_one_error_line(tmp_path, capsys, monkeypatch):
     shutil.copytree(PRETRAINED, other)
     settings = json.loads((other / "controller.json").read_text())
     (other / "controller.json").write_text(json.dumps(dict(settings, format_version=99)))
+    damaged = tmp_path / "damaged"
+    shutil.copytree(PRETRAINED, damaged)
+    (damaged / "controller.json").write_text(json.dumps({k: v for k, v in settings.items() if k != "kalman"}))
     for main, argv in ((eval_script.main, ["--policy-file", str(other)]),
+                       (eval_script.main, ["--policy-file", str(damaged), "--runtime", "numpy"]),
                        (export_script.main, ["--policy-file", str(other), "--out", str(tmp_path / "o")]),
                        (eval_script.main, ["--policy-file", str(tmp_path / "missing")]),
                        (eval_script.main, ["--controller", "pid", "--runtime", "c"]),

@@ -89,14 +89,17 @@ def exported_policy(path: Path) -> SavedPolicy:
     cannot be read): the same code as a checkpoint's, with the file's weights and settings."""
     settings = fmt.read_settings(path)
     layers = fmt.read_layers(path, settings)
-    env_params = EnvParams(**settings["env"])
-    policy = HybridPolicy(env_params, **settings["policy"], kalman=KalmanConfig(**settings["kalman"]))
-    actor_settings = settings["actor"]
-    if len(layers) != len(ACTOR_LAYERS) or actor_settings["output_size"] != policy.action_size:
+    try:
+        env_params = EnvParams(**settings["env"])
+        policy = HybridPolicy(env_params, **settings["policy"], kalman=KalmanConfig(**settings["kalman"]))
+        hidden, outputs = settings["actor"]["hidden"], settings["actor"]["output_size"]
+    except (KeyError, TypeError, ValueError) as error:
+        raise fmt.unfit(path, error) from None
+    if len(layers) != len(ACTOR_LAYERS) or outputs != policy.action_size:
         raise fmt.FormatError(f"{path}: the actor is not Table 1's network for this policy")
-    actor, params = Actor(hidden=actor_settings["hidden"], action_size=policy.action_size), flax_params(layers)
+    actor, params = Actor(hidden=hidden, action_size=policy.action_size), flax_params(layers)
     return SavedPolicy(settings["algo"], lambda env: hybrid_controller(env, policy, lambda x: actor.apply(params, x)),
-                       dict(hidden=actor_settings["hidden"]), env_params, None, settings, params, policy)
+                       dict(hidden=hidden), env_params, None, settings, params, policy)
 
 
 def _plain(value):

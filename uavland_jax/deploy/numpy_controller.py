@@ -45,6 +45,11 @@ class FormatError(ValueError):
     """An exported controller this code cannot read."""
 
 
+def unfit(path, error: Exception) -> FormatError:
+    """The error for settings of the right version that this code still cannot use."""
+    return FormatError(f"{path}: its settings do not fit this version ({type(error).__name__}: {error})")
+
+
 class State(NamedTuple):
     """One controller state per UAV (leading axis n)."""
 
@@ -107,7 +112,11 @@ def read_layers(path, settings: dict) -> list[tuple[np.ndarray, np.ndarray, str]
 def load(path) -> "NumpyController":
     """The exported controller in folder `path` (controller.json and controller.npz)."""
     settings = read_settings(path)
-    return NumpyController(settings, read_layers(path, settings))
+    layers = read_layers(path, settings)
+    try:
+        return NumpyController(settings, layers)
+    except (KeyError, TypeError, ValueError) as error:
+        raise unfit(path, error) from None
 
 
 class NumpyController:
