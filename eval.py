@@ -123,8 +123,9 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
         widths[f"hidden {saved.settings.get('hidden', saved.algo)}: {path}"] = saved.controller
     for runtime, host in hosts.items():
         controllers[f"policy ({runtime})"] = lambda env, host=host: host
+    pids = classical(args)
     for name in args.controller or ("pid",):
-        controllers[name] = classical(args)[name]
+        controllers[name] = pids[name]
     start = time.perf_counter()
     about = dict(checkpoints=[str(p) for p in args.checkpoint], policy_files=[str(p) for p in args.policy_file],
                  runtimes=list(args.runtime), agent=args.agent, policy=args.policy)
@@ -156,7 +157,7 @@ def write_animations(args: EvalArgs, controllers: dict, env_params: EnvParams) -
         path = args.out / f"landing_{trajectory}_sigma{args.animate_sigma:g}_L{spec.window_len}_episode{i}.gif"
         title = (f"landing on {trajectory}, sigma {args.animate_sigma:g}, window L = {spec.window_len} steps "
                  f"(episode {i} of the table's cell)")
-        frames = animate_episode(records, i, title, path)
+        frames = animate_episode(records, i, title, path, env_params.dt)
         print(f"wrote {path} ({frames} frames)")
 
 

@@ -17,7 +17,7 @@ def test_an_animation_has_a_frame_every_few_steps_of_the_longest_episode(tmp_pat
     last = max(animation.episode_end(r, 0) for r in records.values())
     assert last == 600 or any(r["done"][last, 0] for r in records.values())
     assert animation.episode_end(records["pid"], 0) == int(metrics["steps"][1])  # the table's episode 1
-    frames = animation.animate_episode(records, 0, "test", tmp_path / "a.gif")
+    frames = animation.animate_episode(records, 0, "test", tmp_path / "a.gif", evaluator.env.params.dt)
     assert frames == len(range(0, last + 1, animation.FRAME_STEP)) + (last % animation.FRAME_STEP > 0)
     with Image.open(tmp_path / "a.gif") as gif:
         assert gif.format == "GIF" and gif.n_frames == frames

@@ -71,7 +71,7 @@ def c_files(controller: NumpyController) -> dict[str, str]:
         filter_kalman=int(s["policy"]["filter"] == "kalman"), vertical_index=VERTICALS.index(s["policy"]["vertical"]),
         vertical_priority=int(s["policy"]["vertical_priority"]),
         dt_f=c_float(c.dt), lag_gain=c_float(c.lag_gain), accel_max=c_float(c.accel_max),
-        accel_max2=c_float(np.float32(s["env"]["accel_max"] ** 2)),
+        accel_max2=c_float(c.accel_max2),
         low=", ".join(map(c_float, c.low)), high=", ".join(map(c_float, c.high)),
         start_altitude=c_float(alt), land_height=c_float(c.land_height), land_dist=c_float(c.land_dist),
         lost_dist=c_float(c.lost_dist), fixed_descent=c_float(c.fixed_descent), input_scale=c_float(scale),
@@ -89,11 +89,10 @@ def c_files(controller: NumpyController) -> dict[str, str]:
     return {name: Template((TEMPLATES / name).read_text()).substitute(values) for name in (HEADER, SOURCE)}
 
 
-def write_c_files(out: Path, controller: NumpyController) -> list[Path]:
+def write_c_files(out: Path, controller: NumpyController) -> None:
     out.mkdir(parents=True, exist_ok=True)
     for name, text in c_files(controller).items():
         write_atomically(out / name, text)
-    return [out / HEADER, out / SOURCE]
 
 
 def _cc(args: list[str], cwd: Path) -> None:

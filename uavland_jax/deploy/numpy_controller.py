@@ -127,6 +127,7 @@ class NumpyController:
         env, k, c = settings["env"], settings["kalman"], settings["constants"]
         self.policy = settings["policy"]
         self.dt, self.accel_max, self.vxy_max = F(env["dt"]), F(env["accel_max"]), F(env["uav_vxy_max"])
+        self.accel_max2 = F(env["accel_max"] ** 2)  # squared in float64 first, as JAX's Python float is
         climb_paper, descend_paper = env["uav_vz_paper"]
         self.vz_low, self.vz_high = F(-descend_paper), F(-climb_paper)
         self.low = np.array([-self.vxy_max, -self.vxy_max, self.vz_low], F)
@@ -275,7 +276,7 @@ class NumpyController:
     def _leave_room_for_vz(self, vxy, vz, velocity):
         gain = self.lag_gain
         accel_z = gain * (vz - velocity[:, 2])
-        room = np.sqrt(np.maximum(self.accel_max**2 - accel_z**2, F(0)))
+        room = np.sqrt(np.maximum(self.accel_max2 - accel_z**2, F(0)))
         accel_xy = gain * (vxy - velocity[:, :2])
         norm = np.sqrt(np.sum(accel_xy**2, -1))
         accel_xy = accel_xy * np.minimum(F(1), room / np.maximum(norm, F(1e-9)))[:, None]

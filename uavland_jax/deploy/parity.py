@@ -11,6 +11,7 @@ import numpy as np
 from uavland_jax.control.base import HostController
 from uavland_jax.evaluation.metrics import alive_mask
 from uavland_jax.evaluation.protocols import Condition, Evaluator
+from uavland_jax.rollout import env_keys
 from uavland_jax.runs import SavedPolicy
 
 
@@ -25,7 +26,7 @@ def record_jax(saved: SavedPolicy, evaluator: Evaluator, condition: Condition) -
 
     @jax.jit
     def run(key, episodes):
-        states = jax.vmap(env.reset_with)(jax.random.split(key, n), episodes)
+        states = jax.vmap(env.reset_with)(env_keys(key, n), episodes)  # rollout's keys: the same episodes
         carry = jax.vmap(controller.init)(states.obs, states.pipeline_state.episode)
 
         def body(c, _):

@@ -42,16 +42,15 @@ def outcome(records: dict, episode: int, end: int) -> str:
     return "crashed" if records["crash"][end, episode] > 0 else "in the air"
 
 
-def animate_episode(records: dict[str, dict], episode: int, title: str, path: Path) -> int:
+def animate_episode(records: dict[str, dict], episode: int, title: str, path: Path, dt: float) -> int:
     """Writes the GIF of `episode` (a column of the dumped records of each controller, the same
-    episode for every one) to `path`; returns its number of frames."""
+    episode for every one, dt seconds a step) to `path`; returns its number of frames."""
     names = list(records)
     ends = {name: episode_end(r, episode) for name, r in records.items()}
     last = max(ends.values())
     frames = list(range(0, last + 1, FRAME_STEP)) + ([last] if last % FRAME_STEP else [])
     fig, axes = plt.subplots(2, len(names), figsize=(SIZE[0] * len(names), SIZE[1]), dpi=DPI, squeeze=False,
                              gridspec_kw=dict(height_ratios=(3, 2)))
-    dt = 0.05
     artists = []
     for column, name in enumerate(names):
         r = records[name]
@@ -68,17 +67,17 @@ def animate_episode(records: dict[str, dict], episode: int, title: str, path: Pa
         time = np.arange(len(uav)) * dt
         for first, stop in runs(held[: end + 1]):
             height.axvspan(time[first] - dt / 2, time[stop - 1] + dt / 2, color="0.85", lw=0)
-        flown = uav[: end + 1, 2] - plat[: end + 1, 2]
-        height.set(xlim=(0, last * dt), ylim=(0, max(6.0, flown.max() + 0.5)), xlabel="t (s; shaded: held readings)",
-                   ylabel="height (m)")
-        height.plot(time[: end + 1], flown, color="0.7", lw=1)
+        above = uav[:, 2] - plat[:, 2]  # the UAV's height over the platform
+        height.set(xlim=(0, last * dt), ylim=(0, max(6.0, above[: end + 1].max() + 0.5)),
+                   xlabel="t (s; shaded: held readings)", ylabel="height (m)")
+        height.plot(time[: end + 1], above[: end + 1], color="0.7", lw=1)
         artists.append(dict(
             uav=top.plot([], [], "o", color="tab:blue", label="UAV")[0],
             plat=top.plot([], [], "s", color="k", ms=8, label="platform")[0],
             seen=top.plot([], [], "x", color="tab:red", label="platform, as read")[0],
             trail=top.plot([], [], "-", color="tab:blue", lw=1)[0],
             curve=height.plot([], [], "-", color="tab:blue", lw=2)[0],
-            data=(uav, plat, obs, end, time)))
+            data=(uav, plat, obs, end, time, above)))
     axes[0, 0].legend(loc="best", fontsize=7, framealpha=0.6)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
@@ -92,13 +91,13 @@ def animate_episode(records: dict[str, dict], episode: int, title: str, path: Pa
     for step in frames:
         canvas.restore_region(background)
         for a in artists:
-            uav, plat, obs, end, time = a["data"]
+            uav, plat, obs, end, time, above = a["data"]
             t = min(step, end)
             a["uav"].set_data([uav[t, 0]], [uav[t, 1]])
             a["plat"].set_data([plat[t, 0]], [plat[t, 1]])
             a["seen"].set_data([obs[t, 6]], [obs[t, 7]])
             a["trail"].set_data(uav[: t + 1, 0], uav[: t + 1, 1])
-            a["curve"].set_data(time[: t + 1], uav[: t + 1, 2] - plat[: t + 1, 2])
+            a["curve"].set_data(time[: t + 1], above[: t + 1])
         for artist in moving:
             artist.axes.draw_artist(artist)
         images.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))

@@ -21,7 +21,7 @@ from uavland_jax.env.params import LANDING, MODES, TRACKING
 from uavland_jax.env.sensors import window_start
 from uavland_jax.evaluation.intervals import mean_interval, wilson_interval
 from uavland_jax.evaluation.metrics import episode_metrics
-from uavland_jax.rollout import HostRollout, record_everything, record_metrics, rollout
+from uavland_jax.rollout import HostRollout, env_keys, record_everything, record_metrics, rollout
 
 
 def episode_batch(params: EnvParams, trajectory, noise_std, mode, window_len=0, window_u=0.0) -> EpisodeParams:
@@ -102,21 +102,23 @@ class Evaluator:
         if cache_key not in self._compiled:
             env = self.env
             controller = self.controllers[name](env)
-            n = len(self.trajectories) * self.episodes
             record = record_everything if dump else record_metrics
+            # run(key or one key per episode, episodes): the batch's size is the episodes'.
             if isinstance(controller, HostController):  # outside JAX: the env jitted, the loop in Python
                 host = HostRollout(env, controller, record)
                 metrics = jax.jit(episode_metrics)
 
                 def run(key, episodes):
-                    records = host(key, n, env.params.max_steps, episodes)
+                    records = host(key, episodes.mode.shape[0], env.params.max_steps, episodes)
                     return metrics(records), (records if dump else None)
 
                 self._compiled[cache_key] = run
                 return run
 
             def run(key, episodes):
-                records = rollout(env, controller, key, n, env.params.max_steps, episodes, record, self.mesh)
+                n = episodes.mode.shape[0]
+                mesh = self.mesh if self.mesh is not None and n % self.mesh.size == 0 else None
+                records = rollout(env, controller, key, n, env.params.max_steps, episodes, record, mesh)
                 return episode_metrics(records), (records if dump else None)
 
             self._compiled[cache_key] = jax.jit(run)
@@ -142,14 +144,8 @@ class Evaluator:
         trajectory-major batch), the very episodes `run` flies: their own keys and parameters."""
         key, episodes = self.episodes_of(condition)
         indices = jnp.asarray(indices)
-        keys = jax.random.split(key, len(self.trajectories) * self.episodes)[indices]
-        few = jax.tree.map(lambda x: x[indices], episodes)
-        controller, steps = self.controllers[name](self.env), self.env.params.max_steps
-        if isinstance(controller, HostController):
-            records = HostRollout(self.env, controller, record_everything)(keys, len(indices), steps, few)
-        else:
-            records = jax.jit(lambda k, e: rollout(self.env, controller, k, len(indices), steps, e,
-                                                   record_everything))(keys, few)
+        keys = env_keys(key, episodes.mode.shape[0])[indices]
+        _, records = self._run(name, dump=True)(keys, jax.tree.map(lambda x: x[indices], episodes))
         return {k: np.asarray(v) for k, v in records.items()}
 
     def _report_platform(self, metrics: dict, condition: Condition) -> None:
