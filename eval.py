@@ -36,6 +36,7 @@ from uavland_jax.env.trajectories import load_trajectory_module
 from uavland_jax.evaluation import plots
 from uavland_jax.evaluation.animation import animate_episode
 from uavland_jax.evaluation.compare import compare, comparison_table
+from uavland_jax.evaluation.disturbances import disturbance_tables, evaluate_disturbances
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.evaluation.report import all_tables, write_results
 from uavland_jax.evaluation.suite import EvalSpec, evaluate, write_figures
@@ -77,6 +78,9 @@ class EvalArgs:
     --trajectories, every controller side by side (into --out)"""
     animate_sigma: float = 2.0
     """the sensor sigma of the animated episodes"""
+    disturbances: bool = False
+    """also landing under steady wind with gusts (0-6 m/s) and on the attitude plant with a command delay, sigma 0
+    and 2, window on, for the first policy, pid and pid-kf (results.json's landing_wind and landing_plant)"""
     spec: Annotated[EvalSpec, tyro.conf.OmitArgPrefixes] = EvalSpec()
     out: Path | None = None
     """write results.json, one CSV per table and PNG figures here"""
@@ -131,6 +135,11 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
                  runtimes=list(args.runtime), agent=args.agent, policy=args.policy)
     results = evaluate(controllers, widths if len(widths) > 1 else {}, env_params, args.spec, mesh, about)
     result_tables = all_tables(results)
+    if args.disturbances:
+        results.update(evaluate_disturbances(disturbance_controllers(args, controllers, runs), env_params,
+                                             args.spec.episodes, args.spec.seed, args.spec.trajectories,
+                                             args.spec.window_len))
+        result_tables += disturbance_tables(results)
     print(f"{', '.join(controllers)}: {args.spec.episodes} episodes per trajectory and condition, "
           f"seed {args.spec.seed}; "
           f"ours in this simulator, the paper's rows from MORSE\n")
@@ -139,11 +148,25 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
     if args.out is not None:
         write_results(args.out, results, result_tables)
         write_figures(controllers, env_params, args.spec, results, args.out, run_dir)
+        if args.disturbances:
+            plots.disturbance_curves(results, args.out)
         print(f"wrote {args.out / 'results.json'}, {len(result_tables)} CSVs and the figures")
         if args.animate:
             write_animations(args, controllers, env_params)
     print(f"{time.perf_counter() - start:.1f} s on {mesh.size} {jax.default_backend()} device(s), compilation included")
     return 0
+
+
+def disturbance_controllers(args: EvalArgs, controllers: dict, runs: list) -> dict:
+    """The first policy (JAX), pid and pid-kf; and pid-kf with the policy's disturbance estimate
+    where the policy's filter has one (so that its row says what the estimate does alone)."""
+    pids = classical(args)
+    chosen = {name: make for name, make in controllers.items() if name == "policy"}
+    chosen.update({"pid": pids["pid"], "pid-kf": pids["pid-kf"]})
+    kalman = runs[0].hybrid.kalman if runs and runs[0].hybrid is not None else None
+    if kalman is not None and kalman.disturbance_std is not None:
+        chosen["pid-kf, disturbance estimate"] = functools.partial(pids["pid-kf"], kalman=kalman)
+    return chosen
 
 
 def write_animations(args: EvalArgs, controllers: dict, env_params: EnvParams) -> None:
@@ -178,6 +201,8 @@ def main(argv=None) -> int:
         fail("--animate writes into --out, beside the tables of --checkpoint, --policy-file or --controller")
     if not 0 <= args.animate <= args.spec.episodes:
         fail(f"--animate must be in [0, --episodes = {args.spec.episodes}], got {args.animate}")
+    if args.disturbances and args.compare:
+        fail("--disturbances adds tables to --checkpoint, --policy-file or --controller, not to --compare")
     if args.runtime and not args.policy_file:
         fail("--runtime flies an exported controller: give --policy-file DIR (export.py writes one from a run)")
     try:

@@ -5,6 +5,8 @@
 
 Noise (sigma 2), dropout (10 %), an intermittent window (L = 50) and the four-trajectory mix are
 on. Actions are drawn in bulk before timing (uniform in [-1, 1]) and streamed through the scan.
+Each size is also measured, in the same run, with steady wind and gusts on, and with the wind and
+the attitude plant with a one-step command delay (`DISTURBED`), each with its ratio to the calm env.
 Prints a table, writes JSON (with the machine) and a PNG plot.
 """
 
@@ -36,6 +38,8 @@ def machine() -> dict:
 
 # The benchmarks' env: the four-trajectory mix with noise, dropout and an intermittent window on.
 BENCH_ENV = dict(trajectory=PAPER_TRAJECTORIES, noise_std=2.0, dropout_prob=0.1, window_len=50)
+DISTURBED = {"wind 4 m/s + gusts": dict(wind_speed=4.0),
+             "wind + attitude plant + delay 1": dict(wind_speed=4.0, plant="attitude", command_delay=1)}
 
 
 def measure(num_envs: int, steps: int, repeats: int = 3, **env_kwargs) -> dict:
@@ -84,12 +88,17 @@ def main() -> None:
     if min(args.num_envs) < 1 or args.steps < 1:
         parser.error("--num-envs and --steps must be positive")
     rows = [measure(n, args.steps) for n in args.num_envs]
-    print("| envs | steps/s | best of 3 (s) | first call (s) |\n|---:|---:|---:|---:|")
-    for r in rows:
-        print(f"| {r['num_envs']} | {r['steps_per_s']:.3g} | {r['seconds']:.3f} | {r['first_call_s']:.2f} |")
+    disturbed = {label: [measure(n, args.steps, **fields) for n in args.num_envs]
+                 for label, fields in DISTURBED.items()}
+    print("| envs | steps/s | best of 3 (s) | first call (s) | " + " | ".join(f"{k} (x calm)" for k in DISTURBED)
+          + " |\n|---:|---:|---:|---:|" + "---:|" * len(DISTURBED))
+    for i, r in enumerate(rows):
+        others = " | ".join(f"{d[i]['steps_per_s']:.3g} ({d[i]['steps_per_s'] / r['steps_per_s']:.2f})"
+                            for d in disturbed.values())
+        print(f"| {r['num_envs']} | {r['steps_per_s']:.3g} | {r['seconds']:.3f} | {r['first_call_s']:.2f} | {others} |")
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as f:
-        json.dump({"machine": machine(), "results": rows}, f, indent=2)
+        json.dump({"machine": machine(), "results": rows, "disturbed": disturbed}, f, indent=2)
     png = os.path.splitext(args.out)[0] + ".png"
     plot(rows, png)
     print(f"wrote {args.out} and {png}")

@@ -27,7 +27,8 @@ def estimates(kalman: KalmanConfig, sigma: float, episodes: int, readings: int =
     env = UAVLanding(EnvParams(action_dims=3, trajectory="random2"))
     controller = hybrid_controller(env, HybridPolicy(env.params, kalman=kalman), lambda x: jnp.zeros(2))
     ones = jnp.ones(episodes, jnp.int32)
-    batch = EpisodeParams(0 * ones, jnp.full(episodes, sigma, jnp.float32), 0 * ones, ones, 0 * ones)
+    batch = EpisodeParams(0 * ones, jnp.full(episodes, sigma, jnp.float32), 0 * ones, ones, 0 * ones,
+                          jnp.zeros((episodes, 2)), jnp.zeros(episodes), jnp.ones(episodes))
 
     @jax.jit
     def run(keys):

@@ -6,9 +6,10 @@ import jax.numpy as jnp
 from uavland_jax.env import EpisodeParams
 
 
-def episode(trajectory=0, noise_std=0.0, window_len=0, window_start=1, mode=0):
+def episode(trajectory=0, noise_std=0.0, window_len=0, window_start=1, mode=0, wind=(0.0, 0.0), gust_std=0.0,
+            gust_tau=1.0):
     return EpisodeParams(jnp.int32(trajectory), jnp.float32(noise_std), jnp.int32(window_len), jnp.int32(window_start),
-                         jnp.int32(mode))
+                         jnp.int32(mode), jnp.asarray(wind, jnp.float32), jnp.float32(gust_std), jnp.float32(gust_tau))
 
 
 def run(env, state, actions):

@@ -57,7 +57,7 @@ def replay_jax(saved, recorded) -> np.ndarray:
     controller = saved.controller(env)
     readings, n = recorded["reading"], recorded["modes"].shape[0]
     episode = Evaluator({}, 1).episodes_of(Condition("landing", 0.0))[1]
-    episode = jax.tree.map(lambda x: jnp.broadcast_to(x[:1], (n,)), episode)
+    episode = jax.tree.map(lambda x: jnp.broadcast_to(x[:1], (n,) + x.shape[1:]), episode)
     carry = jax.jit(jax.vmap(controller.init))(jnp.asarray(readings[0]), episode)
     act = jax.jit(jax.vmap(controller.act))
     commands = []

@@ -12,7 +12,7 @@ from uavland_jax.rollout import record_everything, rollout
 
 def straight_line(n):
     """n episodes of the env's first trajectory (the Fig. 10 setting with linear_speed 3 m/s)."""
-    return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), episode())
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), episode())
 
 
 OPEN_FIELD = dict(arena_size=(2000.0, 2000.0), spawn_margin=100.0)  # no wall within the episode

@@ -1,5 +1,5 @@
 """What a controller may know: the readings and the protocol (trajectory gains row, task), never
-the episode's noise level or window. Also the noise estimator that replaces the told sigma, the
+the episode's noise level, window, wind or vehicle. Also the noise estimator that replaces the told sigma, the
 window-start rule and the per-episode task."""
 
 import dataclasses
@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -15,7 +16,7 @@ from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import brax_peers, registry
 from uavland_jax.agents.ddpg.agent import FAITHFUL_CHANGES
 from uavland_jax.control import KalmanConfig, pid_controller, pid_kf_controller
-from uavland_jax.control.hybrid import hybrid_controller
+from uavland_jax.control.hybrid import HybridPolicy, hybrid_controller
 from uavland_jax.env.params import LANDING, MODES, TRACKING
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.rollout import rollout
@@ -68,7 +69,9 @@ def test_commands_do_not_depend_on_the_noise_level_or_the_window(name, readings)
 
     told = jax.jit(commands)
     base = np.asarray(told(episode(trajectory=1, noise_std=2.0, window_len=30, window_start=20)))
-    others = episode(trajectory=1, noise_std=0.0), episode(trajectory=1, noise_std=4.0, window_len=50, window_start=3)
+    others = (episode(trajectory=1, noise_std=0.0), episode(trajectory=1, noise_std=4.0, window_len=50, window_start=3),
+              episode(trajectory=1, noise_std=2.0, window_len=30, window_start=20, wind=(4.0, -3.0), gust_std=1.0,
+                      gust_tau=0.5))
     for other in others:
         np.testing.assert_array_equal(np.asarray(told(other)), base)
     assert np.isfinite(base).all() and np.ptp(base, axis=0).max() > 0  # it really flew
@@ -93,7 +96,7 @@ def test_noise_estimate_stays_small_at_sigma_zero():
 def test_landing_windows_start_while_the_uav_flies():
     p = EnvParams(trajectory="linear", window_len=50, mode=MODES)
     env = UAVLanding(p)
-    u = jax.random.uniform(jax.random.key(2), (4096, 5))
+    u = jax.random.uniform(jax.random.key(2), (4096, 7))
     eps = jax.vmap(env.sample_episode)(u)
     landing, tracking = np.asarray(eps.mode) == LANDING, np.asarray(eps.mode) == TRACKING
     start = np.asarray(eps.window_start)
@@ -113,3 +116,27 @@ def test_tracking_and_landing_episodes_share_one_compiled_rollout():
     assert compiled._cache_size() == 1
     assert (track["steps"] == ENV.params.max_steps).all() and track["landed"].sum() == 0  # altitude held
     assert land["steps"].max() < ENV.params.max_steps and land["window_seen"].all()
+
+
+# The same env but for what a controller must not read: the wind, the vehicle, its delay.
+OTHER_WORLD = UAVLanding(ENV.params.replace(wind_speed=(0.0, 5.0), gust_intensity=0.4, gust_length=3.0, drag_coeff=0.9,
+                                            plant="attitude", tilt_max_deg=20.0, attitude_tau=0.3, command_delay=2))
+
+
+@pytest.mark.parametrize("name", ["pid", "pid-kf", "hybrid", "hybrid, disturbance estimate"])
+def test_commands_do_not_depend_on_the_wind_or_the_vehicle(name, readings):
+    """A controller built for a windy env with another vehicle gives bit-identical commands on the
+    same readings (its filter models the point mass; the disturbance it estimates from readings)."""
+    actor = lambda x: jnp.tanh(x[:2] - 0.3 * x[3:5])  # noqa: E731  (any fixed function of the input)
+    kalman = KalmanConfig(disturbance_std=0.3) if "disturbance" in name else KalmanConfig()
+    make = {"pid": pid_controller, "pid-kf": lambda env: pid_kf_controller(env, kalman)}.get(
+        name, lambda env: hybrid_controller(env, HybridPolicy(env.params, kalman=kalman), actor))
+
+    def commands(env):
+        controller = make(env)
+        ep = episode(trajectory=1, noise_std=2.0, window_len=30, window_start=20)
+        return jax.jit(lambda: jax.lax.scan(controller.act, controller.init(readings[0], ep), readings[1:])[1])()
+
+    base = np.asarray(commands(ENV))
+    np.testing.assert_array_equal(np.asarray(commands(OTHER_WORLD)), base)
+    assert np.isfinite(base).all() and np.ptp(base, axis=0).max() > 0

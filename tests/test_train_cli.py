@@ -120,3 +120,32 @@ def test_saved_settings_rebuild_the_same_args(algo):
     other = "dqn" if args.family == "ddpg" else "ddpg"
     meta["args"][other]["gamma"] = 0.5
     assert args_from_meta(meta) == args
+
+
+def test_windy_run_on_the_attitude_plant_trains_and_evaluates_under_disturbances(tmp_path, capsys):
+    """The wind and vehicle flags reach the run; its critic sees the air's velocity, its filter
+    estimates the push; the disturbance tables and figure come out whole; export.py refuses it."""
+    import export as export_script
+    from uavland_jax.evaluation import plots
+    from uavland_jax.evaluation.disturbances import PLANTS, WIND_SPEEDS, disturbance_tables, evaluate_disturbances
+
+    run = tmp_path / "run"
+    flags = ["--wind-speed", "0", "4", "--plant", "attitude", "--command-delay", "1", "--disturbance-std", "0.3"]
+    assert train_script.main(TINY + flags + ["--run-dir", str(run)]) == 0
+    saved = load_policy(run)
+    p = saved.env_params
+    assert (p.wind_speed, p.plant, p.command_delay) == ((0.0, 4.0), "attitude", 1)
+    assert saved.hybrid.kalman.disturbance_std == 0.3 and saved.hybrid.critic_input_size(True) == 8 + 8 + 2 + 2
+    results = evaluate_disturbances({"policy": saved.controller}, p, 2, 0, ("linear",), 50)
+    cells = results["landing_wind"]["policy"]["linear"]["2.0"]
+    assert list(cells) == [str(w) for w in WIND_SPEEDS] and all(c["episodes"] == 2 for c in cells.values())
+    assert list(results["landing_plant"]["policy"]["linear"]["0.0"]) == list(PLANTS)
+    wind_table, plant_table = disturbance_tables(results)
+    assert len(wind_table.rows) == 2 and len(wind_table.header) == 3 + len(WIND_SPEEDS) + 1
+    plots.disturbance_curves(results, tmp_path)
+    assert (tmp_path / "disturbances.png").stat().st_size > 0
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_:
+        export_script.main(["--checkpoint", str(run), "--out", str(tmp_path / "export")])
+    assert exit_.value.code == 2 and "wind" in one_error_line(capsys)
+    assert not (tmp_path / "export").exists()

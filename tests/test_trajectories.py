@@ -66,7 +66,7 @@ def test_user_trajectory_through_the_registry(key):
     register_trajectory("zigzag_test", init, step, overwrite=True)
     assert "zigzag_test" in registered_trajectories()
     env = UAVLanding(trajectory=("linear", "zigzag_test"))
-    state = env.reset_with(key, env.sample_episode(jnp.array([0.9, 0.0, 0.0, 0.0])))
+    state = env.reset_with(key, env.sample_episode(jnp.array([0.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])))
     assert env.trajectory_names[int(state.pipeline_state.episode.trajectory)] == "zigzag_test"
     vel = run(env, state, jnp.zeros((100, 2))).pipeline_state.plat_vel
     np.testing.assert_allclose(vel[:39, 0], 1.0)

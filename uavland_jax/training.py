@@ -19,12 +19,14 @@ from uavland_jax.agents.off_policy import OffPolicyTrainer, ReplayConfig
 from uavland_jax.checks import require
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, UAVLanding
+from uavland_jax.env.params import PLANTS
 from uavland_jax.env.trajectories import load_trajectory_module
 from uavland_jax.parallel import make_mesh
 
 # Checkpoints' layout: 2 = learner / runner / buffer / best (agents/off_policy.py); 3 = the same, with
-# the DQN's relative speeds and the landing reward's settings (older DQN runs would fly other actions).
-RUN_FORMAT = 3
+# the DQN's relative speeds and the landing reward's settings (older DQN runs would fly other actions);
+# 4 = the same, with the wind, the plant and the filter's disturbance in the env's and the filter's states.
+RUN_FORMAT = 4
 AlgoName = Literal[tuple(registry.ALGOS)]
 ALGO_HELP = ("; ".join(f"{name}: {algo.about}" for name, algo in registry.ALGOS.items())
              + " (Brax's: a --num-envs other than 256 overrides theirs). The --ddpg.* and --dqn.* defaults shown are"
@@ -58,6 +60,17 @@ class TrainArgs:
     """intermittent-window length L (steps), one drawn per episode"""
     task: tuple[Literal["landing", "tracking"], ...] = ("landing", "landing", "landing", "tracking")
     """each episode's task, drawn from this tuple (repeat a name to weigh it): landing, or tracking at 5 m"""
+    wind_speed: tuple[float, ...] = (0.0,)
+    """steady wind speed (m/s), one drawn per episode (random heading), with gusts of --gust-intensity times it"""
+    gust_intensity: float = EnvParams.gust_intensity
+    """gusts' std per horizontal axis over the steady wind speed"""
+    plant: Literal[PLANTS] = "point_mass"
+    """the vehicle: point_mass (first-order velocity lag) or attitude (tilt loop, tilt and thrust bounds)"""
+    command_delay: int = 0
+    """steps between a velocity command and the vehicle acting on it"""
+    disturbance_std: float | None = None
+    """the filter also estimates the UAV's unexplained horizontal acceleration (wind) and the controller cancels
+    it: how fast it may change, m/s^2 per sqrt(s) (None: not estimated)"""
     faithful: bool = False
     """the paper's DDPG variant (sets the --ddpg.filter, .asymmetric and .vertical-priority defaults)"""
     filter_priors: bool = True
@@ -109,10 +122,11 @@ class TrainArgs:
             load_trajectory_module(module)
         trajectory = PAPER_TRAJECTORIES if self.trajectory == "all" else (self.trajectory,)
         return EnvParams(mode=self.task, action_dims=action_dims, trajectory=trajectory,
-                         noise_std=self.noise_std, window_len=self.window_len)
+                         noise_std=self.noise_std, window_len=self.window_len, wind_speed=self.wind_speed,
+                         gust_intensity=self.gust_intensity, plant=self.plant, command_delay=self.command_delay)
 
     def kalman(self) -> KalmanConfig:
-        kalman = KalmanConfig(noise_inflation=self.noise_inflation)
+        kalman = KalmanConfig(noise_inflation=self.noise_inflation, disturbance_std=self.disturbance_std)
         return kalman if self.filter_priors else dataclasses.replace(kalman, known_start=False, platform_top=None)
 
     def validate(self) -> None:
@@ -133,6 +147,8 @@ class TrainArgs:
                 f"--total-steps plus one epoch ({epoch_steps} env steps) must stay below 2^31, got {self.total_steps}")
         require(self.eval_episodes <= 2**20, f"--eval-episodes must be at most 2^20, got {self.eval_episodes}")
         require(self.noise_inflation > 0, f"--noise-inflation must be positive, got {self.noise_inflation}")
+        require(self.disturbance_std is None or 0 < self.disturbance_std < float("inf"),
+                f"--disturbance-std must be positive, got {self.disturbance_std}")
         require(not self.faithful or self.family == "ddpg", "--faithful is a variant of the DDPG family's hybrid")
         unused = TrainArgs.defaults(self.algo, self.faithful)
         for family in registry.FAMILIES:
@@ -169,7 +185,7 @@ def args_from_meta(meta: dict) -> TrainArgs:
     try:
         saved = dict(meta["args"])
         saved["run_dir"] = Path(saved["run_dir"])
-        for name in ("noise_std", "window_len", "task"):
+        for name in ("noise_std", "window_len", "task", "wind_speed"):
             saved[name] = tuple(saved[name])
         saved["trajectory_module"] = tuple(saved.get("trajectory_module", ()))
         saved["replay"] = ReplayConfig(**saved["replay"])

@@ -23,7 +23,7 @@ from flax import struct
 
 from uavland_jax.checks import require
 from uavland_jax.control.base import Controller
-from uavland_jax.control.hybrid import HybridPolicy, critic_state_input, hybrid_controller
+from uavland_jax.control.hybrid import HybridPolicy, hybrid_controller
 from uavland_jax.env import random
 from uavland_jax.env.uav_landing import UAVLanding
 from uavland_jax.parallel import require_divisible, shard_batch
@@ -130,7 +130,8 @@ class OffPolicyTrainer:
     def _critic_inputs(self, env_state, actor_inputs):
         if not self.agent.critic_sees_state:
             return actor_inputs
-        return jnp.concatenate([jax.vmap(critic_state_input)(env_state.pipeline_state), actor_inputs], axis=-1)
+        true_state = jax.vmap(self.policy.critic_state_input)(env_state.pipeline_state)
+        return jnp.concatenate([true_state, actor_inputs], axis=-1)
 
     def _reset(self, seeds):
         state = shard_batch(jax.vmap(self.env.reset_from_seed)(shard_batch(seeds, self.mesh)), self.mesh)

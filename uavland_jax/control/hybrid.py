@@ -23,7 +23,7 @@ import jax.numpy as jnp
 
 from uavland_jax.control.base import Controller
 from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step
-from uavland_jax.env.dynamics import lag_gain
+from uavland_jax.env.dynamics import GRAVITY, lag_gain
 from uavland_jax.env.landing_rules import climb_back_vz, landing_vz
 from uavland_jax.env.params import TRACKING, EnvParams
 from uavland_jax.env.uav_landing import SimState, UAVLanding, observed_height_dist
@@ -62,7 +62,22 @@ class HybridPolicy:
 
     def critic_input_size(self, sees_state: bool) -> int:
         """The critic's input: the actor's, after the true state when it sees that (training only)."""
-        return self.actor_input_size + (CRITIC_STATE_SIZE if sees_state else 0)
+        attitude = self.params.plant == "attitude"
+        state_size = CRITIC_STATE_SIZE + (2 if self.params.windy else 0) + (2 if attitude else 0)
+        return self.actor_input_size + (state_size if sees_state else 0)
+
+    def critic_state_input(self, sim: SimState) -> jax.Array:
+        """The true relative state, for an asymmetric critic (training only); in a windy env also
+        the air's horizontal velocity (steady wind plus gusts), which decides where the UAV drifts,
+        and on the attitude plant its tilt as g tan(tilt) per axis (m/s^2: about the acceleration it gives)."""
+        rel = sim.plat_pos[:2] - sim.uav_pos[:2]
+        height = sim.uav_pos[2:3] - sim.plat_pos[2:3]
+        state = [rel, height, sim.uav_vel, sim.plat_vel[:2]]
+        if self.params.windy:
+            state.append(sim.episode.wind + sim.gust)
+        if self.params.plant == "attitude":
+            state.append(GRAVITY * jnp.tan(sim.tilt))
+        return jnp.concatenate(state) / INPUT_SCALE
 
     def perceive_first(self, obs) -> KalmanState:
         belief = kalman_init(obs, self.params, self.kalman)
@@ -100,6 +115,8 @@ class HybridPolicy:
             vz = landing_vz(height, dist, p)
         vz = jnp.where(mode == TRACKING, 0.0, vz)
         vxy = action[:2] * p.uav_vxy_max
+        if self.kalman.disturbance_std is not None and self.filter == "kalman":
+            vxy = vxy - belief.disturbance / lag_gain(p)  # cancels the estimated push (kalman.py)
         if self.vertical_priority:
             vxy = self._leave_room_for_vz(vxy, vz, belief.mean[3:6])
         return jnp.concatenate([vxy, vz[None]])
@@ -137,13 +154,6 @@ def vz_to_actor(vz, params: EnvParams):
     """The inverse of `actor_to_vz`."""
     low, high = params.vz_up_limits
     return vz / jnp.where(vz > 0, high, -low)
-
-
-def critic_state_input(sim: SimState) -> jax.Array:
-    """The true relative state, for an asymmetric critic (training only)."""
-    rel = sim.plat_pos[:2] - sim.uav_pos[:2]
-    height = sim.uav_pos[2:3] - sim.plat_pos[2:3]
-    return jnp.concatenate([rel, height, sim.uav_vel, sim.plat_vel[:2]]) / INPUT_SCALE
 
 
 def hybrid_controller(env: UAVLanding, policy: HybridPolicy, actor: Callable) -> Controller:

@@ -17,6 +17,12 @@ linearisation; the platform's is constant velocity, its changes left to process 
 2 x 2 blocks every operation is elementwise, which keeps the filter cheap beside the env step. A
 held observation (bitwise equal to the previous one: intermittent window or dropout) is not used
 twice: the filter predicts through, and its noise estimate skips it too.
+
+Optionally (KalmanConfig.disturbance_std) the UAV's x and y filters gain a third state: the
+horizontal acceleration its commands do not explain (the wind's push, or a vehicle that does
+not follow the model), a random walk added to the model's prediction. The hybrid controller
+then subtracts it from its commands (`HybridPolicy.command`), as a velocity loop's integrator
+would. It is never told the wind: it sees only the UAV's readings drift from its commands.
 """
 
 from __future__ import annotations
@@ -50,6 +56,9 @@ class KalmanConfig:
     noise_inflation: float = 1.5
     platform_top: float | None = 0.0  # m: the landing surface's known height (ground vehicle), None: estimate it
     known_start: bool = True  # the UAV knows it starts at rest at params.start_altitude (§4.3)
+    # m/s^2 per sqrt(s): how fast the unexplained horizontal acceleration may change; None: not estimated.
+    disturbance_std: float | None = None
+    disturbance_prior_std: float = 1.0  # m/s^2: its uncertainty before any reading
 
 
 # The channels whose innovations estimate the noise, per filter (UAV x, y, z, platform x, y, z):
@@ -65,6 +74,8 @@ class KalmanState:
     last_obs: jax.Array  # (12,) the last observation, to recognise a held one
     noise_sum: jax.Array  # sum of the noise samples (innovation^2 - predicted variance), m^2
     noise_count: jax.Array  # how many samples, the prior's included
+    disturbance: jax.Array  # (2,) m/s^2, the estimated unexplained acceleration (0 unless estimated)
+    disturbance_cov: jax.Array  # (2, 3): its covariance with the UAV's x and y (position, velocity) and its variance
 
 
 def noise_std_estimate(state: KalmanState) -> jax.Array:
@@ -84,7 +95,8 @@ def kalman_init(obs, params: EnvParams, config: KalmanConfig = KalmanConfig()) -
     vehicle, is known not to move vertically."""
     count = jnp.float32(config.noise_prior_count)
     prior = KalmanState(mean=obs, cov=jnp.zeros((6, 3)), last_obs=obs,
-                        noise_sum=count * config.noise_prior_std**2, noise_count=count)
+                        noise_sum=count * config.noise_prior_std**2, noise_count=count,
+                        disturbance=jnp.zeros(2, jnp.float32), disturbance_cov=jnp.zeros((2, 3), jnp.float32))
     r_pos, r_vel = _measurement_var(prior, params, config)
     r_vel = r_vel.at[5].set(config.floor_std**2)
     mean = obs.at[11].set(0.0)
@@ -93,13 +105,18 @@ def kalman_init(obs, params: EnvParams, config: KalmanConfig = KalmanConfig()) -
     if config.known_start:
         r_pos, mean = r_pos.at[2].set(config.floor_std**2), mean.at[2].set(params.start_altitude)
         r_vel, mean = r_vel.at[0:3].set(config.floor_std**2), mean.at[3:6].set(0.0)
-    return prior.replace(mean=mean, cov=jnp.stack([r_pos, jnp.zeros(6), r_vel], axis=-1))
+    prior = prior.replace(mean=mean, cov=jnp.stack([r_pos, jnp.zeros(6), r_vel], axis=-1))
+    if config.disturbance_std is None:
+        return prior
+    return prior.replace(disturbance_cov=prior.disturbance_cov.at[:, 2].set(config.disturbance_prior_std**2))
 
 
 def kalman_predict(state: KalmanState, command, params: EnvParams, config: KalmanConfig = KalmanConfig()):
     """One dt ahead, given the velocity command (m/s, our frame) the UAV was sent."""
     m, dt = state.mean, params.dt
-    uav_pos, uav_vel = uav_step(m[0:3], m[3:6], command, params)
+    estimated = config.disturbance_std is not None
+    push = jnp.concatenate([state.disturbance, jnp.zeros(1, jnp.float32)]) if estimated else None
+    uav_pos, uav_vel = uav_step(m[0:3], m[3:6], command, params, push)
     plat_vel = m[9:12]
     plat_pos = m[6:9] + dt * plat_vel
     mean = jnp.concatenate([uav_pos, uav_vel, plat_pos, plat_vel])
@@ -112,7 +129,29 @@ def kalman_predict(state: KalmanState, command, params: EnvParams, config: Kalma
     a, b, d = state.cov[:, 0], state.cov[:, 1], state.cov[:, 2]
     c = dt * e
     cov = jnp.stack([a + 2 * c * b + c * c * d + q * dt * dt, e * b + c * e * d + q * dt, e * e * d + q], axis=-1)
-    return state.replace(mean=mean, cov=cov)
+    state = state.replace(mean=mean, cov=cov)
+    if not estimated:
+        return state
+    # The UAV's x and y with the disturbance: F = [[1, dt e, dt^2], [0, e, dt], [0, 0, 1]].
+    f = jnp.array([[1.0, dt * e[0], dt * dt], [0.0, e[0], dt], [0.0, 0.0, 1.0]], jnp.float32)
+    full = f @ _uav_xy_cov(jnp.stack([a, b, d], axis=-1), state.disturbance_cov) @ f.T
+    full = full.at[:, :2, :2].add(jnp.array([[dt * dt, dt], [dt, 1.0]], jnp.float32) * q[0])
+    full = full.at[:, 2, 2].add(config.disturbance_std**2 * dt)
+    return _with_uav_xy_cov(state, full)
+
+
+def _uav_xy_cov(cov, disturbance_cov):
+    """The UAV's x and y (position, velocity, disturbance) covariances, (2, 3, 3)."""
+    a, b, d = cov[:2, 0], cov[:2, 1], cov[:2, 2]
+    pb, vb, bb = disturbance_cov[:, 0], disturbance_cov[:, 1], disturbance_cov[:, 2]
+    return jnp.stack([jnp.stack([a, b, pb], -1), jnp.stack([b, d, vb], -1), jnp.stack([pb, vb, bb], -1)], -2)
+
+
+def _with_uav_xy_cov(state: KalmanState, full):
+    """Writes (2, 3, 3) covariances back, symmetrised."""
+    full = 0.5 * (full + jnp.swapaxes(full, -1, -2))
+    cov = state.cov.at[:2].set(jnp.stack([full[:, 0, 0], full[:, 0, 1], full[:, 1, 1]], -1))
+    return state.replace(cov=cov, disturbance_cov=jnp.stack([full[:, 0, 2], full[:, 1, 2], full[:, 2, 2]], -1))
 
 
 def kalman_correct(state: KalmanState, obs, params: EnvParams, config: KalmanConfig = KalmanConfig()):
@@ -138,9 +177,26 @@ def kalman_correct(state: KalmanState, obs, params: EnvParams, config: KalmanCon
     samples = w_pos * (innov_p**2 - a) + w_vel * (innov_v**2 - d)
     corrected = KalmanState(mean=mean, cov=jnp.stack([new_a, new_b, new_d], axis=-1), last_obs=obs,
                             noise_sum=state.noise_sum + samples.sum(),
-                            noise_count=state.noise_count + w_pos.sum() + w_vel.sum())
+                            noise_count=state.noise_count + w_pos.sum() + w_vel.sum(),
+                            disturbance=state.disturbance, disturbance_cov=state.disturbance_cov)
+    if config.disturbance_std is not None:
+        corrected = _correct_uav_xy(corrected, state, innov_p[:2], innov_v[:2], r_pos[:2], r_vel[:2])
     held = jnp.all(obs == state.last_obs)
     return jax.tree.map(lambda kept, new: jnp.where(held, kept, new), state, corrected)
+
+
+def _correct_uav_xy(corrected: KalmanState, prior: KalmanState, innov_p, innov_v, r_pos, r_vel) -> KalmanState:
+    """The UAV's x and y corrected with their disturbance state: K = P H^T S^-1, H = [I2 0]."""
+    full = _uav_xy_cov(prior.cov, prior.disturbance_cov)  # (2, 3, 3)
+    s00, s01, s11 = full[:, 0, 0] + r_pos, full[:, 0, 1], full[:, 1, 1] + r_vel
+    det = s00 * s11 - s01 * s01
+    s_inv = jnp.stack([jnp.stack([s11, -s01], -1), jnp.stack([-s01, s00], -1)], -2) / det[:, None, None]
+    gain = full[:, :, :2] @ s_inv  # (2, 3, 2)
+    step = gain @ jnp.stack([innov_p, innov_v], -1)[..., None]  # (2, 3, 1)
+    mean = corrected.mean.at[0:2].set(prior.mean[0:2] + step[:, 0, 0])
+    mean = mean.at[3:5].set(prior.mean[3:5] + step[:, 1, 0])
+    full = full - gain @ full[:, :2, :]  # (I - K H) P
+    return _with_uav_xy_cov(corrected.replace(mean=mean, disturbance=prior.disturbance + step[:, 2, 0]), full)
 
 
 def kalman_step(state: KalmanState, command, obs, params: EnvParams, config: KalmanConfig = KalmanConfig()):

@@ -12,6 +12,7 @@ from typing import Sequence
 
 from uavland_jax.checks import require
 
+PLANTS = ("point_mass", "attitude")
 MODES = ("landing", "tracking")  # an episode's task, EpisodeParams.mode indexes this tuple
 LANDING, TRACKING = 0, 1
 
@@ -44,6 +45,15 @@ class EnvParams:
     uav_vxy_max: float = 10.0  # m/s, |vx|, |vy| (Eq. 1)
     uav_vz_paper: tuple[float, float] = (-1.0, 3.0)  # m/s, paper sign: climb 1, descend 3 (Eq. 1)
     start_altitude: float = 5.0  # m (§4.2, §4.3)
+    # The plant between the velocity command and the motion (dynamics.py): "point_mass" (the lag
+    # above, the model every controller here assumes) or "attitude", a less ideal vehicle for
+    # model-mismatch tests: the velocity loop's acceleration is made by tilting the thrust, the
+    # tilt follows its command with attitude_tau, bounded by tilt_max_deg, thrust by thrust_max_g.
+    plant: str = "point_mass"
+    attitude_tau: float = 0.15  # s, tilt time constant of the attitude loop
+    tilt_max_deg: float = 30.0  # degrees, bound on the commanded tilt
+    thrust_max_g: float = 2.0  # thrust-to-weight ratio, bound on the thrust
+    command_delay: int = 0  # steps between a velocity command and the plant acting on it (link + motors)
     init_offset_max: float = 4.0  # m, initial horizontal UAV-platform offset, uniform in a disc
 
     # Platform: on the ground (z = 0), inside the arena.
@@ -60,6 +70,14 @@ class EnvParams:
     random1_accel: float = 2.0  # m/s^2, bound while turning to a new velocity
     random2_theta: float = 0.5  # 1/s, Ornstein-Uhlenbeck mean reversion of the velocity
     random2_sigma: float = 3.0  # m/s/sqrt(s), Ornstein-Uhlenbeck diffusion
+
+    # Wind, a force on the UAV only (dynamics.py): linear drag toward the air's velocity, steady
+    # wind plus first-order Gauss-Markov gusts per horizontal axis. The speed takes a tuple to mix
+    # per episode; the direction is uniform per episode. No vertical wind.
+    wind_speed: float | tuple[float, ...] = 0.0  # m/s, steady horizontal wind
+    gust_intensity: float = 0.2  # gust std per axis / steady speed (Dryden at 5 m height: 0.19)
+    gust_length: float = 36.6  # m, turbulence scale (Dryden at 5 m); correlation time = gust_length / speed
+    drag_coeff: float = 0.5  # 1/s, drag acceleration per m/s of air-relative velocity
 
     # Sensors. The noise and window fields take a tuple to mix per episode.
     noise_std: float | tuple[float, ...] = 0.0  # m and m/s, Gaussian, added to all 12 values
@@ -83,6 +101,7 @@ class EnvParams:
         object.__setattr__(self, "trajectory", _as_tuple(self.trajectory))
         object.__setattr__(self, "noise_std", tuple(float(s) for s in _as_tuple(self.noise_std)))
         object.__setattr__(self, "window_len", tuple(int(w) for w in _as_tuple(self.window_len)))
+        object.__setattr__(self, "wind_speed", tuple(float(w) for w in _as_tuple(self.wind_speed)))
         for name in ("arena_size", "uav_vz_paper", "linear_speed", "circle_radius", "circle_speed"):
             object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
         self.validate()
@@ -101,6 +120,12 @@ class EnvParams:
         require(self.uav_vxy_max > 0, f"uav_vxy_max must be positive, got {self.uav_vxy_max}")
         lo, hi = self.uav_vz_paper
         require(lo < 0 < hi, f"uav_vz_paper must bracket 0 (climb < 0 < descend), got {self.uav_vz_paper}")
+        require(self.plant in PLANTS, f"plant must be one of {PLANTS}, got {self.plant!r}")
+        require(self.attitude_tau > 0, f"attitude_tau must be positive, got {self.attitude_tau}")
+        require(0 < self.tilt_max_deg < 90, f"tilt_max_deg must be in (0, 90), got {self.tilt_max_deg}")
+        require(self.thrust_max_g > 1, f"thrust_max_g must exceed 1 (the UAV must hover), got {self.thrust_max_g}")
+        require(0 <= self.command_delay < self.max_steps,
+                f"command_delay must be in [0, max_steps), got {self.command_delay}")
         require(self.start_altitude > self.land_height, "start_altitude must exceed land_height")
         require(self.init_offset_max >= 0, "init_offset_max must be non-negative")
         require(self.platform_v_max > 0, "platform_v_max must be positive")
@@ -116,6 +141,13 @@ class EnvParams:
         _check_range(self.circle_radius, "circle_radius", 0.0, min(self.arena_size) / 2 - 0.5)
         require(self.random1_rate >= 0 and self.random1_accel > 0, "random1_rate >= 0 and random1_accel > 0 required")
         require(self.random2_theta > 0 and self.random2_sigma >= 0, "random2_theta > 0 and random2_sigma >= 0 required")
+        require(len(self.wind_speed) > 0, "wind_speed needs at least one value")
+        for speed in self.wind_speed:
+            require(0 <= speed < float("inf"), f"wind_speed must be finite and >= 0, got {speed}")
+        require(0 <= self.gust_intensity < float("inf"),
+                f"gust_intensity must be finite and >= 0, got {self.gust_intensity}")
+        require(0 < self.gust_length < float("inf"), f"gust_length must be positive, got {self.gust_length}")
+        require(0 <= self.drag_coeff < float("inf"), f"drag_coeff must be finite and >= 0, got {self.drag_coeff}")
         require(len(self.noise_std) > 0, "noise_std needs at least one value")
         for sigma in self.noise_std:
             require(sigma >= 0 and sigma == sigma and sigma != float("inf"),
@@ -137,6 +169,11 @@ class EnvParams:
     @property
     def half_arena(self) -> tuple[float, float]:
         return (self.arena_size[0] / 2, self.arena_size[1] / 2)
+
+    @property
+    def windy(self) -> bool:
+        """Whether any episode meets wind (else the step skips the wind's arithmetic altogether)."""
+        return self.drag_coeff > 0 and max(self.wind_speed) > 0
 
     @property
     def vz_up_limits(self) -> tuple[float, float]:

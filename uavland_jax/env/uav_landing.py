@@ -12,7 +12,9 @@ every value as the sensors give it: with noise, latency and held steps. Action: 
 (vx, vy) scaled by uav_vxy_max; with action_dims=3 a third value mapped onto the vertical
 limits. With action_dims=2 the vertical speed comes from Table 2 applied to the observation.
 In a tracking episode the altitude is held (vz = 0) whatever the action. Reward, termination
-and every metric use the true state.
+and every metric use the true state. Wind (a per-episode steady wind with gusts) and the vehicle
+(the point mass, or the attitude plant, and a command delay) are EnvParams options
+(dynamics.py); the observation does not carry them.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from uavland_jax.env import random
-from uavland_jax.env.dynamics import platform_step, uav_step
+from uavland_jax.env.dynamics import attitude_step, gust_law, gust_step, platform_step, uav_step, wind_push
 from uavland_jax.env.landing_rules import landing_vz
 from uavland_jax.env.params import LANDING, MODES, TRACKING, EnvParams
 from uavland_jax.env.reward import crashed, horizontal_dist, landed, tracking_reward
@@ -36,7 +38,13 @@ with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional GPU backend
     from brax.envs.base import Env, State
 
 _RESET_COUNTER = 0xFFFFFFFF  # step counters never reach it, so reset draws are their own stream
-_STEP_RANDOMS = OBS_SIZE + STEP_RANDOMS + 1  # observation noise, trajectory, dropout
+# A step's draws: observation noise, the trajectory's, dropout, then the gusts' (drawn only in a
+# windy env; a draw's value does not depend on how many follow it).
+_DROPOUT = OBS_SIZE + STEP_RANDOMS
+_GUSTS = _DROPOUT + 1
+# A reset's draws: 4 for the episode mix, 2 for the spawn point, the trajectory's, 2 for the UAV
+# offset, the task's, then the wind's speed and direction and the gusts' start.
+_RESET_RANDOMS = 4 + 2 + INIT_RANDOMS + 2 + 1
 
 
 @struct.dataclass
@@ -48,6 +56,9 @@ class EpisodeParams:
     window_len: jax.Array  # int32, steps of the intermittent window, 0 = none
     window_start: jax.Array  # int32, first held observation index (sensors.window_start)
     mode: jax.Array  # int32, the task: index into params.MODES (LANDING 0, TRACKING 1)
+    wind: jax.Array  # (2,) float32, m/s, the steady wind's horizontal velocity
+    gust_std: jax.Array  # float32, m/s, the gusts' std per horizontal axis
+    gust_tau: jax.Array  # float32, s, their correlation time
 
 
 @struct.dataclass
@@ -63,6 +74,9 @@ class SimState:
     seed: jax.Array  # uint32, seed of this episode's counter-based random stream
     step: jax.Array  # int32, index of the current observation
     queue: jax.Array  # (max(latency_steps, 1), 12) readings not yet released (unused without latency)
+    gust: jax.Array  # (2,) m/s, the gusts' horizontal air velocity (0 without wind)
+    tilt: jax.Array  # (2,) rad, the attitude plant's tilt vector (0 for the point mass)
+    commands: jax.Array  # (max(command_delay, 1), 3) m/s, commands not yet applied (unused without delay)
 
 
 class UAVLanding(Env):
@@ -80,6 +94,7 @@ class UAVLanding(Env):
         self._mix_noise = jnp.array(p.noise_std, jnp.float32)
         self._mix_window = jnp.array(p.window_len, jnp.int32)
         self._mix_mode = jnp.array([MODES.index(m) for m in p.mode], jnp.int32)
+        self._mix_wind = jnp.array(p.wind_speed, jnp.float32)
 
     # Brax Env interface.
     @property
@@ -99,26 +114,38 @@ class UAVLanding(Env):
 
     def step(self, state: State, action: jax.Array) -> State:
         p, sim = self.params, state.pipeline_state
-        command = self.action_to_velocity(action, state.obs, sim.episode.mode)
-        uav_pos, uav_vel = uav_step(sim.uav_pos, sim.uav_vel, command, p)
+        ep = sim.episode
+        command = self.action_to_velocity(action, state.obs, ep.mode)
+        commands = sim.commands
+        if p.command_delay:
+            command, commands = commands[0], jnp.concatenate([commands[1:], command[None]], axis=0)
 
         step = sim.step + 1
-        u = random.uniforms(sim.seed, step, _STEP_RANDOMS)
-        traj_aux, asked = self._trajectory_step(sim, u[OBS_SIZE : OBS_SIZE + STEP_RANDOMS])
+        u = random.uniforms(sim.seed, step, _GUSTS + 2 if p.windy else _GUSTS)
+        push, gust = None, sim.gust
+        if p.windy:  # the air's velocity over this step is the wind plus the gusts at its start
+            push = wind_push(ep.wind, gust, p)
+            gust = gust_step(gust, ep.gust_std, ep.gust_tau, random.normal(u[_GUSTS:]), p)
+        tilt = sim.tilt
+        if p.plant == "attitude":
+            uav_pos, uav_vel, tilt = attitude_step(sim.uav_pos, sim.uav_vel, tilt, command, p, push)
+        else:
+            uav_pos, uav_vel = uav_step(sim.uav_pos, sim.uav_vel, command, p, push)
+
+        traj_aux, asked = self._trajectory_step(sim, u[OBS_SIZE:_DROPOUT])
         plat_p2, plat_v2 = platform_step(sim.plat_pos[:2], asked, p)
         clipped = jnp.any(plat_v2 != asked)  # the speed bound or a wall changed the trajectory's velocity
         plat_pos, plat_vel = _on_ground(plat_p2), _on_ground(plat_v2)
         # Without this barrier XLA recomputes the hash and trajectory inside every consumer.
         plat_pos, plat_vel, uav_pos, uav_vel = jax.lax.optimization_barrier((plat_pos, plat_vel, uav_pos, uav_vel))
 
-        ep = sim.episode
-        hold = in_window(step, ep.window_start, ep.window_len) | (u[-1] < p.dropout_prob)
+        hold = in_window(step, ep.window_start, ep.window_len) | (u[_DROPOUT] < p.dropout_prob)
         truth = true_observation(uav_pos, uav_vel, plat_pos, plat_vel)
         queue, obs = sense(sim.queue, state.obs, truth, random.normal(u[:OBS_SIZE]), ep.noise_std, hold, p)
 
         sim = sim.replace(
             uav_pos=uav_pos, uav_vel=uav_vel, plat_pos=plat_pos, plat_vel=plat_vel,
-            traj_aux=traj_aux, step=step, queue=queue,
+            traj_aux=traj_aux, step=step, queue=queue, gust=gust, tilt=tilt, commands=commands,
         )
         dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
         success = landed(height, dist, p) & (ep.mode == LANDING)
@@ -136,29 +163,33 @@ class UAVLanding(Env):
 
     # Beyond the Brax interface.
     def sample_episode(self, u: jax.Array) -> EpisodeParams:
-        """Draws the per-episode parameters from the configured mix, given 5 U(0, 1) values."""
+        """Draws the per-episode parameters from the configured mix, given 7 U(0, 1) values."""
 
         def pick(values, x):
             return values[jnp.minimum((x * values.shape[0]).astype(jnp.int32), values.shape[0] - 1)]
 
         window_len, mode = pick(self._mix_window, u[2]), pick(self._mix_mode, u[4])
+        speed, heading = pick(self._mix_wind, u[5]), 2 * jnp.pi * u[6]
+        gust_std, gust_tau = gust_law(speed, self.params)
         return EpisodeParams(pick(self._mix_trajectory, u[0]), pick(self._mix_noise, u[1]), window_len,
-                             window_start(u[3], window_len, mode, self.params), mode)
+                             window_start(u[3], window_len, mode, self.params), mode,
+                             wind=speed * jnp.stack([jnp.cos(heading), jnp.sin(heading)]),
+                             gust_std=gust_std, gust_tau=gust_tau)
 
     def reset_from_seed(self, seed: jax.Array, episode: EpisodeParams | None = None) -> State:
         """A fresh episode from a uint32 seed; `episode` overrides the mix (for sweeps)."""
         p = self.params
-        # Draws: 4 for the episode mix, 2 for the spawn point, the trajectory's, 2 for the UAV
-        # offset, then the task's (last, so the draws before it are those of a one-task env).
-        u = random.uniforms(seed, _RESET_COUNTER, 4 + 2 + INIT_RANDOMS + 2 + 1)
-        episode = self.sample_episode(jnp.concatenate([u[:4], u[-1:]])) if episode is None else _as_episode(episode)
+        n = _RESET_RANDOMS
+        u = random.uniforms(seed, _RESET_COUNTER, n + 4)
+        mix = jnp.concatenate([u[:4], u[n - 1 : n + 2]])
+        episode = self.sample_episode(mix) if episode is None else _as_episode(episode)
         half = jnp.asarray(p.half_arena, jnp.float32)
         spawn = (2 * u[4:6] - 1) * (half - p.spawn_margin)
         branches = [lambda r, x, t=t: t.init(r, x, p) for t in self._trajectories]
         plat_p2, plat_v2, traj_aux = _switch(episode.trajectory, branches, u[6 : 6 + INIT_RANDOMS], spawn)
         plat_p2, plat_v2 = jnp.clip(plat_p2, -half, half), jnp.clip(plat_v2, -p.platform_v_max, p.platform_v_max)
-        radius = p.init_offset_max * jnp.sqrt(u[-3])
-        angle = 2 * jnp.pi * u[-2]
+        radius = p.init_offset_max * jnp.sqrt(u[n - 3])
+        angle = 2 * jnp.pi * u[n - 2]
         offset = radius * jnp.stack([jnp.cos(angle), jnp.sin(angle)])
         uav_pos = jnp.concatenate([plat_p2 + offset, jnp.array([p.start_altitude], jnp.float32)])
         uav_vel = jnp.zeros(3, jnp.float32)
@@ -172,6 +203,8 @@ class UAVLanding(Env):
         sim = SimState(
             uav_pos=uav_pos, uav_vel=uav_vel, plat_pos=plat_pos, plat_vel=plat_vel, traj_aux=traj_aux,
             episode=episode, seed=jnp.asarray(seed, jnp.uint32), step=jnp.zeros((), jnp.int32), queue=queue,
+            gust=episode.gust_std * random.normal(u[n + 2 :]),  # the gusts start from their stationary law
+            tilt=jnp.zeros(2, jnp.float32), commands=jnp.zeros((max(p.command_delay, 1), 3), jnp.float32),
         )
         dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
         zero = jnp.zeros((), jnp.float32)
@@ -238,5 +271,6 @@ def _as_episode(episode: EpisodeParams) -> EpisodeParams:
     return EpisodeParams(
         jnp.asarray(episode.trajectory, jnp.int32), jnp.asarray(episode.noise_std, jnp.float32),
         jnp.asarray(episode.window_len, jnp.int32), jnp.asarray(episode.window_start, jnp.int32),
-        jnp.asarray(episode.mode, jnp.int32),
+        jnp.asarray(episode.mode, jnp.int32), jnp.asarray(episode.wind, jnp.float32),
+        jnp.asarray(episode.gust_std, jnp.float32), jnp.asarray(episode.gust_tau, jnp.float32),
     )

@@ -109,3 +109,28 @@ def comparison_bars(results: dict, out: Path) -> None:
     ax.set(ylabel="landing success (%)", ylim=(0, 105), title="Landing success of every controller (as Fig. 10)")
     ax.legend(fontsize=7, ncol=2)
     _save(fig, out / "comparison.png")
+
+
+def disturbance_curves(results: dict, out: Path) -> None:
+    """Landing success against the steady wind speed (one panel per sigma) and on each vehicle
+    (one panel per sigma), a line per (controller, trajectory), 99.7 % intervals as error bars."""
+    fig, axes = plt.subplots(2, len(results["disturbances_meta"]["sigmas"]), figsize=(12, 8), squeeze=False)
+    for row, (section, xlabel) in enumerate([("landing_wind", "steady wind (m/s), with gusts"),
+                                             ("landing_plant", "vehicle")]):
+        for col, sigma in enumerate(results["disturbances_meta"]["sigmas"]):
+            ax = axes[row][col]
+            for i, (controller, per_traj) in enumerate(results[section].items()):
+                for j, (trajectory, per_sigma) in enumerate(per_traj.items()):
+                    cells = per_sigma[str(float(sigma))]
+                    xs = [float(c) for c in cells] if row == 0 else list(range(len(cells)))
+                    rate = [c["success_rate"] for c in cells.values()]
+                    err = [[r - c["ci_low"] for r, c in zip(rate, cells.values())],
+                           [c["ci_high"] - r for r, c in zip(rate, cells.values())]]
+                    ax.errorbar(xs, rate, yerr=err, color=f"C{i}", marker="o", ms=3, capsize=2, lw=1,
+                                alpha=0.5 + 0.5 / (j + 1), label=controller if j == 0 else None)
+                if row == 1:
+                    ax.set_xticks(range(len(cells)), list(cells))
+            ax.set(xlabel=xlabel, ylabel="landing success (%)", ylim=(0, 101), title=f"sigma {sigma:g}")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle("Landing under wind and on another vehicle (one line per trajectory), window on")
+    _save(fig, out / "disturbances.png")

@@ -17,6 +17,7 @@ import numpy as np
 
 from uavland_jax.control.base import Controller, HostController
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, EpisodeParams, UAVLanding
+from uavland_jax.env.dynamics import gust_law
 from uavland_jax.env.params import LANDING, MODES, TRACKING
 from uavland_jax.env.sensors import window_start
 from uavland_jax.evaluation.intervals import mean_interval, wilson_interval
@@ -24,16 +25,20 @@ from uavland_jax.evaluation.metrics import episode_metrics
 from uavland_jax.rollout import HostRollout, env_keys, record_everything, record_metrics, rollout
 
 
-def episode_batch(params: EnvParams, trajectory, noise_std, mode, window_len=0, window_u=0.0) -> EpisodeParams:
+def episode_batch(params: EnvParams, trajectory, noise_std, mode, window_len=0, window_u=0.0, wind_speed=0.0,
+                  heading_u=0.0) -> EpisodeParams:
     """The per-episode parameters of a batch of evaluation episodes, from per-episode arrays
     (scalars broadcast to `trajectory`'s shape): the one place they are laid out. A window starts
-    where the env's rule puts it, from the U(0, 1) draw `window_u`."""
+    where the env's rule puts it, from the U(0, 1) draw `window_u`; the steady wind of
+    `wind_speed` (m/s) blows toward the heading 2 pi `heading_u`, with the env's gusts."""
     trajectory = jnp.asarray(trajectory, jnp.int32)
     as_batch = lambda x, dtype: jnp.broadcast_to(jnp.asarray(x, dtype), trajectory.shape)  # noqa: E731
     mode, window_len = as_batch(mode, jnp.int32), as_batch(window_len, jnp.int32)
+    speed, heading = as_batch(wind_speed, jnp.float32), 2 * jnp.pi * as_batch(heading_u, jnp.float32)
     return EpisodeParams(trajectory=trajectory, noise_std=as_batch(noise_std, jnp.float32), window_len=window_len,
                          window_start=window_start(as_batch(window_u, jnp.float32), window_len, mode, params),
-                         mode=mode)
+                         mode=mode, wind=speed[..., None] * jnp.stack([jnp.cos(heading), jnp.sin(heading)], -1),
+                         **dict(zip(("gust_std", "gust_tau"), gust_law(speed, params))))
 
 
 def task_grid(env: UAVLanding, controller: Controller, key, sigmas, episodes: int, modes=(LANDING, TRACKING),
@@ -64,10 +69,12 @@ class Condition:
     mode: str  # "tracking" (§4.2, altitude held at 5 m) or "landing" (§4.3)
     sigma: float  # sensor noise, m and m/s
     window_len: int = 0  # intermittent window L, steps
+    wind_speed: float = 0.0  # steady wind, m/s, with the env's gusts (the evaluator's env must be windy)
 
     @property
     def key_index(self) -> int:
-        """The same index, so the same episodes, for every controller and mode."""
+        """The same index, so the same episodes, for every controller, mode and wind speed (the
+        wind's heading and gusts too: only the speed differs between two wind speeds' episodes)."""
         return int(round(self.sigma * 1000)) * 10_000 + self.window_len
 
 
@@ -78,13 +85,15 @@ class Evaluator:
     hybrid policy's rules and the PID's Table 2 both run outside the env."""
 
     def __init__(self, controllers: dict[str, Callable], episodes: int, seed: int = 0,
-                 trajectories=PAPER_TRAJECTORIES, env_params: EnvParams | None = None, mesh=None):
+                 trajectories=PAPER_TRAJECTORIES, env_params: EnvParams | None = None, mesh=None, windy: bool = False):
         self.controllers, self.episodes, self.seed = controllers, episodes, seed
         # Split the episodes over the mesh's devices when they divide evenly (else one device).
         self.mesh = mesh if mesh is not None and (len(trajectories) * episodes) % mesh.size == 0 else None
         self.trajectories = tuple(trajectories)
+        # The conditions set every per-episode value; `windy` compiles the wind in (for wind_speed > 0).
         self.env = UAVLanding((env_params or EnvParams()).replace(
-            action_dims=3, trajectory=self.trajectories, mode=MODES, noise_std=0.0, window_len=0))
+            action_dims=3, trajectory=self.trajectories, mode=MODES, noise_std=0.0, window_len=0,
+            wind_speed=1.0 if windy else 0.0))
         self._compiled = {}
         self._reported = set()  # trajectories whose clipped motion was reported
 
@@ -93,9 +102,11 @@ class Evaluator:
         key = jax.random.fold_in(jax.random.key(self.seed), condition.key_index)
         key_reset, key_window = jax.random.split(key)
         n = len(self.trajectories) * self.episodes
+        heading = jax.random.uniform(jax.random.fold_in(key, 1), (n,))
         return key_reset, episode_batch(
             self.env.params, jnp.repeat(jnp.arange(len(self.trajectories)), self.episodes), condition.sigma,
-            MODES.index(condition.mode), condition.window_len, jax.random.uniform(key_window, (n,)))
+            MODES.index(condition.mode), condition.window_len, jax.random.uniform(key_window, (n,)),
+            condition.wind_speed, heading)
 
     def _run(self, name: str, dump: bool):
         cache_key = (name, dump)
@@ -127,6 +138,8 @@ class Evaluator:
     def run(self, name: str, condition: Condition, dump: bool = False):
         """Per-episode metrics (numpy, trajectory-major) and, with `dump`, every per-step record.
         `window_seen` says whether the episode lived to its window's first held reading."""
+        if condition.wind_speed and not self.env.params.windy:
+            raise ValueError("a condition with wind needs Evaluator(..., windy=True)")
         key, episodes = self.episodes_of(condition)
         metrics, records = self._run(name, dump)(key, episodes)
         metrics = {k: np.asarray(v) for k, v in metrics.items()}
