@@ -2,8 +2,8 @@
 
 - `landing_wind`: landing with the intermittent window at each steady wind speed (with the env's
   gusts) and sigma. The wind speeds' episodes are the same episodes (starts, platform motion,
-  noise, window, wind heading, gust shape): only the speed differs, so a column's change is the
-  wind's.
+  noise, window, wind heading, the gusts' draws): only the speed differs, so a column's change is
+  the wind's.
 - `landing_plant`: the same landing on each vehicle of `PLANTS` (no wind): the point mass every
   controller here assumes, and the attitude plant with a command delay, flown without retraining.
 
