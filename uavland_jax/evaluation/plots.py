@@ -132,5 +132,6 @@ def disturbance_curves(results: dict, out: Path) -> None:
                     ax.set_xticks(range(len(cells)), list(cells))
             ax.set(xlabel=xlabel, ylabel="landing success (%)", ylim=(0, 101), title=f"sigma {sigma:g}")
     axes[0][0].legend(fontsize=8)
+    fig.subplots_adjust(hspace=0.35)  # room for the lower panels' titles under the upper x labels
     fig.suptitle("Landing under wind and on another vehicle (one line per trajectory), window on")
     _save(fig, out / "disturbances.png")
