@@ -203,7 +203,8 @@ class UAVLanding(Env):
         sim = SimState(
             uav_pos=uav_pos, uav_vel=uav_vel, plat_pos=plat_pos, plat_vel=plat_vel, traj_aux=traj_aux,
             episode=episode, seed=jnp.asarray(seed, jnp.uint32), step=jnp.zeros((), jnp.int32), queue=queue,
-            gust=episode.gust_std * random.normal(u[n + 2 :]),  # the gusts start from their stationary law
+            # The gusts start from their stationary law (drawn only in a windy env, like the step's).
+            gust=episode.gust_std * random.normal(u[n + 2 :]) if p.windy else jnp.zeros(2, jnp.float32),
             tilt=jnp.zeros(2, jnp.float32), commands=jnp.zeros((max(p.command_delay, 1), 3), jnp.float32),
         )
         dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
