@@ -21,6 +21,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from uavland_jax import distributed
 from uavland_jax.agents import brax_peers
 from uavland_jax.agents.off_policy import OffPolicyTrainer
 from uavland_jax.checkpoint import (
@@ -33,16 +34,16 @@ from uavland_jax.checkpoint import (
     state_bytes,
     steps,
 )
-from uavland_jax.checks import require_memory, require_room
+from uavland_jax.checks import require, require_memory, require_room
 from uavland_jax.cli import fail, parse
 from uavland_jax.env import UAVLanding
 from uavland_jax.env.params import LANDING, TRACKING
 from uavland_jax.env.trajectories import trajectory_module_name
 from uavland_jax.evaluation.protocols import task_grid
 from uavland_jax.run_lock import RunFolderLocked, RunLock
-from uavland_jax.run_log import RunLog, progress_bar
+from uavland_jax.run_log import RunLog, Silent, progress_bar
 from uavland_jax.runs import restore_training
-from uavland_jax.training import TrainArgs, abstract_state, args_from_meta, build, run_meta
+from uavland_jax.training import TrainArgs, abstract_state, args_from_meta, build, jsonable, run_meta
 
 EVAL_SIGMAS = (0.0, 1.0, 2.0, 4.0)
 
@@ -64,14 +65,30 @@ def parse_args(argv=None) -> TrainArgs:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    run_dir = args.run_dir
-    if run_dir.exists() and not run_dir.is_dir():
+    try:
+        distributed.initialize(*distributed.settings(args.coordinator, args.num_processes, args.process_id))
+    except ValueError as error:
+        fail(str(error))
+    except Exception as error:  # jax.distributed's own (an unreachable coordinator, a timeout)
+        fail(f"cannot join the run's other processes: {str(error).strip().splitlines()[0]}")
+    try:
+        return run(args)
+    except SystemExit:
+        distributed.stop_before_start()  # a process that stops before training stops the others too
+        raise
+
+
+def run(args: TrainArgs) -> int:
+    run_dir, primary = args.run_dir, distributed.is_primary()
+    if primary and run_dir.exists() and not run_dir.is_dir():
         fail(f"--run-dir {run_dir} is a file, not a folder")
     if args.resume:
-        return resume(args)
+        return resume(args) if primary else resume_elsewhere(args)
     try:
         args.validate()
         args.env_params()  # the trajectory exists (a user's module is imported here)
+        require(args.family != "brax" or not distributed.multi_process(),
+                f"--algo {args.algo} runs Brax's own loop, in one process")
         trainer, eval_env = build(args) if args.family != "brax" else (None, None)
     except ValueError as error:
         fail(str(error))
@@ -80,12 +97,22 @@ def main(argv=None) -> int:
         checked(require_memory, need, f"the run (its replay buffer: --buffer-size {args.replay.buffer_size} x "
                                       f"{args.num_seeds} agent(s))")
     with locked_run_dir(run_dir):
-        if latest_step(run_dir / "checkpoints") is not None:
+        if primary and latest_step(run_dir / "checkpoints") is not None:
             fail(f"{run_dir} already holds a run; pass --resume to continue it or choose another --run-dir")
         if trainer is None:
             return train_brax(args)
-        checked(require_room, run_dir / "checkpoints", 2 * need, f"its checkpoints (two of {need / 1e9:.2f} GB)")
+        if primary:
+            checked(require_room, run_dir / "checkpoints", 2 * need, f"its checkpoints (two of {need / 1e9:.2f} GB)")
+        start(args)
         return train(args, trainer, eval_env)
+
+
+def start(cli: TrainArgs) -> None:
+    """Every process ready, with the same flags (one line and exit 2 on every process otherwise)."""
+    same = dataclasses.replace(cli, coordinator=None, num_processes=None, process_id=None)  # flags or variables
+    error = distributed.agree(True, json.dumps(jsonable(dataclasses.asdict(same))))
+    if error:
+        fail(error)
 
 
 def checked(check, *args) -> None:
@@ -112,10 +139,10 @@ def resume(cli: TrainArgs) -> int:
         changed = changed_flags(cli, saved)
         if changed:
             fail(f"--resume continues {run_dir} with its saved settings; these flags differ from them: "
-                 f"{', '.join(changed)} (only --time-budget and --devices may change)")
+                 f"{', '.join(changed)} (only --time-budget, --devices and the processes may change)")
         for newer in (s for s in steps(checkpoints) if s > step):  # damaged: out of the way of new saves
             print(f"warning: set aside checkpoint {newer} as {set_aside(checkpoints, newer).name}", file=sys.stderr)
-        args = dataclasses.replace(saved, run_dir=run_dir, time_budget=cli.time_budget, devices=cli.devices)
+        args = invocation(saved, cli)
         try:
             trainer, state = restore_training(checkpoints, step, args)
         except CheckpointError as error:
@@ -123,10 +150,30 @@ def resume(cli: TrainArgs) -> int:
         need = state_bytes(state)
         checked(require_room, checkpoints, 2 * need, f"its checkpoints (two of {need / 1e9:.2f} GB)")
         cut_history(run_dir / "metrics.jsonl", step)
+        start(cli)
+        distributed.json_from_primary(meta)
+        state = distributed.from_primary(state)
         return train(args, trainer, UAVLanding(trainer.env.params), state, meta)
 
 
-RESUMABLE = {"run_dir", "resume", "time_budget", "devices"}  # what a --resume invocation may set
+def resume_elsewhere(cli: TrainArgs) -> int:
+    """--resume on a process other than 0: the run's settings and state come from process 0."""
+    start(cli)
+    meta = distributed.json_from_primary(None)
+    args = invocation(args_from_meta(meta), cli)
+    trainer, _ = build(args)
+    template = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), abstract_state(trainer, args.num_seeds))
+    state = distributed.from_primary(template)
+    return train(args, trainer, UAVLanding(trainer.env.params), state, meta)
+
+
+# What a --resume invocation may set: where the run is, this invocation's time, devices and processes.
+RESUMABLE = {"run_dir", "resume", "time_budget", "devices", "coordinator", "num_processes", "process_id"}
+
+
+def invocation(saved: TrainArgs, cli: TrainArgs) -> TrainArgs:
+    """The saved run's settings with this invocation's (RESUMABLE) ones."""
+    return dataclasses.replace(saved, **{name: getattr(cli, name) for name in RESUMABLE - {"resume"}})
 
 
 def changed_flags(cli: TrainArgs, saved: TrainArgs) -> list[str]:
@@ -159,7 +206,11 @@ def cut_history(metrics: Path, env_steps: int) -> None:
 
 @contextlib.contextmanager
 def locked_run_dir(run_dir: Path):
-    """The run folder, created and checked writable, locked against other processes for the block."""
+    """The run folder, created and checked writable, locked against other processes for the block
+    (on process 0 of a run over several; the others do not touch it)."""
+    if not distributed.is_primary():
+        yield
+        return
     checked(require_room, run_dir / "checkpoints", 0, "the run")
     try:
         lock = RunLock(run_dir).__enter__()
@@ -206,9 +257,12 @@ def train(args: TrainArgs, trainer: OffPolicyTrainer, eval_env: UAVLanding, stat
     started = time.perf_counter()
     wall_start = started - saved_meta.get("wall_s", 0.0)
     run_dir, checkpoints = args.run_dir, args.run_dir / "checkpoints"
-    run_dir.mkdir(parents=True, exist_ok=True)
-    if state is None:
-        state = jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.PRNGKey(args.seed), args.num_seeds))
+    primary = distributed.is_primary()  # the process that shows, logs and writes checkpoints
+    if primary:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    if state is None:  # host keys: every process passes the same to the jit that spans them
+        keys = np.asarray(jax.random.split(jax.random.PRNGKey(args.seed), args.num_seeds))
+        state = jax.jit(jax.vmap(trainer.init))(keys)
     epoch = jax.jit(jax.vmap(trainer.epoch), donate_argnums=0)
     keep_best = jax.jit(jax.vmap(trainer.keep_best))
     grid = jax.jit(jax.vmap(lambda p, k: task_grid(eval_env, trainer.controller(p, eval_env), k, EVAL_SIGMAS,
@@ -216,32 +270,46 @@ def train(args: TrainArgs, trainer: OffPolicyTrainer, eval_env: UAVLanding, stat
 
     steps_per_epoch = args.num_envs * args.steps_per_epoch
     num_epochs = math.ceil(args.total_steps / steps_per_epoch)
-    done_epochs = int(np.asarray(state.runner.env_steps)[0]) // steps_per_epoch
+    done_epochs = int(distributed.to_host(state.runner.env_steps)[0]) // steps_per_epoch
     meta = run_meta(args, trainer.env.params)
     if done_epochs >= num_epochs:
         print(f"{run_dir} is already complete ({done_epochs * steps_per_epoch} env steps)")
         return 0
-    log = RunLog(run_dir)
+    log = RunLog(run_dir) if primary else Silent()
     time_to_95 = saved_meta.get("time_to_95_sigma0_s")
     last = {"saved_at": time.perf_counter(), "path": None}
     best = saved_meta.get("best") or [dict(score=-1.0, env_steps=0) for _ in range(args.num_seeds)]
 
-    def checkpoint(epoch_index):
+    def checkpoint(epoch_index) -> str | None:
+        """Writes the state (process 0; every process calls it); why not, on every process, if it failed."""
         env_steps = epoch_index * steps_per_epoch
         record = dict(meta, env_steps=env_steps, eval=last.get("eval"), best=best,
                       wall_s=time.perf_counter() - wall_start, time_to_95_sigma0_s=time_to_95)
-        last["path"], last["saved_at"] = save(checkpoints, env_steps, state, record), time.perf_counter()
+        host_state, error = distributed.to_host(state), None
+        if primary:
+            try:
+                last["path"] = save(checkpoints, env_steps, host_state, record)
+            except OSError as e:  # e.g. the disk filled up during the run
+                error = e.strerror or str(e)
+        last["saved_at"] = time.perf_counter()
+        if distributed.decide(error is not None):
+            return error or "process 0 could not write it"
+        return None
 
     def kept() -> str:
+        if not primary:
+            return "process 0 names the last good checkpoint"
         step, _ = newest_intact(checkpoints)
         return f"the last good checkpoint is {checkpoints / str(step)}" if step is not None else \
             "no checkpoint was written yet"
 
-    with progress_bar(num_epochs * steps_per_epoch, done_epochs * steps_per_epoch) as bar:
+    shown = progress_bar(num_epochs * steps_per_epoch, done_epochs * steps_per_epoch) if primary else \
+        contextlib.nullcontext(Silent())
+    with shown as bar:
         for epoch_index in range(done_epochs + 1, num_epochs + 1):
             tick = time.perf_counter()
             state, stats = epoch(state)
-            stats = jax.device_get(stats)
+            stats = distributed.to_host(stats)
             seconds = time.perf_counter() - tick
             if not all(np.isfinite(stats[k]).all() for k in trainer.agent.loss_names):
                 bar.stop()
@@ -255,14 +323,14 @@ def train(args: TrainArgs, trainer: OffPolicyTrainer, eval_env: UAVLanding, stat
                 episode_return=float((stats["return_sum"] / episodes).mean()),
                 train_landing=float((stats["landed"] / episodes).mean()),
                 **{k: float(stats[k].mean()) for k in trainer.agent.loss_names})
-            final = epoch_index == num_epochs or (
+            final = epoch_index == num_epochs or distributed.decide(
                 args.time_budget is not None and time.perf_counter() - started > args.time_budget)
             if epoch_index % args.eval_every == 0 or final:
                 # (seeds, tasks, trajectories, sigmas)
-                scores = np.asarray(grid(trainer.policy_params(state), jax.random.PRNGKey(epoch_index)))
+                scores = distributed.to_host(grid(trainer.policy_params(state), jax.random.PRNGKey(epoch_index)))
                 landing = scores[:, LANDING]
                 score = scores.mean(axis=(1, 2, 3))  # landing success and TSR, weighed alike
-                for seed_index in np.flatnonzero(score > np.asarray(state.best.score)):
+                for seed_index in np.flatnonzero(score > distributed.to_host(state.best.score)):
                     best[seed_index] = dict(score=float(score[seed_index]), env_steps=record["env_steps"])
                 state = keep_best(state, score)
                 last["eval"] = _grid_record(scores, trainer.env.trajectory_names)
@@ -272,19 +340,20 @@ def train(args: TrainArgs, trainer: OffPolicyTrainer, eval_env: UAVLanding, stat
                     record["time_to_95_sigma0_s"] = time_to_95
             log.write(record)
             bar.update(record)
-            due = time.perf_counter() - last["saved_at"] >= args.checkpoint_every_s
+            due = distributed.decide(time.perf_counter() - last["saved_at"] >= args.checkpoint_every_s)
             if epoch_index % args.checkpoint_every == 0 or due or final:
-                try:
-                    checkpoint(epoch_index)
-                except OSError as error:  # e.g. the disk filled up during the run
+                error = checkpoint(epoch_index)
+                if error is not None:
                     bar.stop()
+                    where = f"{kept()}; --resume continues from it" if primary else "see process 0"
                     print(f"error: cannot write the checkpoint at {epoch_index * steps_per_epoch} env steps "
-                          f"({error.strerror or error}); stopped, {kept()}; --resume continues from it",
-                          file=sys.stderr)
+                          f"({error}); stopped, {where}", file=sys.stderr)
                     return 1
             if final:
                 break
     log.close()
+    if not primary:
+        return 0
     print(summary(last.get("eval", {}), trainer.env.trajectory_names, args.num_seeds))
     for seed_index, b in enumerate(best):
         print(f"agent {seed_index}: the checkpoint's policy is its best-evaluated actor, mean landing and TSR "

@@ -6,8 +6,12 @@
 Noise (sigma 2), dropout (10 %), an intermittent window (L = 50) and the four-trajectory mix are
 on. Actions are drawn in bulk before timing (uniform in [-1, 1]) and streamed through the scan.
 Each size is also measured, in the same run, with steady wind and gusts on, and with the wind and
-the attitude plant with a one-step command delay (`DISTURBED`), each with its ratio to the calm env.
-Prints a table, writes JSON (with the machine) and a PNG plot.
+the attitude plant with a one-step command delay (`DISTURBED`), each with its ratio to the calm env;
+and what the task and the mix cost (`VARIANTS`): landing mode (Table 2 inside the step, as a Brax
+agent steps it) against tracking mode, and the four-trajectory mix, plain and with the envs grouped by
+trajectory (each env computes its own trajectory only: `env.vstep`), against random2 alone, each
+pair measured in turn, `--pairs` times, the median ratio printed.
+Prints the tables, writes JSON (with the machine) and a PNG plot.
 """
 
 from __future__ import annotations
@@ -16,13 +20,16 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import time
 
 import jax
+import jax.numpy as jnp
 
 import uavland_jax
 from uavland_jax import UAVLanding
 from uavland_jax.env import PAPER_TRAJECTORIES
+from uavland_jax.env.groups import even_groups
 
 
 def machine() -> dict:
@@ -41,13 +48,23 @@ BENCH_ENV = dict(trajectory=PAPER_TRAJECTORIES, noise_std=2.0, dropout_prob=0.1,
 DISTURBED = {"wind 4 m/s + gusts": dict(wind_speed=4.0),
              "wind + attitude plant + delay 1": dict(wind_speed=4.0, plant="attitude", command_delay=1)}
 
+# Each pair's ratio is the first's steps/s over the second's, measured one after the other.
+VARIANTS = {"landing / tracking (mix)": (dict(mode=("landing",)), dict(mode=("tracking",))),
+            "mix / random2 (landing)": (dict(mode=("landing",)), dict(mode=("landing",), trajectory="random2")),
+            "mix grouped by trajectory / random2 (landing)": (dict(mode=("landing",), grouped=True),
+                                                             dict(mode=("landing",), trajectory="random2"))}
 
-def measure(num_envs: int, steps: int, repeats: int = 3, **env_kwargs) -> dict:
+
+def measure(num_envs: int, steps: int, repeats: int = 3, grouped: bool = False, **env_kwargs) -> dict:
     """Best-of-`repeats` env steps/s of jitted vmap(env.step) under lax.scan (the first call,
-    compilation included, timed apart). `env_kwargs` override BENCH_ENV."""
+    compilation included, timed apart); `grouped`: the envs grouped by trajectory (env.vstep with
+    even groups, env/groups.py). `env_kwargs` override BENCH_ENV."""
     env = UAVLanding(**dict(BENCH_ENV, **env_kwargs))
     actions = jax.random.uniform(jax.random.key(1), (steps, num_envs, env.action_size), minval=-1, maxval=1)
-    step = jax.vmap(env.step)
+    groups = even_groups(num_envs, len(env.trajectory_names)) if grouped else None
+
+    def step(state, action):
+        return env.vstep(state, action, groups)
 
     @jax.jit
     def run(state, actions):
@@ -57,7 +74,8 @@ def measure(num_envs: int, steps: int, repeats: int = 3, **env_kwargs) -> dict:
         state, rewards = jax.lax.scan(body, state, actions)
         return state, rewards.sum()
 
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(0), num_envs))
+    seeds = jax.random.bits(jax.random.key(0), (num_envs,), jnp.uint32)
+    state = jax.jit(lambda s: env.vreset_from_seed(s, None, groups))(seeds)
     best, first = best_time(lambda: run(state, actions), repeats)
     return {"num_envs": num_envs, "steps": steps, "seconds": best, "first_call_s": first,
             "steps_per_s": num_envs * steps / best}
@@ -81,12 +99,13 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, nargs="+", default=[4096])
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--quick", action="store_true", help="256 and 4096 envs, 200 steps (CI)")
+    parser.add_argument("--pairs", type=int, default=3, help="times each pair of VARIANTS is measured in turn")
     parser.add_argument("--out", default="benchmarks/results/env_throughput.json")
     args = parser.parse_args()
     if args.quick:
         args.num_envs, args.steps = [256, 4096], 200
-    if min(args.num_envs) < 1 or args.steps < 1:
-        parser.error("--num-envs and --steps must be positive")
+    if min(args.num_envs) < 1 or args.steps < 1 or args.pairs < 1:
+        parser.error("--num-envs, --steps and --pairs must be positive")
     rows = [measure(n, args.steps) for n in args.num_envs]
     disturbed = {label: [measure(n, args.steps, **fields) for n in args.num_envs]
                  for label, fields in DISTURBED.items()}
@@ -96,12 +115,29 @@ def main() -> None:
         others = " | ".join(f"{d[i]['steps_per_s']:.3g} ({d[i]['steps_per_s'] / r['steps_per_s']:.2f})"
                             for d in disturbed.values())
         print(f"| {r['num_envs']} | {r['steps_per_s']:.3g} | {r['seconds']:.3f} | {r['first_call_s']:.2f} | {others} |")
+    variants = {label: [variant_ratio(n, args.steps, args.pairs, *pair) for n in args.num_envs]
+                for label, pair in VARIANTS.items()}
+    print("\n| envs | " + " | ".join(f"{k}: steps/s, ratio (median of {args.pairs})" for k in VARIANTS)
+          + " |\n|---:|" + "---:|" * len(VARIANTS))
+    for i, n in enumerate(args.num_envs):
+        cells = [f"{v[i]['first']:.3g} / {v[i]['second']:.3g} = {v[i]['ratio']:.2f}" for v in variants.values()]
+        print(f"| {n} | " + " | ".join(cells) + " |")
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as f:
-        json.dump({"machine": machine(), "results": rows, "disturbed": disturbed}, f, indent=2)
+        json.dump({"machine": machine(), "results": rows, "disturbed": disturbed, "variants": variants}, f, indent=2)
     png = os.path.splitext(args.out)[0] + ".png"
     plot(rows, png)
     print(f"wrote {args.out} and {png}")
+
+
+def variant_ratio(num_envs: int, steps: int, pairs: int, first: dict, second: dict) -> dict:
+    """The median over `pairs` of first's steps/s over second's, each pair measured back to back
+    (the machine's load drifts; a ratio of neighbours is steadier than one of two runs' bests)."""
+    runs = [(measure(num_envs, steps, **first)["steps_per_s"], measure(num_envs, steps, **second)["steps_per_s"])
+            for _ in range(pairs)]
+    ratios = sorted(a / b for a, b in runs)
+    return {"num_envs": num_envs, "first": statistics.median(a for a, _ in runs),
+            "second": statistics.median(b for _, b in runs), "ratio": statistics.median(ratios), "ratios": ratios}
 
 
 def plot(rows, path: str) -> None:

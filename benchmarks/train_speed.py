@@ -1,8 +1,9 @@
 """DDPG updates per second, and wall time from a cold start to 90 % landing on every trajectory
-for our trainer, Brax's SAC and Brax's PPO on the same registered environment.
+for our trainer, Brax's SAC and Brax's PPO on the same registered environment; for ours also to
+the robust landing targets (sigma 0 / 1 / 2 / 4: 99.5 / 98 / 97 / 95 % on every trajectory).
 
     python benchmarks/train_speed.py            # all three, up to --budget s of training each
-    python benchmarks/train_speed.py --quick    # updates/s and our trainer only (CI, under a minute)
+    python benchmarks/train_speed.py --quick    # updates/s, our trainer to 90 % at sigma 0 (CI, under a minute)
 
 All three train on the four-trajectory mix in landing mode and are timed to 90 % landing at
 sigma 0. Ours is `python train.py`'s default trainer and training mix (Kalman filter + actor for
@@ -14,6 +15,9 @@ gains nothing from noisy episodes. Every run is evaluated on fresh greedy sigma-
 and the clock excludes evaluation but counts everything else, compilation included. Compilation
 and start-up are also reported apart, estimated the same way for all three: the time to the
 first evaluation beyond what its env steps cost at the median rate of the later intervals.
+Ours is evaluated at the four sigmas and trains on until its actor meets the robust targets
+(ROBUST) or the budget ends: an actor that meets them on 256 episodes a cell is evaluated again
+on 1000 fresh episodes a cell, as eval.py does, and the run stops only if those confirm it.
 """
 
 from __future__ import annotations
@@ -41,6 +45,8 @@ from uavland_jax.training import TrainArgs, build  # noqa: E402
 
 TARGET = 0.9
 EVAL_EPISODES = 256  # per trajectory
+ROBUST = {0.0: 0.995, 1.0: 0.98, 2.0: 0.97, 4.0: 0.95}  # landing targets per sigma, every trajectory
+CONFIRM_EPISODES = 1000
 
 
 def updates_per_second(num_updates: int) -> dict:
@@ -56,13 +62,21 @@ def updates_per_second(num_updates: int) -> dict:
             "updates_per_s": num_updates / best, "first_call_s": first}
 
 
-def ours(budget_s: float, eval_every: int) -> dict:
-    """train.py's trainer until every trajectory lands >= TARGET at sigma 0 (or the budget)."""
+def ours(budget_s: float, eval_every: int, robust_targets: bool = True) -> dict:
+    """train.py's trainer until every trajectory meets ROBUST (or, without `robust_targets`, TARGET
+    at sigma 0), or the budget ends; the time to TARGET is recorded on the way."""
     start = time.perf_counter()
     trainer, eval_env = build(TrainArgs())
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
     epoch = jax.jit(trainer.epoch, donate_argnums=0)
-    grid = jax.jit(lambda p, k: landing_grid(eval_env, trainer.controller(p, eval_env), k, (0.0,), EVAL_EPISODES))
+    goal = ROBUST if robust_targets else {0.0: TARGET}
+    sigmas, targets = tuple(goal), np.asarray(list(goal.values()))
+
+    compiled = jax.jit(lambda p, k, n: landing_grid(eval_env, trainer.controller(p, eval_env), k, sigmas, n),
+                       static_argnums=2)
+
+    def grid(params, key, episodes):  # landing per (trajectory, sigma)
+        return np.asarray(compiled(params, key, episodes))
     evals, eval_s, epoch_index = [], 0.0, 0
     while True:
         state, stats = epoch(state)
@@ -71,12 +85,23 @@ def ours(budget_s: float, eval_every: int) -> dict:
             continue
         jax.block_until_ready(stats)
         tick = time.perf_counter()
-        landing = np.asarray(grid(trainer.policy_params(state), jax.random.PRNGKey(epoch_index)))[:, 0]
+        params = trainer.policy_params(state)
+        cells = grid(params, jax.random.PRNGKey(epoch_index), EVAL_EPISODES)
         eval_s += time.perf_counter() - tick
         train_s = time.perf_counter() - start - eval_s
-        evals.append(dict(step=int(state.runner.env_steps), train_s=train_s, eval_s=eval_s,
-                          landing=dict(zip(eval_env.trajectory_names, map(float, landing)))))
-        if landing.min() >= TARGET or train_s > budget_s:
+        met = bool((cells >= targets).all())
+        record = dict(step=int(state.runner.env_steps), train_s=train_s, robust=False,
+                      landing=dict(zip(eval_env.trajectory_names, map(float, cells[:, 0]))),
+                      by_sigma={f"{s:g}": dict(zip(eval_env.trajectory_names, map(float, cells[:, i])))
+                                for i, s in enumerate(sigmas)})
+        if met and robust_targets:  # confirmed on fresh episodes (another key), as many as eval.py's cells
+            tick = time.perf_counter()
+            confirm = grid(params, jax.random.PRNGKey(10**6 + epoch_index), CONFIRM_EPISODES)
+            eval_s += time.perf_counter() - tick
+            record["robust"] = bool((confirm >= targets).all())
+            record["confirmation"] = {f"{s:g}": float(confirm[:, i].min()) for i, s in enumerate(sigmas)}
+        evals.append(dict(record, eval_s=eval_s))
+        if (met and not robust_targets) or record["robust"] or train_s > budget_s:
             return dict(evals=evals, eval_every_steps=eval_every * trainer.num_envs * trainer.steps_per_epoch)
 
 
@@ -92,6 +117,7 @@ def summarize(run: dict) -> dict:
     """Time to target, the start-up estimate and the final landing of one run's evaluations."""
     evals = run["evals"]
     reached = next((e for e in evals if min(e["landing"].values()) >= TARGET), None)
+    robust = next((e for e in evals if e.get("robust")), None)
     # Start-up (compilation, buffer prefill): the first trained evaluation's time beyond what
     # its env steps cost at the median steady-state rate of the later intervals.
     trained = [e for e in evals if e["step"] > 0]
@@ -101,6 +127,7 @@ def summarize(run: dict) -> dict:
                                      for a, b in zip(trained, trained[1:]))
         startup_s = max(trained[0]["train_s"] - per_step * trained[0]["step"], 0.0)
     return dict(run, time_to_target_s=reached["train_s"] if reached else None,
+                time_to_robust_s=robust["train_s"] if robust else None,
                 steps_to_target=reached["step"] if reached else None, startup_s=startup_s,
                 last_landing=evals[-1]["landing"] if evals else {}, train_s=evals[-1]["train_s"] if evals else 0.0)
 
@@ -126,16 +153,18 @@ def main() -> None:
     runs = {}
     for algo in args.algos:
         if algo == "ours":
-            run = ours(args.budget, eval_every=2)
+            run = ours(args.budget, eval_every=2, robust_targets=not args.quick)
         elif algo == "brax-sac":
             run = brax(algo, args.budget, num_timesteps=4_000_000, num_evals=200)
         else:
             run = brax(algo, args.budget, num_timesteps=100_000_000, num_evals=200)
         runs[algo] = summarize(run)
         r = runs[algo]
-        reached = (f"{r['time_to_target_s']:.1f} s" if r["time_to_target_s"] is not None
-                   else f"not in {r['train_s']:.0f} s")
-        print(f"{algo}: {int(100 * TARGET)} % landing on every trajectory after {reached}", flush=True)
+        reached = (f"after {r['time_to_target_s']:.1f} s" if r["time_to_target_s"] is not None
+                   else f"not reached in {r['train_s']:.0f} s")
+        print(f"{algo}: {int(100 * TARGET)} % landing on every trajectory {reached}", flush=True)
+        if algo == "ours" and not args.quick:
+            print(robust_line(r), flush=True)
 
     print(f"\n| algorithm | time to {int(100 * TARGET)} % (s) | env steps | compilation and start-up (s, est.) | "
           f"evaluated every (env steps) | last landing (%) |\n|---|---:|---:|---:|---:|---|")
@@ -155,6 +184,21 @@ def main() -> None:
                                         updates=updates, runs=runs), indent=2))
     plot(runs, args.out.with_suffix(".png"))
     print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
+
+
+def robust_line(run: dict) -> str:
+    """Time to the robust targets (confirmed on 1000 episodes a cell), and the refuted tries."""
+    goal = " / ".join(f"{100 * v:g}" for v in ROBUST.values())
+    lowest = lambda cells: " / ".join(f"{100 * v:.1f}" for v in cells.values())  # noqa: E731
+    tries = [e for e in run["evals"] if "confirmation" in e]
+    refuted = "; ".join(f"{e['train_s']:.1f} s: {lowest(e['confirmation'])}" for e in tries if not e["robust"])
+    refuted = f" (met on 256 episodes but refuted on 1000, lowest trajectory: {refuted})" if refuted else ""
+    if run["time_to_robust_s"] is None:
+        last = {s: min(v.values()) for s, v in run["evals"][-1]["by_sigma"].items()}
+        return (f"ours: robust targets ({goal} % at sigma {' / '.join(f'{s:g}' for s in ROBUST)}) not met in "
+                f"{run['train_s']:.0f} s{refuted}; the last evaluation's lowest trajectory: {lowest(last)} %")
+    return (f"ours: robust targets ({goal} %) met after {run['time_to_robust_s']:.1f} s, confirmed on "
+            f"{CONFIRM_EPISODES} episodes a cell (lowest trajectory {lowest(tries[-1]['confirmation'])} %){refuted}")
 
 
 def plot(runs: dict, path: Path) -> None:

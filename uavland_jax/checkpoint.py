@@ -25,8 +25,15 @@ class CheckpointError(Exception):
 
 
 def _manager(directory: Path, max_to_keep: int | None = 2) -> ocp.CheckpointManager:
-    options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, enable_async_checkpointing=False, create=True)
-    return ocp.CheckpointManager(Path(directory).absolute(), options=options)
+    directory = Path(directory).absolute()
+    options = dict(max_to_keep=max_to_keep, enable_async_checkpointing=False, create=True)
+    if jax.process_count() > 1:
+        # This process alone reads and writes (process 0 writes the whole state, gathered:
+        # distributed.py); orbax would otherwise wait for the others.
+        directory.mkdir(parents=True, exist_ok=True)
+        options.update(create=False, multiprocessing_options=ocp.options.MultiprocessingOptions(
+            primary_host=jax.process_index(), active_processes={jax.process_index()}))
+    return ocp.CheckpointManager(directory, options=ocp.CheckpointManagerOptions(**options))
 
 
 def _file_digests(folder: Path) -> dict[str, str]:
@@ -154,7 +161,12 @@ def load_state(directory: Path, step: int, abstract_state):
             restored = manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract_state)))
     except Exception as error:
         raise CheckpointError(f"cannot read the checkpoint in {directory}: {_first_line(error)}") from None
-    return restored["state"]
+    state = restored["state"]
+    for (path, got), want in zip(jax.tree_util.tree_leaves_with_path(state), jax.tree.leaves(abstract_state)):
+        if got.shape != want.shape:  # orbax restores some layouts as saved, whatever the shapes asked for
+            raise CheckpointError(f"cannot read the checkpoint in {directory}: {jax.tree_util.keystr(path)} has "
+                                  f"shape {got.shape}, its settings make {want.shape}")
+    return state
 
 
 def state_bytes(abstract_state) -> int:

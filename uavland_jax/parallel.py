@@ -5,8 +5,9 @@ partitioner then runs each device's share of every batched op and inserts the co
 the all-reduce that averages gradients computed from a split minibatch. Parameters stay
 replicated, so one device and several compute the same numbers up to summation order.
 
-Past one machine: call `jax.distributed.initialize()` on every host before anything else; then
-`jax.devices()` lists the devices of all hosts and the same mesh, and the same program, span them.
+Past one machine (distributed.py): every process calls `jax.distributed.initialize()` before
+anything else; then `jax.devices()` lists the devices of all of them and the same mesh, and the
+same program, span them.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ def make_mesh(num_devices: int | None = None) -> Mesh:
     n = len(devices) if num_devices is None else num_devices
     if not 1 <= n <= len(devices):
         raise ValueError(f"cannot use {n} devices: JAX sees {len(devices)} (jax.devices())")
+    if n != len(devices) and jax.process_count() > 1:
+        raise ValueError(f"a run over several processes uses all their devices ({len(devices)}); leave --devices unset")
     return Mesh(np.asarray(devices[:n]), (AXIS,))
 
 

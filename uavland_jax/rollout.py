@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from uavland_jax.control.base import Controller, HostController
+from uavland_jax.env import random
 from uavland_jax.env.uav_landing import EpisodeParams, UAVLanding
 from uavland_jax.parallel import shard_batch
 
@@ -35,25 +36,23 @@ def env_keys(key: jax.Array, num_envs: int) -> jax.Array:
 
 
 def rollout(env: UAVLanding, controller: Controller, key: jax.Array, num_envs: int, num_steps: int,
-            episodes: EpisodeParams | None = None, record: Callable = record_metrics, mesh=None):
+            episodes: EpisodeParams | None = None, record: Callable = record_metrics, mesh=None, groups=None):
     """Runs num_envs episodes of num_steps steps (no reset: steps after `done` are to be masked,
     see evaluation.metrics.alive_mask), from `key` (see env_keys). `episodes`, batched over envs,
     fixes the per-episode parameters; otherwise each env draws them from the env's mix. Returns
     records stacked as (num_steps, num_envs, ...), with the initial state's record first
-    (num_steps + 1 rows). With a `mesh` (parallel.make_mesh), the envs are split over its devices."""
+    (num_steps + 1 rows). With a `mesh` (parallel.make_mesh), the envs are split over its devices;
+    `episodes` laid out by `groups` (env/groups.py; one device) compute each env's trajectory only."""
     keys = env_keys(key, num_envs)
-    if episodes is None:
-        states = jax.vmap(env.reset)(keys)
-    else:
-        states = jax.vmap(env.reset_with)(keys, episodes)
-    states = shard_batch(states, mesh)
+    groups = groups if mesh is None or mesh.size == 1 else None
+    states = shard_batch(env.vreset_from_seed(jax.vmap(random.seed_from_key)(keys), episodes, groups), mesh)
     carry = shard_batch(jax.vmap(controller.init)(states.obs, states.pipeline_state.episode), mesh)
     first = jax.vmap(record)(states, jnp.zeros((num_envs, env.action_size), jnp.float32))
 
     def body(c, _):
         state, ctrl = c
         ctrl, action = jax.vmap(controller.act)(ctrl, state.obs)
-        state = jax.vmap(env.step)(state, action)
+        state = env.vstep(state, action, groups)
         return (state, ctrl), jax.vmap(record)(state, action)
 
     (_, _), rows = jax.lax.scan(body, (states, carry), None, length=num_steps)

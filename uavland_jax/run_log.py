@@ -30,6 +30,20 @@ class RunLog:
         self._tb.close()
 
 
+class Silent:
+    """The log and the bar of a process that shows and keeps nothing (not process 0 of a run)."""
+
+    def write(self, record: dict) -> None:
+        pass
+
+    update = write
+
+    def stop(self) -> None:
+        pass
+
+    close = stop
+
+
 class _Bar:
     def __init__(self, progress: Progress, task):
         self._progress, self._task = progress, task

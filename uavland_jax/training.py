@@ -77,10 +77,20 @@ class TrainArgs:
     """the filter knows the UAV starts at rest at 5 m and the platform's top is at z = 0"""
     noise_inflation: float = KalmanConfig.noise_inflation
     """the filter's measurement sigma is this times its online estimate of the sensor's sigma"""
+    trajectory_groups: bool = False
+    """env slots grouped by trajectory: each slot flies one trajectory of the mix, in equal shares, and computes only
+    it (faster env steps; each trajectory's share of env steps is then exact, not drawn per episode)"""
     steps_per_epoch: int = 100
     """vectorised env steps per jitted epoch"""
     devices: int | None = None
-    """devices to split the envs and minibatches over (default: all of jax.devices())"""
+    """devices to split the envs and minibatches over (default: all of jax.devices(), every process's)"""
+    coordinator: str | None = None
+    """a run over several processes (hosts): process 0's HOST:PORT (default: $JAX_COORDINATOR_ADDRESS)"""
+    num_processes: int | None = None
+    """processes training the run together, each stepping its share of the envs (default: $JAX_NUM_PROCESSES,
+    else 1)"""
+    process_id: int | None = None
+    """this process's index in [0, --num-processes) (default: $JAX_PROCESS_ID); process 0 writes the run folder"""
     eval_every: int = 20
     """epochs between landing evaluations"""
     eval_episodes: int = 64
@@ -162,7 +172,7 @@ def build(args: TrainArgs) -> tuple[OffPolicyTrainer, UAVLanding]:
     params = args.env_params()
     agent = registry.make_agent(args.algo, params, args.agent_config, args.kalman(), args.total_steps)
     trainer = OffPolicyTrainer(UAVLanding(params), agent, args.num_envs, args.steps_per_epoch, args.replay,
-                               make_mesh(args.devices))
+                               make_mesh(args.devices), args.trajectory_groups)
     return trainer, UAVLanding(params)
 
 

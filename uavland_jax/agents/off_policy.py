@@ -25,6 +25,7 @@ from uavland_jax.checks import require
 from uavland_jax.control.base import Controller
 from uavland_jax.control.hybrid import HybridPolicy, hybrid_controller
 from uavland_jax.env import random
+from uavland_jax.env.groups import even_groups
 from uavland_jax.env.uav_landing import UAVLanding
 from uavland_jax.parallel import require_divisible, shard_batch
 
@@ -109,7 +110,7 @@ class OffPolicyTrainer:
     """`agent` learning over `num_envs` parallel envs of `env` (action_dims=3; the policy gives vz)."""
 
     def __init__(self, env: UAVLanding, agent: Agent, num_envs: int, steps_per_epoch: int,
-                 replay: ReplayConfig = ReplayConfig(), mesh=None):
+                 replay: ReplayConfig = ReplayConfig(), mesh=None, trajectory_groups: bool = False):
         require(env.params.action_dims == 3, "the trainer needs an env with action_dims=3 (the policy gives vz)")
         require(num_envs >= 1 and steps_per_epoch >= 1, "num_envs and steps_per_epoch must be positive")
         replay.validate(num_envs)
@@ -122,6 +123,11 @@ class OffPolicyTrainer:
             max_length=replay.buffer_size, min_length=replay.warmup, sample_batch_size=replay.batch_size,
             add_batches=True)
         self.critic_input_size = self.policy.critic_input_size(agent.critic_sees_state)
+        # Env slots grouped by trajectory (env/groups.py): each slot flies its group's trajectory
+        # from episode to episode and computes only it (one device; the mix's shares held by slots).
+        num_trajectories = len(env.trajectory_names)
+        self.groups = even_groups(num_envs, num_trajectories) if (
+            trajectory_groups and num_trajectories > 1 and (mesh is None or mesh.size == 1)) else None
 
     # What the networks see.
     def _actor_inputs(self, belief):
@@ -134,7 +140,7 @@ class OffPolicyTrainer:
         return jnp.concatenate([true_state, actor_inputs], axis=-1)
 
     def _reset(self, seeds):
-        state = shard_batch(jax.vmap(self.env.reset_from_seed)(shard_batch(seeds, self.mesh)), self.mesh)
+        state = shard_batch(self.env.vreset_from_seed(shard_batch(seeds, self.mesh), None, self.groups), self.mesh)
         return state, shard_batch(jax.vmap(self.policy.perceive_first)(state.obs), self.mesh)
 
     def init(self, key) -> TrainState:
@@ -162,7 +168,7 @@ class OffPolicyTrainer:
         critic_in = self._critic_inputs(env_state, actor_in)
         command, action = self.agent.explore(ts.agent, actor_in, belief, env_state.pipeline_state.episode.mode,
                                              r.env_steps, key)
-        stepped = jax.vmap(self.env.step)(env_state, jax.vmap(self.env.velocity_to_action)(command))
+        stepped = self.env.vstep(env_state, jax.vmap(self.env.velocity_to_action)(command), self.groups)
         next_belief = jax.vmap(self.policy.perceive)(belief, command, stepped.obs)
         next_actor_in = self._actor_inputs(next_belief)
         next_critic_in = self._critic_inputs(stepped, next_actor_in)

@@ -31,6 +31,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from uavland_jax.env.dynamics import uav_step
@@ -38,8 +39,9 @@ from uavland_jax.env.params import EnvParams
 from uavland_jax.env.sensors import noise_mask
 
 # Eq. 1 indices of the six filters' (position, velocity): UAV x, y, z, then platform x, y, z.
-POSITION_INDEX = jnp.array([0, 1, 2, 6, 7, 8])
-VELOCITY_INDEX = jnp.array([3, 4, 5, 9, 10, 11])
+# (NumPy constants: a module's import must not start JAX's backend, see distributed.py.)
+POSITION_INDEX = np.array([0, 1, 2, 6, 7, 8])
+VELOCITY_INDEX = np.array([3, 4, 5, 9, 10, 11])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,8 +65,8 @@ class KalmanConfig:
 
 # The channels whose innovations estimate the noise, per filter (UAV x, y, z, platform x, y, z):
 # positions of the UAV's and the platform's z, velocities of the UAV's three and the platform's z.
-NOISE_POSITIONS = jnp.array([0.0, 0.0, 1.0, 0.0, 0.0, 1.0])
-NOISE_VELOCITIES = jnp.array([1.0, 1.0, 1.0, 0.0, 0.0, 1.0])
+NOISE_POSITIONS = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 1.0], np.float32)
+NOISE_VELOCITIES = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 1.0], np.float32)
 
 
 @struct.dataclass

@@ -28,6 +28,7 @@ from flax import struct
 
 from uavland_jax.env import random
 from uavland_jax.env.dynamics import attitude_step, gust_law, gust_step, platform_step, uav_step, wind_push
+from uavland_jax.env.groups import slot_trajectories, vmap_by_group
 from uavland_jax.env.landing_rules import landing_vz
 from uavland_jax.env.params import LANDING, MODES, TRACKING, EnvParams
 from uavland_jax.env.reward import crashed, horizontal_dist, landed, tracking_reward
@@ -112,7 +113,8 @@ class UAVLanding(Env):
     def reset(self, rng: jax.Array) -> State:
         return self.reset_from_seed(random.seed_from_key(rng))
 
-    def step(self, state: State, action: jax.Array) -> State:
+    def step(self, state: State, action: jax.Array, motion=None) -> State:
+        """Brax's step; `motion`, the trajectory's step already computed (vstep), skips computing it."""
         p, sim = self.params, state.pipeline_state
         ep = sim.episode
         command = self.action_to_velocity(action, state.obs, ep.mode)
@@ -132,7 +134,7 @@ class UAVLanding(Env):
         else:
             uav_pos, uav_vel = uav_step(sim.uav_pos, sim.uav_vel, command, p, push)
 
-        traj_aux, asked = self._trajectory_step(sim, u[OBS_SIZE:_DROPOUT])
+        traj_aux, asked = self._trajectory_step(sim, u[OBS_SIZE:_DROPOUT]) if motion is None else motion
         plat_p2, plat_v2 = platform_step(sim.plat_pos[:2], asked, p)
         clipped = jnp.any(plat_v2 != asked)  # the speed bound or a wall changed the trajectory's velocity
         plat_pos, plat_vel = _on_ground(plat_p2), _on_ground(plat_v2)
@@ -176,17 +178,15 @@ class UAVLanding(Env):
                              wind=speed * jnp.stack([jnp.cos(heading), jnp.sin(heading)]),
                              gust_std=gust_std, gust_tau=gust_tau)
 
-    def reset_from_seed(self, seed: jax.Array, episode: EpisodeParams | None = None) -> State:
-        """A fresh episode from a uint32 seed; `episode` overrides the mix (for sweeps)."""
+    def reset_from_seed(self, seed: jax.Array, episode: EpisodeParams | None = None, start=None) -> State:
+        """A fresh episode from a uint32 seed; `episode` overrides the mix (for sweeps); `start`, the
+        trajectory's init already computed (vreset_from_seed), skips computing it."""
         p = self.params
         n = _RESET_RANDOMS
         u = random.uniforms(seed, _RESET_COUNTER, n + 4)
-        mix = jnp.concatenate([u[:4], u[n - 1 : n + 2]])
-        episode = self.sample_episode(mix) if episode is None else _as_episode(episode)
+        episode = self._sample_from_seed(seed) if episode is None else _as_episode(episode)
         half = jnp.asarray(p.half_arena, jnp.float32)
-        spawn = (2 * u[4:6] - 1) * (half - p.spawn_margin)
-        branches = [lambda r, x, t=t: t.init(r, x, p) for t in self._trajectories]
-        plat_p2, plat_v2, traj_aux = _switch(episode.trajectory, branches, u[6 : 6 + INIT_RANDOMS], spawn)
+        plat_p2, plat_v2, traj_aux = self._trajectory_init(seed, episode.trajectory) if start is None else start
         plat_p2, plat_v2 = jnp.clip(plat_p2, -half, half), jnp.clip(plat_v2, -p.platform_v_max, p.platform_v_max)
         radius = p.init_offset_max * jnp.sqrt(u[n - 3])
         angle = 2 * jnp.pi * u[n - 2]
@@ -217,6 +217,18 @@ class UAVLanding(Env):
         """A fresh episode with the given per-episode parameters."""
         return self.reset_from_seed(random.seed_from_key(rng), episode)
 
+    def vreset_from_seed(self, seeds: jax.Array, episodes: EpisodeParams | None = None, groups=None) -> State:
+        """`jax.vmap(self.reset_from_seed)` over a batch; laid out by `groups` (groups.py), each env
+        computes its own trajectory only, and without `episodes` each slot's episode flies its
+        group's trajectory (the mix's draw of it unused). Given `episodes` must match the groups."""
+        if groups is None:
+            return jax.vmap(self.reset_from_seed)(seeds, episodes)
+        if episodes is None:
+            episodes = jax.vmap(self._sample_from_seed)(seeds)
+            episodes = episodes.replace(trajectory=jnp.asarray(slot_trajectories(groups)))
+        start = vmap_by_group(lambda seed, trajectory: self._trajectory_init(seed, None, trajectory), groups)(seeds)
+        return jax.vmap(self.reset_from_seed)(seeds, episodes, start)
+
     def action_to_velocity(self, action: jax.Array, obs: jax.Array, mode: jax.Array) -> jax.Array:
         """[-1, 1] action to a velocity command (m/s, our frame) in an episode of task `mode`.
         Non-finite values act as 0 (NaN) or the bound (inf), so they never reach the state."""
@@ -240,10 +252,38 @@ class UAVLanding(Env):
             action = jnp.concatenate([action, (2.0 * (velocity[2] - low) / (high - low) - 1.0)[None]])
         return jnp.clip(action, -1.0, 1.0)
 
-    def _trajectory_step(self, sim, u):
+    def _sample_from_seed(self, seed) -> EpisodeParams:
+        """The episode's parameters drawn from the mix by a reset from `seed`."""
+        u = random.uniforms(seed, _RESET_COUNTER, _RESET_RANDOMS + 2)
+        return self.sample_episode(jnp.concatenate([u[:4], u[_RESET_RANDOMS - 1 :]]))
+
+    def _trajectory_init(self, seed, index, trajectory=None):
+        """The platform's start (position, velocity, aux) for a reset from `seed`: trajectory `index`
+        (traced), or the static `trajectory` alone."""
+        p = self.params
+        u = random.uniforms(seed, _RESET_COUNTER, 6 + INIT_RANDOMS)
+        spawn = (2 * u[4:6] - 1) * (jnp.asarray(p.half_arena, jnp.float32) - p.spawn_margin)
+        branches = [lambda r, x, t=t: t.init(r, x, p) for t in self._trajectories]
+        return _switch(index, branches, u[6:], spawn, fixed=trajectory)
+
+    def vstep(self, state: State, action: jax.Array, groups=None) -> State:
+        """`jax.vmap(self.step)` over a batch; laid out by `groups` (groups.py), each env computes its
+        own trajectory only."""
+        if groups is None:
+            return jax.vmap(self.step)(state, action)
+        sim = state.pipeline_state
+
+        def motion(sim, trajectory):
+            u = random.uniforms(sim.seed, sim.step + 1, _DROPOUT)[OBS_SIZE:]
+            return self._trajectory_step(sim, u, trajectory)
+
+        return jax.vmap(self.step)(state, action, vmap_by_group(motion, groups)(sim))
+
+    def _trajectory_step(self, sim, u, trajectory=None):
         p = self.params
         branches = [lambda a, x, v, r, t=t: t.step(a, x, v, r, p) for t in self._trajectories]
-        return _switch(sim.episode.trajectory, branches, sim.traj_aux, sim.plat_pos[:2], sim.plat_vel[:2], u)
+        return _switch(sim.episode.trajectory, branches, sim.traj_aux, sim.plat_pos[:2], sim.plat_vel[:2], u,
+                       fixed=trajectory)
 
     def _metrics(self, sim, dist, height, success, crash, invalid, clipped):
         err = sim.uav_pos[:2] - sim.plat_pos[:2]
@@ -260,8 +300,11 @@ def observed_height_dist(obs: jax.Array):
     return obs[..., 2] - obs[..., 8], horizontal_dist(obs[..., 0:3], obs[..., 6:9])
 
 
-def _switch(index, branches, *args):
-    return branches[0](*args) if len(branches) == 1 else jax.lax.switch(index, branches, *args)
+def _switch(index, branches, *args, fixed=None):
+    """branches[index](*args); a static `fixed` index (or a single branch) calls that branch alone."""
+    if fixed is not None or len(branches) == 1:
+        return branches[fixed or 0](*args)
+    return jax.lax.switch(index, branches, *args)
 
 
 def _on_ground(xy):

@@ -54,7 +54,8 @@ def task_grid(env: UAVLanding, controller: Controller, key, sigmas, episodes: in
     batch = episode_batch(env.params, jnp.repeat(traj.reshape(-1), episodes), jnp.repeat(sig.reshape(-1), episodes),
                           jnp.repeat(mode.reshape(-1), episodes))
     mesh = mesh if mesh is not None and n % mesh.size == 0 else None
-    metrics = episode_metrics(rollout(env, controller, key, n, env.params.max_steps, batch, mesh=mesh))
+    groups = tuple((t, num_s * episodes) for _ in modes for t in range(num_t))  # the batch's trajectory runs
+    metrics = episode_metrics(rollout(env, controller, key, n, env.params.max_steps, batch, mesh=mesh, groups=groups))
     score = jnp.where(batch.mode == TRACKING, metrics["tsr"] / 100.0, metrics["landed"])
     return score.reshape(num_m, num_t, num_s, episodes).mean(-1)
 
@@ -129,7 +130,10 @@ class Evaluator:
             def run(key, episodes):
                 n = episodes.mode.shape[0]
                 mesh = self.mesh if self.mesh is not None and n % self.mesh.size == 0 else None
-                records = rollout(env, controller, key, n, env.params.max_steps, episodes, record, mesh)
+                # The conditions' batches are trajectory-major (episodes_of); a subset flown again is not.
+                groups = tuple((t, self.episodes) for t in range(len(self.trajectories)))
+                groups = groups if n == len(self.trajectories) * self.episodes else None
+                records = rollout(env, controller, key, n, env.params.max_steps, episodes, record, mesh, groups)
                 return episode_metrics(records), (records if dump else None)
 
             self._compiled[cache_key] = jax.jit(run)
