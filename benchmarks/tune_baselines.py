@@ -40,11 +40,12 @@ def dqn(lr="3e-4", tau="0.001", decay="1000000", bonus="1000", shaping="speed", 
 
 
 def ddpg3d(gamma="0.95", bonus="400", shaping="height", noise=("0", "1", "2", "3", "4"), steps="4000000",
-           twin=False):
+           twin=False, crash="100", seed="0"):
     td3 = (["--ddpg.twin-critics", "--ddpg.policy-delay", "2", "--ddpg.target-noise", "0.2"] if twin
            else ["--ddpg.no-twin-critics", "--ddpg.policy-delay", "1", "--ddpg.target-noise", "0"])
     return ["--total-steps", steps, "--ddpg.gamma", gamma, "--ddpg.landing-bonus", bonus,
-            "--ddpg.descent-shaping", shaping, "--noise-std", *noise, *td3]
+            "--ddpg.descent-shaping", shaping, "--noise-std", *noise, *td3, "--ddpg.crash-penalty", crash,
+            "--seed", seed]
 
 
 OLD = dict(lr="1e-3", tau="0.005", decay="4000000", bonus="400", shaping="height", relative=False)
@@ -69,6 +70,11 @@ SWEEPS = {
         ("glide pay, bonus 1000", ddpg3d(bonus="1000", shaping="glide")),
         ("descent pay, bonus 1000, TD3's critics", ddpg3d(bonus="1000", shaping="speed", twin=True)),
         ("gamma 0.98, TD3's critics", ddpg3d(gamma="0.98", twin=True)),
+        ("glide pay, bonus 1000, TD3's critics", ddpg3d(bonus="1000", shaping="glide", twin=True)),
+        ("descent pay, bonus 1000, crash 400, TD3's critics", ddpg3d(bonus="1000", shaping="speed", twin=True,
+                                                                     crash="400")),
+        ("descent pay, bonus 1000, TD3's critics, seed 1", ddpg3d(bonus="1000", shaping="speed", twin=True,
+                                                                  seed="1")),
     ],
 }
 
