@@ -16,6 +16,7 @@ import os
 
 import jax
 import numpy as np
+from jax.experimental import multihost_utils
 
 # The standard variables; a flag wins over its variable.
 ENV_VARS = {"coordinator": "JAX_COORDINATOR_ADDRESS", "num_processes": "JAX_NUM_PROCESSES",
@@ -70,8 +71,6 @@ def to_host(tree):
     processes: every process must call it)."""
     if not multi_process():
         return jax.device_get(tree)
-    from jax.experimental import multihost_utils
-
     def one(x):
         if not isinstance(x, jax.Array) or x.is_fully_addressable:
             return np.asarray(x)
@@ -86,8 +85,6 @@ def from_primary(tree):
     """Process 0's `tree` (NumPy leaves) on every process; the others pass one of the same shapes."""
     if not multi_process():
         return tree
-    from jax.experimental import multihost_utils
-
     return jax.tree.map(np.asarray, multihost_utils.broadcast_one_to_all(tree))
 
 
@@ -116,8 +113,6 @@ def agree(ok: bool, digest: str = "") -> str | None:
     global _agreed
     if not multi_process() or _agreed:
         return None
-    from jax.experimental import multihost_utils
-
     _agreed = True
     word = int(hashlib.sha256(digest.encode()).hexdigest()[:7], 16)
     rows = np.asarray(multihost_utils.process_allgather(np.asarray([int(ok), word], np.int64)))
