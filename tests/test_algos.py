@@ -11,6 +11,7 @@ import pytest
 import eval as eval_script
 from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import registry
+from uavland_jax.agents.critic_state import critic_input_size
 from uavland_jax.agents.ddpg.agent import landing_reward
 from uavland_jax.agents.ddpg.losses import td3_critic_loss
 from uavland_jax.agents.dqn import ActionSet, DQNConfig
@@ -63,7 +64,7 @@ def test_td3_target_takes_the_smaller_critic():
 
 def test_td3_moves_the_actor_every_second_update():
     agent = registry.make_agent("td3", EnvParams(action_dims=3), total_steps=10_000)
-    n, m = agent.policy.actor_input_size, agent.policy.critic_input_size(True)
+    n, m = agent.policy.actor_input_size, critic_input_size(agent.policy, True)
     draws = jax.random.normal(jax.random.key(0), (64, 2 * n + 2 * m + 4))
     batch = Transition(draws[:, :n], draws[:, n:n + m], jnp.tanh(draws[:, -4:-2]), draws[:, -2], jnp.ones(64),
                        draws[:, n + m:2 * n + m], draws[:, 2 * n + m:2 * n + 2 * m])

@@ -11,6 +11,7 @@ import pytest
 import eval as eval_script
 import train as train_script
 from conftest import TINY
+from uavland_jax.agents.critic_state import critic_input_size
 from uavland_jax.checkpoint import latest_step
 from uavland_jax.runs import load_policy, load_training
 from uavland_jax.training import TrainArgs, args_from_meta, build, run_meta
@@ -135,7 +136,7 @@ def test_windy_run_on_the_attitude_plant_trains_and_evaluates_under_disturbances
     saved = load_policy(run)
     p = saved.env_params
     assert (p.wind_speed, p.plant, p.command_delay) == ((0.0, 4.0), "attitude", 1)
-    assert saved.hybrid.kalman.disturbance_std == 0.3 and saved.hybrid.critic_input_size(True) == 8 + 8 + 2 + 2
+    assert saved.hybrid.kalman.disturbance_std == 0.3 and critic_input_size(saved.hybrid, True) == 8 + 8 + 2 + 2
     results = evaluate_disturbances({"policy": saved.controller}, p, 2, 0, ("linear",), 50)
     cells = results["landing_wind"]["policy"]["linear"]["2.0"]
     assert list(cells) == [str(w) for w in WIND_SPEEDS] and all(c["episodes"] == 2 for c in cells.values())

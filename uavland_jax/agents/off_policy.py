@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from uavland_jax.agents.critic_state import critic_input_size, critic_state_input
 from uavland_jax.checks import require
 from uavland_jax.control.base import Controller
 from uavland_jax.control.hybrid import HybridPolicy, hybrid_controller
@@ -122,7 +123,7 @@ class OffPolicyTrainer:
         self.buffer = flashbax.make_item_buffer(
             max_length=replay.buffer_size, min_length=replay.warmup, sample_batch_size=replay.batch_size,
             add_batches=True)
-        self.critic_input_size = self.policy.critic_input_size(agent.critic_sees_state)
+        self.critic_input_size = critic_input_size(self.policy, agent.critic_sees_state)
         # Env slots grouped by trajectory (env/groups.py): each slot flies its group's trajectory
         # from episode to episode and computes only it (one device; the mix's shares held by slots).
         num_trajectories = len(env.trajectory_names)
@@ -136,7 +137,7 @@ class OffPolicyTrainer:
     def _critic_inputs(self, env_state, actor_inputs):
         if not self.agent.critic_sees_state:
             return actor_inputs
-        true_state = jax.vmap(self.policy.critic_state_input)(env_state.pipeline_state)
+        true_state = jax.vmap(lambda sim: critic_state_input(sim, self.policy.params))(env_state.pipeline_state)
         return jnp.concatenate([true_state, actor_inputs], axis=-1)
 
     def _reset(self, seeds):

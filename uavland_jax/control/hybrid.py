@@ -23,15 +23,14 @@ import jax.numpy as jnp
 
 from uavland_jax.control.base import Controller
 from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step
-from uavland_jax.env.dynamics import GRAVITY, lag_gain
+from uavland_jax.env.dynamics import lag_gain
 from uavland_jax.env.landing_rules import climb_back_vz, landing_vz
 from uavland_jax.env.params import TRACKING, EnvParams
-from uavland_jax.env.uav_landing import SimState, UAVLanding, observed_height_dist
+from uavland_jax.env.uav_landing import UAVLanding, observed_height_dist
 
 FILTERS = ("kalman", "none")
 VERTICALS = ("rules", "fixed", "actor")
 FIXED_DESCENT = 1.0  # m/s, the "fixed" vertical's descent while aligned (within land_dist)
-CRITIC_STATE_SIZE = 8  # the true relative state critic_state_input gives
 INPUT_SCALE = 5.0  # m and m/s: typical relative distances and speeds, to keep network inputs near 1
 
 
@@ -59,25 +58,6 @@ class HybridPolicy:
     @property
     def actor_input_size(self) -> int:
         return 8 if self.filter == "kalman" else 12
-
-    def critic_input_size(self, sees_state: bool) -> int:
-        """The critic's input: the actor's, after the true state when it sees that (training only)."""
-        attitude = self.params.plant == "attitude"
-        state_size = CRITIC_STATE_SIZE + (2 if self.params.windy else 0) + (2 if attitude else 0)
-        return self.actor_input_size + (state_size if sees_state else 0)
-
-    def critic_state_input(self, sim: SimState) -> jax.Array:
-        """The true relative state, for an asymmetric critic (training only); in a windy env also
-        the air's horizontal velocity (steady wind plus gusts), which decides where the UAV drifts,
-        and on the attitude plant its tilt as g tan(tilt) per axis (m/s^2: about the acceleration it gives)."""
-        rel = sim.plat_pos[:2] - sim.uav_pos[:2]
-        height = sim.uav_pos[2:3] - sim.plat_pos[2:3]
-        state = [rel, height, sim.uav_vel, sim.plat_vel[:2]]
-        if self.params.windy:
-            state.append(sim.episode.wind + sim.gust)
-        if self.params.plant == "attitude":
-            state.append(GRAVITY * jnp.tan(sim.tilt))
-        return jnp.concatenate(state) / INPUT_SCALE
 
     def perceive_first(self, obs) -> KalmanState:
         belief = kalman_init(obs, self.params, self.kalman)

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from uavland_jax.agents.critic_state import critic_input_size
 from uavland_jax.agents.ddpg.losses import actor_loss, critic_loss, soft_update, td3_critic_loss
 from uavland_jax.agents.ddpg.networks import Actor, Critic
 from uavland_jax.agents.off_policy import Agent
@@ -145,12 +146,12 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
                           vertical=c.vertical)
     actor, critic = Actor(hidden=c.hidden, action_size=policy.action_size), Critic(hidden=c.hidden)
     actor_opt, critic_opt = optax.adam(c.actor_lr), optax.adam(c.critic_lr)
-    critic_input_size = policy.critic_input_size(c.asymmetric)
+    critic_size = critic_input_size(policy, c.asymmetric)
 
     def init(keys) -> DDPGState:
         key_actor, key_critic = keys
         actor_params = actor.init(key_actor, jnp.zeros(policy.actor_input_size))
-        init_critic = lambda k: critic.init(k, jnp.zeros(critic_input_size), jnp.zeros(policy.action_size))  # noqa: E731
+        init_critic = lambda k: critic.init(k, jnp.zeros(critic_size), jnp.zeros(policy.action_size))  # noqa: E731
         if c.twin_critics:
             critic_params = jax.vmap(init_critic)(jax.random.split(key_critic))
         else:
