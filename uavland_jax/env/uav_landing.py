@@ -183,10 +183,10 @@ class UAVLanding(Env):
         trajectory's init already computed (vreset_from_seed), skips computing it."""
         p = self.params
         n = _RESET_RANDOMS
-        u = random.uniforms(seed, _RESET_COUNTER, n + 4)
-        episode = self._sample_from_seed(seed) if episode is None else _as_episode(episode)
+        u = _reset_uniforms(seed)
+        episode = self._sample_episode(u) if episode is None else _as_episode(episode)
         half = jnp.asarray(p.half_arena, jnp.float32)
-        plat_p2, plat_v2, traj_aux = self._trajectory_init(seed, episode.trajectory) if start is None else start
+        plat_p2, plat_v2, traj_aux = self._trajectory_init(u, episode.trajectory) if start is None else start
         plat_p2, plat_v2 = jnp.clip(plat_p2, -half, half), jnp.clip(plat_v2, -p.platform_v_max, p.platform_v_max)
         radius = p.init_offset_max * jnp.sqrt(u[n - 3])
         angle = 2 * jnp.pi * u[n - 2]
@@ -223,10 +223,11 @@ class UAVLanding(Env):
         group's trajectory (the mix's draw of it unused). Given `episodes` must match the groups."""
         if groups is None:
             return jax.vmap(self.reset_from_seed)(seeds, episodes)
+        u = jax.vmap(_reset_uniforms)(seeds)  # the same draws reset_from_seed makes (XLA computes them once)
         if episodes is None:
-            episodes = jax.vmap(self._sample_from_seed)(seeds)
+            episodes = jax.vmap(self._sample_episode)(u)
             episodes = episodes.replace(trajectory=jnp.asarray(slot_trajectories(groups)))
-        start = vmap_by_group(lambda seed, trajectory: self._trajectory_init(seed, None, trajectory), groups)(seeds)
+        start = vmap_by_group(lambda u, trajectory: self._trajectory_init(u, None, trajectory), groups)(u)
         return jax.vmap(self.reset_from_seed)(seeds, episodes, start)
 
     def action_to_velocity(self, action: jax.Array, obs: jax.Array, mode: jax.Array) -> jax.Array:
@@ -252,19 +253,17 @@ class UAVLanding(Env):
             action = jnp.concatenate([action, (2.0 * (velocity[2] - low) / (high - low) - 1.0)[None]])
         return jnp.clip(action, -1.0, 1.0)
 
-    def _sample_from_seed(self, seed) -> EpisodeParams:
-        """The episode's parameters drawn from the mix by a reset from `seed`."""
-        u = random.uniforms(seed, _RESET_COUNTER, _RESET_RANDOMS + 2)
-        return self.sample_episode(jnp.concatenate([u[:4], u[_RESET_RANDOMS - 1 :]]))
+    def _sample_episode(self, u) -> EpisodeParams:
+        """The episode's parameters drawn from the mix by a reset's draws `u` (_reset_uniforms)."""
+        return self.sample_episode(jnp.concatenate([u[:4], u[_RESET_RANDOMS - 1 : _RESET_RANDOMS + 2]]))
 
-    def _trajectory_init(self, seed, index, trajectory=None):
-        """The platform's start (position, velocity, aux) for a reset from `seed`: trajectory `index`
-        (traced), or the static `trajectory` alone."""
+    def _trajectory_init(self, u, index, trajectory=None):
+        """The platform's start (position, velocity, aux) from a reset's draws `u`: trajectory
+        `index` (traced), or the static `trajectory` alone."""
         p = self.params
-        u = random.uniforms(seed, _RESET_COUNTER, 6 + INIT_RANDOMS)
         spawn = (2 * u[4:6] - 1) * (jnp.asarray(p.half_arena, jnp.float32) - p.spawn_margin)
         branches = [lambda r, x, t=t: t.init(r, x, p) for t in self._trajectories]
-        return _switch(index, branches, u[6:], spawn, fixed=trajectory)
+        return _switch(index, branches, u[6 : 6 + INIT_RANDOMS], spawn, fixed=trajectory)
 
     def vstep(self, state: State, action: jax.Array, groups=None) -> State:
         """`jax.vmap(self.step)` over a batch; laid out by `groups` (groups.py), each env computes its
@@ -298,6 +297,11 @@ class UAVLanding(Env):
 def observed_height_dist(obs: jax.Array):
     """Height (Zu - Zt) and horizontal distance as the observation gives them."""
     return obs[..., 2] - obs[..., 8], horizontal_dist(obs[..., 0:3], obs[..., 6:9])
+
+
+def _reset_uniforms(seed) -> jax.Array:
+    """A reset's U(0, 1) draws (see _RESET_RANDOMS), their own stream of the episode's seed."""
+    return random.uniforms(seed, _RESET_COUNTER, _RESET_RANDOMS + 4)
 
 
 def _switch(index, branches, *args, fixed=None):
