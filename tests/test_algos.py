@@ -1,6 +1,7 @@
 """The comparison family: ddpg-2d's fixed descent, ddpg-3d's vertical action, TD3's losses and
 delay, the filtered PID, and eval.py --compare. Each learner is also trained briefly."""
 
+import dataclasses
 import json
 
 import jax
@@ -17,7 +18,9 @@ from uavland_jax.agents.ddpg.losses import td3_critic_loss
 from uavland_jax.agents.dqn import ActionSet, DQNConfig
 from uavland_jax.agents.off_policy import OffPolicyTrainer, Transition
 from uavland_jax.control import HybridPolicy, KalmanConfig, pid_controller, pid_kf_controller
+from uavland_jax.control.hybrid import vz_to_actor
 from uavland_jax.control.kalman import kalman_init
+from uavland_jax.env.landing_rules import landing_vz
 from uavland_jax.env.params import LANDING
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_grid
 from uavland_jax.training import TrainArgs, build
@@ -46,6 +49,45 @@ def test_fixed_vertical_descends_only_when_aligned():
     assert float(policy.command(jnp.zeros(2), belief_at(3.0, 0.3), LANDING)[2]) == pytest.approx(-1.0)
     assert float(policy.command(jnp.zeros(2), belief_at(3.0, 2.0), LANDING)[2]) == 0.0
     assert float(policy.command(jnp.zeros(2), belief_at(3.0, 8.0), LANDING)[2]) > 0  # lost: climbs back as Table 2 does
+
+
+def test_guide_flies_table2_vz_in_a_share_of_the_envs_falling_to_none():
+    """ddpg-3d's curriculum: a share of the envs fly Table 2's vz (all at the start, about half
+    halfway through the exploration's decay, in each half of the batch, none at its end) and the
+    buffer keeps that vz; the others fly the actor's."""
+    config = dataclasses.replace(registry.default_config("ddpg-3d"), guide=True, explore_decay_steps=1000,
+                                 explore_std_start=0.0, explore_std_end=0.0)
+    params = EnvParams(action_dims=3)
+    agent = registry.make_agent("ddpg-3d", params, config)
+    state = agent.init(jax.random.split(jax.random.key(0)))
+    n = 64
+    belief = jax.tree.map(lambda x: jnp.stack([x] * n), belief_at(3.0, 0.3))  # aligned, 3 m up
+    actor_in = jax.vmap(agent.policy.actor_input)(belief)
+    table2_vz = float(landing_vz(jnp.float32(3.0), jnp.float32(0.3), params))
+    actor_vz = float(agent.policy.command(agent.greedy(state.actor_params, actor_in[0]), belief_at(3.0, 0.3),
+                                          LANDING)[2])
+    assert table2_vz < -1.0 and abs(actor_vz - table2_vz) > 0.1
+    for env_steps, low, high in ((0, 32, 32), (500, 14, 18), (1000, 0, 0)):  # guided envs in each half
+        command, stored = agent.explore(state, actor_in, belief, jnp.full(n, LANDING), jnp.int32(env_steps),
+                                        jax.random.key(1))
+        guided = np.isclose(command[:, 2], table2_vz, atol=1e-5)
+        assert np.all(guided | np.isclose(command[:, 2], actor_vz, atol=1e-5))
+        assert all(low <= half.sum() <= high for half in (guided[:n // 2], guided[n // 2:])), (env_steps, guided)
+        np.testing.assert_allclose(stored[:, 2], vz_to_actor(command[:, 2], params), atol=1e-5)
+
+
+def test_reward_scale_multiplies_what_both_families_learn_from():
+    params = EnvParams(action_dims=3)
+    env = UAVLanding(params)
+    stepped = env.step(env.reset(jax.random.key(0)), jnp.zeros(3))
+    for algo in ("ddpg-3d", "dqn-multi"):
+        unscaled = dataclasses.replace(registry.default_config(algo), reward_scale=1.0)
+        scaled = dataclasses.replace(unscaled, reward_scale=0.01)
+        (r1, d1), (r2, d2) = (registry.make_agent(algo, params, c, total_steps=1000).reward(stepped)
+                              for c in (unscaled, scaled))
+        assert np.all(np.asarray(r1) != 0), algo
+        np.testing.assert_allclose(r2, 0.01 * np.asarray(r1), rtol=1e-6)
+        np.testing.assert_array_equal(d1, d2)
 
 
 def test_td3_target_takes_the_smaller_critic():
@@ -91,7 +133,9 @@ LEARNING = [
     ("td3", "easy", 1, 10, 1_000_000, 0.5),
     # On the easy setting ddpg-3d learned to climb out of reach of crashes in one seed of two.
     ("ddpg-3d", "train mix", 1, 10, 1_500_000, 0.2),
-    ("dqn-single", "easy", 1, 12, 500_000, 0.5), ("dqn-multi", "easy", 1, 8, 500_000, 0.3),
+    ("dqn-single", "easy", 1, 12, 500_000, 0.5),
+    # dqn-multi's rewards x 0.01 learn slower at first: past 0.3 at epoch 15 in the measured run.
+    ("dqn-multi", "easy", 1, 18, 500_000, 0.3),
 ]
 
 

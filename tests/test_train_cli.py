@@ -24,7 +24,8 @@ def one_error_line(capsys):
 
 
 @pytest.mark.parametrize("argv", [["--trajectory", "figure8"], ["--num-envs", "0"], ["--num-envs", "many"],
-                                  ["--no-such-flag"], ["--noise-std", "-1"]])
+                                  ["--no-such-flag"], ["--noise-std", "-1"], ["--ddpg.guide"],
+                                  ["--algo", "ddpg-3d", "--ddpg.reward-scale", "0"]])
 def test_bad_flags_give_one_line_and_exit_2(argv, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_:
         train_script.main(argv + ["--run-dir", str(tmp_path / "run")])

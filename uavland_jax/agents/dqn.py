@@ -28,7 +28,7 @@ import numpy as np
 import optax
 from flax import struct
 
-from uavland_jax.agents.ddpg.agent import DESCENT_SHAPINGS, MAX_LR, decaying, landing_reward, require_landing_reward
+from uavland_jax.agents.ddpg.agent import DESCENT_SHAPINGS, MAX_LR, decaying, landing_reward, require_rewards
 from uavland_jax.agents.ddpg.losses import soft_update
 from uavland_jax.agents.off_policy import Agent
 from uavland_jax.checks import require
@@ -73,6 +73,8 @@ class DQNConfig:
     descent_shaping: Literal[DESCENT_SHAPINGS] = "speed"
     """the landing reward's pay while aligned: for being low (height), for descending (speed), or for
     descending no faster than half the height per second (glide)"""
+    reward_scale: float = 1.0
+    """both rewards are multiplied by this (the Huber loss is quadratic only within 1 of the target)"""
 
     def validate(self) -> None:
         require(self.hierarchy in HIERARCHIES, f"hierarchy must be one of {HIERARCHIES}, got {self.hierarchy!r}")
@@ -83,7 +85,7 @@ class DQNConfig:
         require(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
         require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
         require(0 <= self.epsilon_end <= 1 and 0 <= self.epsilon_start <= 1, "epsilon must be in [0, 1]")
-        require_landing_reward(self.landing_bonus, self.crash_penalty, self.descent_shaping)
+        require_rewards(self.landing_bonus, self.crash_penalty, self.descent_shaping, self.reward_scale)
         require(self.epsilon_decay_steps is not None and self.epsilon_decay_steps >= 1,
                 "epsilon_decay_steps must be positive (the registry sets it to the run's length)")
 
@@ -175,7 +177,7 @@ def make_agent(config: DQNConfig, env_params: EnvParams, kalman: KalmanConfig = 
         """(Eq. 3, landing reward) and their discounts (a crash ends both; a landing the second)."""
         crash, landing = stepped.metrics["crash"], stepped.metrics["success"]
         shaped = landing_reward(stepped, env_params, c.landing_bonus, c.crash_penalty, c.descent_shaping)
-        rewards = jnp.stack([stepped.reward, shaped], -1)
+        rewards = c.reward_scale * jnp.stack([stepped.reward, shaped], -1)
         return rewards, jnp.stack([1.0 - crash, 1.0 - crash - landing], -1)
 
     def update(state: DQNState, batch, key):

@@ -35,12 +35,17 @@ TD3_CRITICS = dict(twin_critics=True, policy_delay=2, target_noise=0.2)  # TD3's
 ALGOS = {
     "ddpg": Algo("ddpg", {}, "the paper's hybrid: DDPG flies vx, vy; Table 2 flies vz"),
     "ddpg-2d": Algo("ddpg", dict(vertical="fixed"), "DDPG flies vx, vy; a fixed-rate descent while aligned"),
-    # ddpg-3d learns with TD3's critics: with one critic it crashed or hovered (docs/tuning.md).
-    "ddpg-3d": Algo("ddpg", dict(vertical="actor", reward="landing", terminal="both", **TD3_CRITICS),
-                    "the actor flies vz too, no rules (TD3's critics)"),
+    # ddpg-3d: with one critic it crashed or hovered; with rewards in the 1000s and a crash costing
+    # 100 it dived for the platform at once; without the guide one agent in three hovered
+    # (docs/tuning.md).
+    "ddpg-3d": Algo("ddpg", dict(vertical="actor", reward="landing", terminal="both", reward_scale=0.01,
+                                 crash_penalty=1000.0, guide=True, **TD3_CRITICS),
+                    "the actor flies vz too, no rules (TD3's critics; Table 2 guides its early exploration)"),
     "td3": Algo("ddpg", TD3_CRITICS, "the hybrid, learned by TD3"),
     "dqn-single": Algo("dqn", dict(hierarchy="single"), "one DQN over discrete velocity commands"),
-    "dqn-multi": Algo("dqn", dict(hierarchy="multi"), "an align/descend pair of DQNs"),
+    # dqn-multi's three agents all landed >= 92.9 % of every trajectory at sigma 0 with the scale;
+    # dqn-single's did not improve with it (docs/tuning.md).
+    "dqn-multi": Algo("dqn", dict(hierarchy="multi", reward_scale=0.01), "an align/descend pair of DQNs"),
     # Brax's presets name its learner and perception (agents/brax_peers.py).
     "brax-sac": Algo("brax", dict(learner="sac", perception="raw"), "Brax's SAC, raw readings, Table 2 in the env"),
     "brax-ppo": Algo("brax", dict(learner="ppo", perception="raw"), "Brax's PPO, raw readings, Table 2 in the env"),

@@ -30,6 +30,7 @@ REWARDS = ("env", "landing")
 # m/s of descent; "glide": the same, for descent up to half the height per second (Table 2's slope).
 DESCENT_SHAPINGS = ("height", "speed", "glide")
 DESCENT_REWARD = 10.0
+GOLDEN = 0.6180339887  # spreads the guided envs evenly over any part of the batch (a trajectory group, a shard)
 MAX_LR = 1.0  # Adam steps each weight by about the learning rate: beyond 1 a 30-unit network only diverges
 # The paper's variant of the hybrid (train.py --faithful): memoryless raw readings, a symmetric
 # critic, no vertical priority.
@@ -75,6 +76,9 @@ class DDPGConfig:
     descent_shaping: Literal[DESCENT_SHAPINGS] = "speed"
     """the landing reward's pay while aligned: for being low (height), for descending (speed), or for
     descending no faster than half the height per second (glide)"""
+    reward_scale: float = 1.0
+    """the learning reward is multiplied by this (the landing reward's 1000s make Q values a small
+    critic grows slowly into)"""
     twin_critics: bool = False
     """TD3: two critics, the target takes their minimum"""
     policy_delay: int = 1
@@ -83,15 +87,20 @@ class DDPGConfig:
     """TD3: std of the clipped noise on the target action (policy smoothing)"""
     target_noise_clip: float = 0.5
     """TD3: the clip of that noise"""
+    guide: bool = False
+    """the "actor" vertical's curriculum: a share of the exploring envs, falling linearly from all
+    to none over the exploration's decay, fly Table 2's vz instead of the actor's"""
 
     def validate(self) -> None:
         require(self.filter in FILTERS, f"filter must be one of {FILTERS}, got {self.filter!r}")
         require(self.vertical in VERTICALS, f"vertical must be one of {VERTICALS}, got {self.vertical!r}")
         require(self.terminal in TERMINALS, f"terminal must be one of {TERMINALS}, got {self.terminal!r}")
         require(self.reward in REWARDS, f"reward must be one of {REWARDS}, got {self.reward!r}")
-        require_landing_reward(self.landing_bonus, self.crash_penalty, self.descent_shaping)
+        require_rewards(self.landing_bonus, self.crash_penalty, self.descent_shaping, self.reward_scale)
         require(self.policy_delay >= 1, f"policy_delay must be positive, got {self.policy_delay}")
         require(self.target_noise >= 0 and self.target_noise_clip >= 0, "target noise must be >= 0")
+        require(not self.guide or self.vertical == "actor", "guide is a curriculum for the actor's vz: it needs"
+                " vertical 'actor'")
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
         require(0 < self.actor_lr <= MAX_LR and 0 < self.critic_lr <= MAX_LR,
                 f"learning rates must be in (0, {MAX_LR:g}], got {self.actor_lr:g} and {self.critic_lr:g}")
@@ -133,10 +142,11 @@ def landing_reward(stepped, params: EnvParams, bonus: float, crash: float, shapi
             + bonus * m["success"] - crash * m["crash"])
 
 
-def require_landing_reward(bonus: float, crash: float, shaping: str) -> None:
-    """Checks the landing reward's settings (both families' configs hold them)."""
+def require_rewards(bonus: float, crash: float, shaping: str, scale: float) -> None:
+    """Checks the landing reward's settings and the reward scale (both families' configs hold them)."""
     require(bonus >= 0 and crash >= 0, "landing_bonus and crash_penalty must be >= 0")
     require(shaping in DESCENT_SHAPINGS, f"descent_shaping must be one of {DESCENT_SHAPINGS}, got {shaping!r}")
+    require(scale > 0, f"reward_scale must be positive, got {scale}")
 
 
 def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig = KalmanConfig()) -> Agent:
@@ -147,6 +157,7 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
     actor, critic = Actor(hidden=c.hidden, action_size=policy.action_size), Critic(hidden=c.hidden)
     actor_opt, critic_opt = optax.adam(c.actor_lr), optax.adam(c.critic_lr)
     critic_size = critic_input_size(policy, c.asymmetric)
+    table2 = dataclasses.replace(policy, vertical="rules")  # the guide: Table 2 on the same perception
 
     def init(keys) -> DDPGState:
         key_actor, key_critic = keys
@@ -161,11 +172,18 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
                          critic_opt_state=critic_opt.init(critic_params), updates=jnp.zeros((), jnp.int32))
 
     def explore(state: DDPGState, actor_in, belief, mode, env_steps, key):
-        """Eq. 6's Gaussian noise on the actor's action; the buffer keeps the action the command flies."""
+        """Eq. 6's Gaussian noise on the actor's action; the buffer keeps the action the command flies.
+        With a guide, a share of the envs fly Table 2's vz: landings the critic learns
+        from before the actor's own descent finds them (an episode that never lands never shows
+        what the landing bonus is worth)."""
         action = actor.apply(state.actor_params, actor_in)
         std = decaying(env_steps, c.explore_std_start, c.explore_std_end, c.explore_decay_steps)
         action = jnp.clip(action + std * jax.random.normal(key, action.shape), -1.0, 1.0)
         command = jax.vmap(policy.command)(action, belief, mode)
+        if c.guide:  # env i is guided while frac(i x golden ratio) < share: the share, spread over the batch
+            share = decaying(env_steps, 1.0, 0.0, c.explore_decay_steps)
+            guided = jnp.mod(jnp.arange(action.shape[0]) * GOLDEN, 1.0) < share
+            command = jnp.where(guided[:, None], jax.vmap(table2.command)(action, belief, mode), command)
         return command, jax.vmap(policy.executed_action)(command)
 
     def reward(stepped):
@@ -177,7 +195,7 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
             r = stepped.reward
         else:
             r = landing_reward(stepped, env_params, c.landing_bonus, c.crash_penalty, c.descent_shaping)
-        return r, 1.0 - terminal
+        return c.reward_scale * r, 1.0 - terminal
 
     def update(state: DDPGState, batch, key):
         """Critic (Eq. 7; TD3's twin form), actor (Eq. 8), targets (Eq. 9); with a policy delay
