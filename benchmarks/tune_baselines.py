@@ -1,18 +1,21 @@
 """The baselines' tuning sweeps: each configuration trained by train.py (4 M env steps unless a row
-says otherwise, train.py's default mix, seed 0), its best policy evaluated on Fig. 10 (line at
-3 m/s, sigma 0) and Table 5's four trajectories at sigma 0, one table per algorithm (docs/tuning.md).
+says otherwise, train.py's default mix, seed 0; a row with --num-seeds 3 trains three agents in one
+run), the best policy of each of its agents evaluated on Fig. 10 (line at 3 m/s, sigma 0) and
+Table 5's four trajectories at sigma 0, one table per algorithm (docs/tuning.md).
 
     python benchmarks/tune_baselines.py dqn-single            # its sweep: train (or reuse) and evaluate
     python benchmarks/tune_baselines.py dqn-single dqn-multi ddpg-3d --episodes 1000
 
-A configuration's run folder (runs/tune/<algo>/<name>) is reused when complete, so an interrupted
-sweep continues where it stopped. Every row sets every flag its sweep varies, so the table stays
+A configuration's run folder (runs/tune/<algo>/<name>) is reused when complete, and its evaluation
+(tuning_row.json there) when it had the same flags and episodes, so an interrupted sweep continues
+where it stopped. Every row sets every flag its sweep varies, so the table stays
 reproducible when the registry's defaults change.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import subprocess
 import sys
@@ -32,22 +35,27 @@ COARSE = ("-6", "-3", "-1", "0", "1", "3", "6")  # m/s per axis, absolute: the s
 RELATIVE = ("-3", "-1", "-0.3", "0", "0.3", "1", "3")  # m/s per axis, offsets from the platform's estimated velocity
 
 
-def dqn(lr="3e-4", tau="0.001", decay="1000000", bonus="1000", shaping="speed", relative=True, steps="4000000"):
+def dqn(lr="3e-4", tau="0.001", decay="1000000", bonus="1000", shaping="speed", relative=True, steps="4000000",
+        gamma="0.95", scale="1", crash="100", seeds="1"):
     speeds = RELATIVE if relative else COARSE
     return ["--total-steps", steps, "--dqn.lr", lr, "--dqn.tau", tau, "--dqn.epsilon-decay-steps", decay,
             "--dqn.landing-bonus", bonus, "--dqn.descent-shaping", shaping,
-            "--dqn.relative" if relative else "--dqn.no-relative", "--dqn.speeds", *speeds]
+            "--dqn.relative" if relative else "--dqn.no-relative", "--dqn.speeds", *speeds, "--dqn.gamma", gamma,
+            "--dqn.reward-scale", scale, "--dqn.crash-penalty", crash, "--num-seeds", seeds]
 
 
 def ddpg3d(gamma="0.95", bonus="400", shaping="height", noise=("0", "1", "2", "3", "4"), steps="4000000",
-           twin=False, crash="100", seed="0"):
+           twin=False, crash="100", seed="0", scale="1", guide=False, seeds="1"):
     td3 = (["--ddpg.twin-critics", "--ddpg.policy-delay", "2", "--ddpg.target-noise", "0.2"] if twin
            else ["--ddpg.no-twin-critics", "--ddpg.policy-delay", "1", "--ddpg.target-noise", "0"])
     return ["--total-steps", steps, "--ddpg.gamma", gamma, "--ddpg.landing-bonus", bonus,
             "--ddpg.descent-shaping", shaping, "--noise-std", *noise, *td3, "--ddpg.crash-penalty", crash,
-            "--seed", seed]
+            "--ddpg.reward-scale", scale, "--ddpg.guide" if guide else "--ddpg.no-guide", "--seed", seed,
+            "--num-seeds", seeds]
 
 
+TD3_PAY = functools.partial(ddpg3d, bonus="1000", shaping="speed", twin=True)  # descent pay, bonus 1000, TD3's critics
+KEPT = "tuning_row.json"  # a row's evaluation, in its run folder
 OLD = dict(lr="1e-3", tau="0.005", decay="4000000", bonus="400", shaping="height", relative=False)
 DQN = [
     ("before", dqn(**OLD)),
@@ -57,9 +65,15 @@ DQN = [
     ("+ relative speeds", dqn()),
     ("+ 8 M env steps", dqn(steps="8000000")),
 ]
+SCALED_DQN = ("+ rewards x 0.01, 3 agents", dqn(steps="8000000", scale="0.01", seeds="3"))
 SWEEPS = {
-    "dqn-single": DQN,
-    "dqn-multi": DQN,
+    "dqn-single": DQN + [
+        ("+ 8 M env steps, 2 agents", dqn(steps="8000000", seeds="2")),
+        SCALED_DQN,
+        ("+ gamma 0.98, crash 1000, 3 agents", dqn(steps="8000000", scale="0.01", gamma="0.98", crash="1000",
+                                                    seeds="3")),
+    ],
+    "dqn-multi": DQN + [SCALED_DQN],
     "ddpg-3d": [
         ("before", ddpg3d()),
         ("gamma 0.98", ddpg3d(gamma="0.98")),
@@ -75,6 +89,16 @@ SWEEPS = {
                                                                      crash="400")),
         ("descent pay, bonus 1000, TD3's critics, seed 1", ddpg3d(bonus="1000", shaping="speed", twin=True,
                                                                   seed="1")),
+        # Three agents a row from here (train.py --num-seeds 3): one seed's row said little.
+        ("before, 3 agents (descent pay, bonus 1000, TD3's critics)", TD3_PAY(seeds="3")),
+        ("+ gamma 0.98", TD3_PAY(gamma="0.98", seeds="3")),
+        ("+ Table 2 guide", TD3_PAY(gamma="0.98", guide=True, seeds="3")),
+        ("+ rewards x 0.01", TD3_PAY(gamma="0.98", guide=True, scale="0.01", seeds="3")),
+        ("+ crash 1000", TD3_PAY(gamma="0.98", guide=True, scale="0.01", crash="1000", seeds="3")),
+        # "-": "+ crash 1000" without one of its changes
+        ("- rewards x 0.01", TD3_PAY(gamma="0.98", guide=True, crash="1000", seeds="3")),
+        ("- Table 2 guide", TD3_PAY(gamma="0.98", scale="0.01", crash="1000", seeds="3")),
+        ("- gamma 0.98: the default", TD3_PAY(guide=True, scale="0.01", crash="1000", seeds="3")),
     ],
 }
 
@@ -95,29 +119,36 @@ def folder(name: str) -> str:
     return name.replace(" ", "_").replace(",", "").replace(":", "")
 
 
-def row(algo: str, name: str, flags: list[str], run_dir: Path, episodes: int) -> dict:
-    """The row's evaluation, kept in the run folder for the next pass (`episodes` must match)."""
-    kept = run_dir / "tuning_row.json"
+def kept_row(run_dir: Path, name: str, flags: list[str], episodes: int) -> dict | None:
+    """The row's evaluation kept by an earlier pass, if it had these flags and episodes."""
+    kept = run_dir / KEPT
     earlier = json.loads(kept.read_text()) if kept.is_file() else {}
-    if earlier.get("episodes") == episodes:
-        # train() resumed the run with these flags, so they are the ones it was trained with.
-        return dict(earlier, configuration=name, flags=" ".join(flags))
-    saved = load_policy(run_dir)
-    results = compare({algo: saved.controller}, episodes, seed=0, sigmas=(0.0,))
-    best = saved.meta["best"][0]
-    cells = {t: results["landing"][algo][t]["0.0"] for t in PAPER_TRAJECTORIES}
-    result = dict(configuration=name, flags=" ".join(flags), fig10=results["fig10"][algo], table5_sigma0=cells,
-                  best_env_steps=best["env_steps"], episodes=episodes)
-    kept.write_text(json.dumps(result))
+    if earlier.get("flags") == " ".join(flags) and earlier.get("episodes") == episodes:
+        return dict(earlier, configuration=name)
+    return None
+
+
+def row(algo: str, name: str, flags: list[str], run_dir: Path, episodes: int) -> dict:
+    """The row's evaluation, each of its agents (train.py --num-seeds), kept in the run folder."""
+    seeds = int(flags[flags.index("--num-seeds") + 1]) if "--num-seeds" in flags else 1
+    agents = []
+    for agent in range(seeds):
+        saved = load_policy(run_dir, agent=agent)
+        results = compare({algo: saved.controller}, episodes, seed=0, sigmas=(0.0,))
+        agents.append(dict(fig10=results["fig10"][algo], best_env_steps=saved.meta["best"][agent]["env_steps"],
+                           table5_sigma0={t: results["landing"][algo][t]["0.0"] for t in PAPER_TRAJECTORIES}))
+    result = dict(configuration=name, flags=" ".join(flags), agents=agents, episodes=episodes)
+    write_atomically(run_dir / KEPT, json.dumps(result))
     return result
 
 
 def table(algo: str, rows: list[dict], episodes: int) -> Table:
-    header = ["configuration", "Fig. 10", *(f"{t} sigma 0" for t in PAPER_TRAJECTORIES), "best policy at (env steps)",
-              "flags"]
-    cells = [[r["configuration"], _outcomes(r["fig10"]),
-              *(_outcomes(r["table5_sigma0"][t]) for t in PAPER_TRAJECTORIES), r["best_env_steps"], f"`{r['flags']}`"]
-             for r in rows]
+    header = ["configuration", "agent", "Fig. 10", *(f"{t} sigma 0" for t in PAPER_TRAJECTORIES),
+              "best policy at (env steps)", "flags"]
+    cells = [[r["configuration"], i, _outcomes(a["fig10"]),
+              *(_outcomes(a["table5_sigma0"][t]) for t in PAPER_TRAJECTORIES), a["best_env_steps"],
+              f"`{r['flags']}`" if i == 0 else ""]
+             for r in rows for i, a in enumerate(r["agents"])]
     return Table(algo, f"{algo}: landing success [99.7 % Wilson] / crash / timeout (%), {episodes} episodes a cell",
                  header, cells)
 
@@ -132,8 +163,9 @@ def main() -> int:
     for algo in args.algos:
         start, rows = time.perf_counter(), []
         for name, flags in SWEEPS[algo]:
-            run_dir = train(algo, flags, args.runs / algo / folder(name))
-            rows.append(row(algo, name, flags, run_dir, args.episodes))
+            run_dir = args.runs / algo / folder(name)
+            rows.append(kept_row(run_dir, name, flags, args.episodes)
+                        or row(algo, name, flags, train(algo, flags, run_dir), args.episodes))
             print(table(algo, rows[-1:], args.episodes).markdown().splitlines()[-1], flush=True)
         done = table(algo, rows, args.episodes)
         print("\n" + done.markdown() + f"\n\n{time.perf_counter() - start:.0f} s for the sweep\n")
