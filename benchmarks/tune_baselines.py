@@ -72,6 +72,7 @@ SWEEPS = {
         SCALED_DQN,
         ("+ gamma 0.98, crash 1000, 3 agents", dqn(steps="8000000", scale="0.01", gamma="0.98", crash="1000",
                                                     seeds="3")),
+        ("- gamma 0.98, 3 agents", dqn(steps="8000000", scale="0.01", crash="1000", seeds="3")),
     ],
     "dqn-multi": DQN + [SCALED_DQN],
     "ddpg-3d": [
