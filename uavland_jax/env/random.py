@@ -22,10 +22,11 @@ def hash32(x: jax.Array) -> jax.Array:
     return x ^ (x >> 16)
 
 
-def uniforms(seed: jax.Array, counter: jax.Array, n: int) -> jax.Array:
-    """n independent U(0, 1) float32 draws for this (seed, counter), never exactly 0 or 1."""
+def uniforms(seed: jax.Array, counter: jax.Array, n: int, start: int = 0) -> jax.Array:
+    """n independent U(0, 1) float32 draws for this (seed, counter), never exactly 0 or 1: draws
+    start to start + n of the stream (each draw is hashed alone, so a part costs only its own)."""
     base = hash32(jnp.asarray(seed, jnp.uint32) ^ (jnp.asarray(counter, jnp.uint32) * jnp.uint32(_GOLDEN)))
-    bits = hash32(base + jnp.arange(n, dtype=jnp.uint32))
+    bits = hash32(base + jnp.arange(start, start + n, dtype=jnp.uint32))
     # 23 bits plus a half step keep u in [2^-24, 1 - 2^-24], so normal() stays finite.
     return ((bits >> 9).astype(jnp.float32) + 0.5) * jnp.float32(2.0**-23)
 

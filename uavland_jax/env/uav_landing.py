@@ -273,7 +273,8 @@ class UAVLanding(Env):
         sim = state.pipeline_state
 
         def motion(sim, trajectory):
-            u = random.uniforms(sim.seed, sim.step + 1, _DROPOUT)[OBS_SIZE:]
+            # step's u[OBS_SIZE:_DROPOUT], drawn alone
+            u = random.uniforms(sim.seed, sim.step + 1, _DROPOUT - OBS_SIZE, start=OBS_SIZE)
             return self._trajectory_step(sim, u, trajectory)
 
         return jax.vmap(self.step)(state, action, vmap_by_group(motion, groups)(sim))
