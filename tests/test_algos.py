@@ -133,7 +133,9 @@ LEARNING = [
     ("td3", "easy", 1, 10, 1_000_000, 0.5),
     # On the easy setting ddpg-3d learned to climb out of reach of crashes in one seed of two.
     ("ddpg-3d", "train mix", 1, 10, 1_500_000, 0.2),
-    ("dqn-single", "easy", 1, 12, 500_000, 0.5),
+    # 12 epochs left one seed of five at a rise of 0.445 (and this seed at 0.492 on an AMD EPYC);
+    # after 18 the worst of five rose 0.859.
+    ("dqn-single", "easy", 1, 18, 500_000, 0.5),
     # dqn-multi's rewards x 0.01 learn slower at first: past 0.3 at epoch 15 in the measured run.
     ("dqn-multi", "easy", 1, 18, 500_000, 0.3),
 ]

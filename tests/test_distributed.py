@@ -18,8 +18,11 @@ from uavland_jax.checkpoint import latest_step, steps
 from uavland_jax.runs import load_training
 
 ROOT = Path(__file__).resolve().parents[1]
-# 264 updates in the run; evaluated and saved only where a run stops (the end, a time budget).
-FLAGS = TINY + ["--updates-per-step", "8", "--eval-every", "4", "--checkpoint-every", "4"]
+# 264 updates in the run; evaluated and saved only where a run stops (the end, a time budget). The
+# time-based checkpoint interval is set far beyond any run's length: the checkpoints the test counts
+# must not depend on how loaded the machine is.
+FLAGS = TINY + ["--updates-per-step", "8", "--eval-every", "4", "--checkpoint-every", "4",
+                "--checkpoint-every-s", "1e9"]
 
 
 def free_port() -> int:
