@@ -25,7 +25,6 @@ from typing import Annotated, Literal
 import jax
 import tyro
 
-from uavland_jax.checkpoint import CheckpointError
 from uavland_jax.checks import require_memory, require_room
 from uavland_jax.cli import fail, parse
 from uavland_jax.control import pid_controller, pid_kf_controller
@@ -41,7 +40,8 @@ from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.evaluation.report import all_tables, write_results
 from uavland_jax.evaluation.suite import EvalSpec, evaluate, write_figures
 from uavland_jax.parallel import make_mesh
-from uavland_jax.runs import load_policy
+from uavland_jax.training.checkpoint import CheckpointError
+from uavland_jax.training.load import load_policy
 
 CLASSICAL = {"pid": pid_controller, "pid-kf": pid_kf_controller}  # Appendix A's PID; the same on the Kalman estimate
 

@@ -19,11 +19,11 @@ import sys
 from pathlib import Path
 from typing import Literal
 
-from uavland_jax.checkpoint import CheckpointError
 from uavland_jax.cli import fail, parse
 from uavland_jax.deploy import c_source, export, numpy_controller, onnx_actor
-from uavland_jax.evaluation.report import write_atomically
-from uavland_jax.runs import load_policy
+from uavland_jax.files import write_atomically
+from uavland_jax.training.checkpoint import CheckpointError
+from uavland_jax.training.load import load_policy
 
 FLASH_BUDGET, RAM_BUDGET = 1024 * 1024, 192 * 1024  # bytes: an STM32F405 (Crazyflie 2.1's flight MCU)
 

@@ -38,8 +38,8 @@ from uavland_jax.deploy import c_source, numpy_controller, onnx_actor  # noqa: E
 from uavland_jax.deploy.export import exported_policy  # noqa: E402
 from uavland_jax.deploy.parity import command_gaps, record_jax, replay  # noqa: E402
 from uavland_jax.evaluation.protocols import Condition, Evaluator  # noqa: E402
-from uavland_jax.evaluation.report import write_atomically  # noqa: E402
 from uavland_jax.evaluation.suite import DEFAULT_WINDOW  # noqa: E402
+from uavland_jax.files import write_atomically  # noqa: E402
 
 TOLERANCE = 1e-4  # m/s
 SIGMAS = (0.0, 2.0)

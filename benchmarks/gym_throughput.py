@@ -24,7 +24,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from env_throughput import BENCH_ENV, best_time, machine, measure  # noqa: E402
 
-from uavland_jax.evaluation.report import write_atomically  # noqa: E402
+from uavland_jax.files import write_atomically  # noqa: E402
 from uavland_jax.gym import ENV_ID  # noqa: E402
 
 

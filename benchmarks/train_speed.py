@@ -23,6 +23,7 @@ on 1000 fresh episodes a cell, as eval.py does, and the run stops only if those 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import statistics
 import sys
@@ -41,7 +42,7 @@ from uavland_jax.agents import brax_peers  # noqa: E402
 from uavland_jax.agents.off_policy import ReplayConfig  # noqa: E402
 from uavland_jax.env import PAPER_TRAJECTORIES  # noqa: E402
 from uavland_jax.evaluation.protocols import landing_grid  # noqa: E402
-from uavland_jax.training import TrainArgs, build  # noqa: E402
+from uavland_jax.training import TrainArgs, build, fit  # noqa: E402
 
 TARGET = 0.9
 EVAL_EPISODES = 256  # per trajectory
@@ -63,12 +64,11 @@ def updates_per_second(num_updates: int) -> dict:
 
 
 def ours(budget_s: float, eval_every: int, robust_targets: bool = True) -> dict:
-    """train.py's trainer until every trajectory meets ROBUST (or, without `robust_targets`, TARGET
-    at sigma 0), or the budget ends; the time to TARGET is recorded on the way."""
+    """train.py's trainer and loop (training.fit) until every trajectory meets ROBUST (or, without
+    `robust_targets`, TARGET at sigma 0), or the budget ends; the time to TARGET is recorded on the way."""
     start = time.perf_counter()
-    trainer, eval_env = build(TrainArgs())
-    state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
-    epoch = jax.jit(trainer.epoch, donate_argnums=0)
+    args = TrainArgs()
+    trainer, eval_env = build(args)  # exploring over train.py's 4 M env steps, trained on past them if need be
     goal = ROBUST if robust_targets else {0.0: TARGET}
     sigmas, targets = tuple(goal), np.asarray(list(goal.values()))
 
@@ -77,32 +77,35 @@ def ours(budget_s: float, eval_every: int, robust_targets: bool = True) -> dict:
 
     def grid(params, key, episodes):  # landing per (trajectory, sigma)
         return np.asarray(compiled(params, key, episodes))
-    evals, eval_s, epoch_index = [], 0.0, 0
-    while True:
-        state, stats = epoch(state)
-        epoch_index += 1
+    evals, eval_s = [], 0.0
+
+    def on_record(record, state) -> bool:
+        nonlocal eval_s
+        epoch_index = record["env_steps"] // (trainer.num_envs * trainer.steps_per_epoch)
         if epoch_index % eval_every:
-            continue
-        jax.block_until_ready(stats)
+            return False
         tick = time.perf_counter()
-        params = trainer.policy_params(state)
+        params = jax.tree.map(lambda x: x[0], trainer.policy_params(state))  # the run's one agent
         cells = grid(params, jax.random.PRNGKey(epoch_index), EVAL_EPISODES)
         eval_s += time.perf_counter() - tick
         train_s = time.perf_counter() - start - eval_s
         met = bool((cells >= targets).all())
-        record = dict(step=int(state.runner.env_steps), train_s=train_s, robust=False,
-                      landing=dict(zip(eval_env.trajectory_names, map(float, cells[:, 0]))),
-                      by_sigma={f"{s:g}": dict(zip(eval_env.trajectory_names, map(float, cells[:, i])))
-                                for i, s in enumerate(sigmas)})
+        entry = dict(step=record["env_steps"], train_s=train_s, robust=False,
+                     landing=dict(zip(eval_env.trajectory_names, map(float, cells[:, 0]))),
+                     by_sigma={f"{s:g}": dict(zip(eval_env.trajectory_names, map(float, cells[:, i])))
+                               for i, s in enumerate(sigmas)})
         if met and robust_targets:  # confirmed on fresh episodes (another key), as many as eval.py's cells
             tick = time.perf_counter()
             confirm = grid(params, jax.random.PRNGKey(10**6 + epoch_index), CONFIRM_EPISODES)
             eval_s += time.perf_counter() - tick
-            record["robust"] = bool((confirm >= targets).all())
-            record["confirmation"] = {f"{s:g}": float(confirm[:, i].min()) for i, s in enumerate(sigmas)}
-        evals.append(dict(record, eval_s=eval_s))
-        if (met and not robust_targets) or record["robust"] or train_s > budget_s:
-            return dict(evals=evals, eval_every_steps=eval_every * trainer.num_envs * trainer.steps_per_epoch)
+            entry["robust"] = bool((confirm >= targets).all())
+            entry["confirmation"] = {f"{s:g}": float(confirm[:, i].min()) for i, s in enumerate(sigmas)}
+        evals.append(dict(entry, eval_s=eval_s))
+        return (met and not robust_targets) or entry["robust"] or train_s > budget_s
+
+    fit(trainer, eval_env, dataclasses.replace(args, total_steps=2**31 - 2 * args.num_envs * args.steps_per_epoch),
+        on_record=on_record, evaluate=False)
+    return dict(evals=evals, eval_every_steps=eval_every * trainer.num_envs * trainer.steps_per_epoch)
 
 
 def brax(algo: str, budget_s: float, num_timesteps: int, num_evals: int) -> dict:

@@ -24,11 +24,12 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT)]
-from uavland_jax.checkpoint import latest_step  # noqa: E402
 from uavland_jax.env import PAPER_TRAJECTORIES  # noqa: E402
 from uavland_jax.evaluation.compare import compare  # noqa: E402
-from uavland_jax.evaluation.report import Table, _outcomes, write_atomically, write_results  # noqa: E402
-from uavland_jax.runs import load_policy  # noqa: E402
+from uavland_jax.evaluation.report import Table, _outcomes, write_results  # noqa: E402
+from uavland_jax.files import write_atomically  # noqa: E402
+from uavland_jax.training.checkpoint import latest_step  # noqa: E402
+from uavland_jax.training.load import load_policy  # noqa: E402
 
 # (name, train.py flags). The first row of each sweep is the configuration before tuning.
 COARSE = ("-6", "-3", "-1", "0", "1", "3", "6")  # m/s per axis, absolute: the set before tuning

@@ -1,16 +1,27 @@
 """Shared fixtures: one tiny training run for every test that needs a checkpoint (all on one
-xdist worker), and JAX's persistent compilation cache in a temporary folder, so programs that
-several tests build anew (the tiny runs, the evaluators) compile once per worker."""
+xdist worker), the test tiers, and JAX's persistent compilation cache in a temporary folder, so
+programs that several tests build anew (the tiny runs, the evaluators) compile once a run."""
 
+import os
+import shutil
 import tempfile
+from pathlib import Path
 
 import jax
 import pytest
 
 import uavland_jax  # noqa: F401  (registers "uav_landing" with Brax)
+from uavland_jax.cli import parse
+from uavland_jax.training import TrainArgs, build, fit, run_dir_saver
+from uavland_jax.training.log import RunLog
+from uavland_jax.training.loop import FINISHED
 
-_CACHE = tempfile.TemporaryDirectory(prefix="uavland_jax_xla_cache_")
-jax.config.update("jax_compilation_cache_dir", _CACHE.name)
+# One cache for the whole run: the process that starts the xdist workers makes it and they inherit
+# its name, so a program one worker compiled is read by the other; that process removes it at the end.
+if "UAVLAND_JAX_TEST_XLA_CACHE" not in os.environ:
+    os.environ["UAVLAND_JAX_TEST_XLA_CACHE"] = tempfile.mkdtemp(prefix="uavland_jax_xla_cache_")
+_CACHE = Path(os.environ["UAVLAND_JAX_TEST_XLA_CACHE"])
+jax.config.update("jax_compilation_cache_dir", str(_CACHE))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 # train.py's smallest run that still checkpoints, evaluates and updates: 4 epochs of 80 env steps.
@@ -19,23 +30,46 @@ TINY = ["--num-envs", "8", "--steps-per-epoch", "10", "--total-steps", "320", "-
         "--warmup", "64", "--updates-per-step", "2", "--trajectory", "linear"]
 
 
+def pytest_sessionfinish(session):
+    if not hasattr(session.config, "workerinput"):  # not an xdist worker: the process that made the cache
+        shutil.rmtree(_CACHE, ignore_errors=True)
+
+
 @pytest.fixture
 def key():
     return jax.random.key(0)
 
 
+@pytest.hookimpl(tryfirst=True)  # before -m selects by these marks
 def pytest_collection_modifyitems(items):
-    """Every test of the tiny run goes to one xdist worker (--dist loadgroup), which trains it once."""
+    """Every test of the tiny run goes to one xdist worker (--dist loadgroup), which trains it once;
+    a test marked neither integration nor slow is a unit test (`-m unit` runs those alone)."""
     for item in items:
         if "tiny_run" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.xdist_group("tiny_run"))
+        if not any(item.get_closest_marker(tier) for tier in ("integration", "slow")):
+            item.add_marker(pytest.mark.unit)
+
+
+def tiny_args(run_dir, *flags) -> TrainArgs:
+    """The TINY run's settings, as train.py parses its flags."""
+    return parse(TrainArgs, [*TINY, "--run-dir", str(run_dir), *flags])
+
+
+def train_run(args: TrainArgs):
+    """What train.py writes for `args`, through the library: the checkpoints and metrics.jsonl."""
+    trainer, eval_env = build(args)
+    args.run_dir.mkdir(parents=True, exist_ok=True)
+    log = RunLog(args.run_dir)
+    result = fit(trainer, eval_env, args, save=run_dir_saver(args, trainer),
+                 on_record=lambda record, _: log.write(record))
+    log.close()
+    return result
 
 
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory):
     """A finished TINY run's folder (read it, do not write into it: copy it first)."""
-    import train as train_script
-
     run = tmp_path_factory.mktemp("tiny") / "run"
-    assert train_script.main(TINY + ["--run-dir", str(run)]) == 0
+    assert train_run(tiny_args(run)).stopped == FINISHED
     return run

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import eval as eval_script
+from scripts import eval_script
 from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import registry
 from uavland_jax.agents.critic_state import critic_input_size
@@ -23,7 +23,7 @@ from uavland_jax.control.kalman import kalman_init
 from uavland_jax.env.landing_rules import landing_vz
 from uavland_jax.env.params import LANDING
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_grid
-from uavland_jax.training import TrainArgs, build
+from uavland_jax.training import TrainArgs, build, fit
 
 
 def belief_at(height, dist):
@@ -126,18 +126,21 @@ EASY = EnvParams(action_dims=3, trajectory=("linear", "circular"), noise_std=(0.
                  linear_speed=(1.0, 2.0), circle_speed=(1.0, 2.0))
 
 
-# (algo, setting, seeds, epochs, exploration decay in env steps, rise). The epochs leave a margin
-# over where each first rose past its bar in a measured run of these settings.
+# (algo, setting, agents, epochs, exploration decay in env steps, rise). Each row was set from
+# five seeds' curves on the AMD EPYC development machine (`python tests/learning_curves.py ALGO`:
+# the worst seed's rise after the row's epochs is in its comment), so that a seed or a processor
+# that learns a little slower (floats differ from the first update) still passes. Where one seed
+# in five never learned in time, the row trains three agents and asserts the best one's rise.
 LEARNING = [
-    ("ddpg", "easy", 1, 6, 1_000_000, 0.5), ("ddpg-2d", "easy", 1, 10, 1_000_000, 0.5),
-    ("td3", "easy", 1, 10, 1_000_000, 0.5),
+    # One seed of five still at 0 after 12 epochs; the others rose 1.0 by epoch 6-10.
+    ("ddpg", "easy", 3, 10, 1_000_000, 0.5),
+    ("ddpg-2d", "easy", 1, 16, 1_000_000, 0.5),  # worst of five 0.656 (at 10 epochs: 0.0)
+    ("td3", "easy", 1, 16, 1_000_000, 0.5),  # worst of five 0.781 (at 10: 0.266)
     # On the easy setting ddpg-3d learned to climb out of reach of crashes in one seed of two.
-    ("ddpg-3d", "train mix", 1, 10, 1_500_000, 0.2),
-    # 12 epochs left one seed of five at a rise of 0.445 (and this seed at 0.492 on an AMD EPYC);
-    # after 18 the worst of five rose 0.859.
-    ("dqn-single", "easy", 1, 18, 500_000, 0.5),
-    # dqn-multi's rewards x 0.01 learn slower at first: past 0.3 at epoch 15 in the measured run.
-    ("dqn-multi", "easy", 1, 18, 500_000, 0.3),
+    ("ddpg-3d", "train mix", 1, 10, 1_500_000, 0.2),  # worst of five 0.441
+    ("dqn-single", "easy", 1, 18, 500_000, 0.5),  # worst of five 0.859 (at 12: 0.445)
+    # dqn-multi's rewards x 0.01 learn slower at first.
+    ("dqn-multi", "easy", 1, 24, 500_000, 0.3),  # worst of five 0.938 (at 18: 0.305)
 ]
 
 
@@ -146,27 +149,39 @@ def test_every_off_policy_algorithm_has_a_learning_test():
     assert off_policy == {algo for algo, *_ in LEARNING}
 
 
-@pytest.mark.parametrize("algo, setting, seeds, epochs, decay, rise", LEARNING)
-def test_short_training_improves_landing(algo, setting, seeds, epochs, decay, rise):
-    """`seeds` agents in one vmapped run of `epochs` x 25 600 env steps each: the best greedy
-    landing at sigma 0 (after every epoch) rises well above the untrained policies'. Best over
-    seeds and evaluations, since these learners rise and fall early in a run (train.py keeps its
-    best policy for that reason); "train mix" is train.py's trainer and training mix."""
+@pytest.mark.slow
+@pytest.mark.parametrize("algo, setting, agents, epochs, decay, rise", LEARNING)
+def test_short_training_improves_landing(algo, setting, agents, epochs, decay, rise):
+    """`agents` in one vmapped run of `epochs` x 25 600 env steps of the library's loop
+    (training.fit): the best greedy landing at sigma 0 (after every epoch) rises well above the
+    untrained policy's. The best of the evaluations, since these learners rise and fall early in a
+    run (train.py keeps its best policy for that reason), and of the agents; "train mix" is
+    train.py's trainer and training mix."""
+    trainer, eval_env = learner(algo, setting, decay)
+    curves = np.asarray(landing_curve(trainer, eval_env, epochs, num_seeds=agents))
+    assert (curves[:, 1:].max(axis=1) - curves[:, 0]).max() > rise, curves
+
+
+def learner(algo: str, setting: str, decay: int):
+    """The trainer (256 envs, 100 steps an epoch) and evaluation env of a LEARNING row."""
     if setting == "easy":
-        env = eval_env = UAVLanding(EASY)
-        trainer = OffPolicyTrainer(env, registry.make_agent(algo, EASY, total_steps=decay), num_envs=256,
-                                   steps_per_epoch=100)
-    else:
-        trainer, eval_env = build(TrainArgs(algo=algo, total_steps=decay))
+        env = UAVLanding(EASY)
+        return OffPolicyTrainer(env, registry.make_agent(algo, EASY, total_steps=decay), num_envs=256,
+                                steps_per_epoch=100), env
+    return build(TrainArgs(algo=algo, total_steps=decay))
+
+
+def landing_curve(trainer, eval_env, epochs: int, seed: int = 0, num_seeds: int = 1) -> list:
+    """Greedy landing at sigma 0 (64 episodes a trajectory, the same episodes each time) of the
+    untrained policy and after each of `epochs` epochs: one list per agent."""
     grid = jax.jit(jax.vmap(lambda p: landing_grid(eval_env, trainer.controller(p, eval_env), jax.random.key(7),
                                                    (0.0,), 64).mean()))
-    state = jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.PRNGKey(0), 3)[:seeds])
-    before = float(grid(trainer.policy_params(state)).max())
-    epoch, best = jax.jit(jax.vmap(trainer.epoch)), 0.0
-    for i in range(epochs):
-        state, _ = epoch(state)
-        best = max(best, float(grid(trainer.policy_params(state)).max()))
-    assert best > before + rise, (before, best)
+    state = jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.PRNGKey(seed), num_seeds))
+    curve = [np.asarray(grid(trainer.policy_params(state)))]
+    steps = epochs * trainer.num_envs * trainer.steps_per_epoch
+    fit(trainer, eval_env, TrainArgs(total_steps=steps, num_seeds=num_seeds), state, evaluate=False,
+        on_record=lambda record, state: curve.append(np.asarray(grid(trainer.policy_params(state)))))
+    return np.stack(curve, axis=1).tolist()  # (agents, evaluations)
 
 
 def test_filtered_pid_lands_far_more_often_under_noise():
@@ -176,6 +191,7 @@ def test_filtered_pid_lands_far_more_often_under_noise():
     assert rate["pid-kf"] > rate["pid"] + 0.4, rate
 
 
+@pytest.mark.slow
 def test_compare_table_and_files(tiny_run, tmp_path, capsys):
     assert eval_script.main(["--compare", str(tiny_run), "--episodes", "4", "--out", str(tmp_path / "out")]) == 0
     out = capsys.readouterr().out

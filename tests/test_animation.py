@@ -3,12 +3,15 @@
 import pytest
 from PIL import Image
 
-import eval as eval_script
+from scripts import eval_script
 from uavland_jax.control import pid_controller, pid_kf_controller
 from uavland_jax.evaluation import animation
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 
+pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
 
+
+@pytest.mark.slow
 def test_an_animation_has_a_frame_every_few_steps_of_the_longest_episode(tmp_path):
     evaluator = Evaluator({"pid": pid_controller, "pid-kf": pid_kf_controller}, 3, trajectories=("circular",))
     condition = Condition("landing", 0.0, 50)

@@ -8,6 +8,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from train_speed import summarize  # noqa: E402
 
+pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
+
 
 def test_time_to_target_and_startup_estimate():
     landing = [0.1, 0.5, 0.95, 0.97]

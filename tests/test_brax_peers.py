@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 from brax.envs.wrappers.training import EpisodeWrapper, EvalWrapper, VmapWrapper, wrap
 
-import eval as eval_script
-import train as train_script
+from scripts import eval_script, train_script
 from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import brax_peers
 from uavland_jax.control.hybrid import HybridPolicy, hybrid_controller
@@ -18,6 +17,7 @@ from uavland_jax.rollout import rollout
 TRAJECTORIES = PAPER_TRAJECTORIES
 
 
+@pytest.mark.slow
 def test_brax_eval_wrapper_scans_over_our_env():
     """Brax's evaluator adds a metric at reset; the env's step must keep it (a scan carry)."""
     metrics = brax_peers.TrajectoryMetrics(UAVLanding(trajectory=TRAJECTORIES))
@@ -41,6 +41,7 @@ def fixed_actor(x):
     return jax.numpy.tanh(x @ weights)
 
 
+@pytest.mark.slow
 def test_filtered_perception_is_the_hybrid_controller():
     """Brax's agents on our perception (the -kf rows) fly exactly what our hybrid controller flies
     with the same actor: same estimate as input, Table 2 on it, vertical priority; the filter's
@@ -83,6 +84,7 @@ def test_landing_by_trajectory():
     assert brax_peers.landing_by_trajectory(metrics, ("a", "b")) == {"a": 0.5, "b": 0.0}
 
 
+@pytest.mark.slow
 def test_train_py_runs_brax_sac_and_eval_py_reads_its_policy(tmp_path, capsys):
     """train.py --algo brax-sac-kf runs Brax's SAC on our env through the filtered perception, logs
     per-trajectory landing and saves a policy that eval.py loads like any run and evaluates beside
@@ -113,6 +115,7 @@ def test_progress_stops_at_the_target_or_the_budget():
         brax_peers.timed_progress(("a",), target=0.9, budget_s=0.0, on_eval=seen.append)(0, metrics(0.0))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["brax-sac", "brax-sac-kf"])
 def test_brax_sac_learns_an_easy_setting(algo):
     """Brax's SAC with our settings, on raw readings or on the filter's estimate, 200 000 env steps

@@ -40,6 +40,7 @@ def test_replay_wraps_and_keeps_transitions_aligned():
     assert len(np.unique(idx)) > 1
 
 
+@pytest.mark.slow
 def test_epoch_compiles_once():
     trainer = small_trainer()
     traces = []
@@ -68,6 +69,7 @@ def run_epochs(trainer, seeds, epochs):
     return states
 
 
+@pytest.mark.slow
 def test_same_seed_same_result_and_other_seed_differs():
     trainer = small_trainer()
     a, b, c = run_epochs(trainer, (0, 0, 1), 3)
@@ -76,6 +78,7 @@ def test_same_seed_same_result_and_other_seed_differs():
     assert not np.allclose(jax.tree.leaves(a.agent.actor_params)[0], jax.tree.leaves(c.agent.actor_params)[0])
 
 
+@pytest.mark.slow
 def test_seeds_vmap_into_independent_agents():
     trainer = small_trainer()
     keys = jax.random.split(jax.random.PRNGKey(0), 2)

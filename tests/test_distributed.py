@@ -11,11 +11,11 @@ import jax
 import numpy as np
 import pytest
 
-import train as train_script
 from conftest import TINY
+from scripts import train_script
 from uavland_jax import distributed
-from uavland_jax.checkpoint import latest_step, steps
-from uavland_jax.runs import load_training
+from uavland_jax.training.checkpoint import latest_step, steps
+from uavland_jax.training.load import load_training
 
 ROOT = Path(__file__).resolve().parents[1]
 # 264 updates in the run; evaluated and saved only where a run stops (the end, a time budget). The
@@ -57,6 +57,7 @@ def finish(process):
     return process.returncode, out, err
 
 
+@pytest.mark.slow
 def test_two_processes_train_as_one_process_with_two_devices(tmp_path):
     one, two = tmp_path / "one", tmp_path / "two"
     # The two-process run stops after its first epoch (a time budget), then resumes: its state then
@@ -82,6 +83,7 @@ def test_two_processes_train_as_one_process_with_two_devices(tmp_path):
                                rtol=1e-6, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_processes_with_different_flags_all_stop(tmp_path):
     jobs = two_processes(TINY + ["--run-dir", str(tmp_path / "run")], extra=((), ("--seed", "1")))
     for rc, _, err in map(finish, jobs):

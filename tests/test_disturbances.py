@@ -23,6 +23,7 @@ def hover(env, ep, steps, key=jax.random.key(0), action=(0.0, 0.0, 0.0)):
     return jax.jit(lambda k: run(env, env.reset_with(k, ep), actions))(key)
 
 
+@pytest.mark.slow
 def test_wind_zero_is_the_windless_env_bit_for_bit():
     """A windy env's episodes drawn at wind 0 step exactly as the windless env's."""
     calm, windy = UAVLanding(**MIX), UAVLanding(**MIX, wind_speed=(0.0, 4.0))
@@ -145,6 +146,7 @@ def test_filter_estimates_the_winds_push_from_the_readings_alone(sigma):
     assert np.all(estimates(KalmanConfig()) == 0)  # not estimated unless configured
 
 
+@pytest.mark.slow
 def test_evaluator_wind_zero_condition_matches_the_windless_one():
     from uavland_jax.control import pid_kf_controller
     calm = Evaluator({"pid-kf": pid_kf_controller}, 8, trajectories=("linear", "random2"))

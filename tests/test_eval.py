@@ -8,13 +8,15 @@ import jax
 import numpy as np
 import pytest
 
-import eval as eval_script
-from uavland_jax.checkpoint import seal
+from scripts import eval_script
 from uavland_jax.control import pid_controller
 from uavland_jax.control.base import Controller
 from uavland_jax.evaluation.intervals import mean_interval, wilson_interval
 from uavland_jax.evaluation.protocols import Condition, Evaluator
-from uavland_jax.evaluation.report import write_atomically
+from uavland_jax.files import write_atomically
+from uavland_jax.training.checkpoint import seal
+
+pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
 
 
 def test_wilson_interval_against_hand_values():
@@ -65,6 +67,7 @@ def recompute(records, mode):
     return rmse[:, 0], rmse[:, 1], tsr, landed, crashed, n
 
 
+@pytest.mark.slow
 def test_results_match_a_recomputation_from_the_dump(tiny_run, tmp_path, capsys):
     out, dump = tmp_path / "out", tmp_path / "dump"
     argv = ["--checkpoint", str(tiny_run), "--episodes", "3", "--trajectories", "linear", "random2",
@@ -100,6 +103,7 @@ def test_results_match_a_recomputation_from_the_dump(tiny_run, tmp_path, capsys)
             np.testing.assert_allclose(windowed_cell["window_seen_rate"], seen)
 
 
+@pytest.mark.slow
 def test_several_checkpoints_add_table_a5(tiny_run, tmp_path, capsys):
     other = tmp_path / "other"
     shutil.copytree(tiny_run, other)

@@ -13,14 +13,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import eval as eval_script
-import export as export_script
+from scripts import eval_script, export_script
 from uavland_jax.agents.ddpg.networks import Actor
 from uavland_jax.deploy import c_source, export, numpy_controller, onnx_actor
 from uavland_jax.deploy.parity import command_gaps, record_jax, replay
 from uavland_jax.evaluation.protocols import Condition, Evaluator
-from uavland_jax.evaluation.report import write_atomically
-from uavland_jax.runs import SavedPolicy, load_policy
+from uavland_jax.files import write_atomically
+from uavland_jax.training.load import SavedPolicy, load_policy
+
+pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained" / "ddpg"
 WINDOW = 50
@@ -81,6 +82,7 @@ def test_the_shipped_policy_loads_and_its_c_files_are_the_exporters():
     assert (PRETRAINED / "MODEL_CARD.md").is_file()
 
 
+@pytest.mark.slow
 def test_the_exported_controllers_fly_the_jax_controllers_episodes():
     """Open loop: the JAX episodes' readings through NumPy and C give its commands to float32
     rounding; closed loop: each flies its own episodes to the same landings; the ONNX actor is Flax's."""

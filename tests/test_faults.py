@@ -3,6 +3,7 @@ disk, impossible sizes, changed flags on resume, bad trajectory definitions. Eac
 `error:` line (no traceback) with exit status 2 (1 when a run stops), and what was written
 before stays intact."""
 
+import dataclasses
 import errno
 import json
 import shutil
@@ -12,14 +13,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import eval as eval_script
-import train as train_script
-from conftest import TINY
-from uavland_jax.checkpoint import CheckpointError, latest_step, steps, verify
+from conftest import TINY, tiny_args
+from scripts import eval_script, train_script
 from uavland_jax.control import pid_controller
 from uavland_jax.env import register_trajectory, registered_trajectories
-from uavland_jax.run_lock import RunLock
-from uavland_jax.runs import load_training
+from uavland_jax.training import build, fit, load_training, resume
+from uavland_jax.training.checkpoint import CheckpointError, latest_step, steps, verify
+from uavland_jax.training.lock import RunLock
+from uavland_jax.training.loop import FINISHED, SAVE_FAILED, run_dir_saver
+
+pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
 
 
 def error_line(capsys) -> str:
@@ -72,6 +75,7 @@ def test_every_file_of_a_checkpoint_is_verified(tiny_run, tmp_path, capsys):
     verify(checkpoint.parent, int(checkpoint.name))  # restored: verifies again
 
 
+@pytest.mark.slow
 def test_resume_falls_back_to_the_newest_intact_checkpoint_and_keeps_history(tiny_run, tmp_path, capsys):
     """The newest checkpoint damaged: --resume says it skipped it, continues from the one before,
     ends where an uninterrupted run ends, and metrics.jsonl holds each epoch once, its wall time
@@ -123,26 +127,29 @@ def test_a_folder_in_use_is_refused_and_a_stale_lock_taken_over(tmp_path, capsys
         assert "took over the lock of pid 999999" in capsys.readouterr().err
 
 
-def test_a_full_disk_stops_the_run_in_one_line_and_resume_finishes_it(tiny_run, tmp_path, capsys, monkeypatch):
-    run = tmp_path / "run"
-    saves = []
-    real_save = train_script.save
+@pytest.mark.slow
+def test_a_full_disk_stops_the_fit_and_resume_finishes_it(tiny_run, tmp_path):
+    args = tiny_args(tmp_path / "run")
+    trainer, eval_env = build(args)
+    saves, real_save = [], run_dir_saver(args, trainer)
 
-    def filling_up(*args, **kwargs):
+    def filling_up(*checkpoint):
         saves.append(1)
         if len(saves) == 3:
             raise OSError(errno.ENOSPC, "No space left on device")
-        return real_save(*args, **kwargs)
+        return real_save(*checkpoint)
 
-    monkeypatch.setattr(train_script, "save", filling_up)
-    assert train_script.main(TINY + ["--run-dir", str(run)]) == 1
-    assert "No space left on device" in error_line(capsys)
-    assert steps(run / "checkpoints") == [160, 80]
+    result = fit(trainer, eval_env, args, save=filling_up)
+    assert result.stopped == SAVE_FAILED and result.env_steps == 240
+    assert result.error == "cannot write the checkpoint at 240 env steps (No space left on device)"
+    assert steps(args.run_dir / "checkpoints") == [160, 80]
     for step in (80, 160):
-        verify(run / "checkpoints", step)
-    monkeypatch.setattr(train_script, "save", real_save)
-    assert train_script.main(["--run-dir", str(run), "--resume"]) == 0
-    for a, b in zip(jax.tree.leaves(load_training(tiny_run)[1].agent), jax.tree.leaves(load_training(run)[1].agent)):
+        verify(args.run_dir / "checkpoints", step)
+    args, trainer, state, record = resume.restore(dataclasses.replace(args, resume=True))
+    assert record["env_steps"] == 160
+    assert fit(trainer, eval_env, args, state, record, save=run_dir_saver(args, trainer)).stopped == FINISHED
+    uninterrupted, resumed = (jax.tree.leaves(load_training(run)[1].agent) for run in (tiny_run, args.run_dir))
+    for a, b in zip(uninterrupted, resumed):
         np.testing.assert_array_equal(a, b)
 
 

@@ -27,6 +27,7 @@ def test_even_groups_cover_the_batch_in_order():
         assert sum(size for _, size in even_groups(n, 4)) == n
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("action_dims", [2, 3])
 def test_grouped_rollout_flies_the_same_episodes_bit_for_bit(action_dims):
     env = UAVLanding(EnvParams(action_dims=action_dims, **MIX))
@@ -64,6 +65,7 @@ def test_a_grouped_training_batch_keeps_the_mix_and_every_other_draw():
         np.testing.assert_array_equal(np.asarray(y)[same], np.asarray(x)[same])
 
 
+@pytest.mark.slow
 def test_the_trainer_keeps_each_slot_on_its_group_with_fresh_seeds():
     env = UAVLanding(EnvParams(action_dims=3, **MIX))
     agent = make_agent("ddpg", env.params, DDPGConfig(explore_decay_steps=1_000_000))

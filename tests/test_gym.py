@@ -53,6 +53,7 @@ def test_same_seed_same_episode_other_seed_another():
     assert not np.array_equal(episode(5), episode(6))
 
 
+@pytest.mark.slow
 def test_vector_env_steps_the_jax_env_and_resets_finished_envs_on_the_next_step():
     n = 16
     envs = gymnasium.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",

@@ -4,6 +4,7 @@ not reuse held observations."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from helpers import episode, truth
 from uavland_jax import UAVLanding
@@ -64,6 +65,7 @@ def test_held_observations_are_not_fused_twice():
     assert (again.cov[:, 0] > kf.cov[:, 0]).all()
 
 
+@pytest.mark.slow
 def test_hybrid_without_filter_matches_the_env_rules():
     """The 'none' perception reads the raw observation: with the same actor it flies exactly the
     vz that the env's own Table 2 (action_dims=2) flies."""

@@ -14,7 +14,7 @@ import jax
 import numpy as np
 import pytest
 
-from uavland_jax.runs import load_training
+from uavland_jax.training.load import load_training
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = ["--num-envs", "8", "--steps-per-epoch", "10", "--total-steps", "16000", "--eval-every", "10",

@@ -6,6 +6,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from uavland_jax import UAVLanding
 from uavland_jax.env import PAPER_TRAJECTORIES
@@ -14,6 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from numpy_env import GymStyleEnv, NumpyEnvs  # noqa: E402
 
 
+@pytest.mark.slow
 def test_numpy_and_gym_style_references_agree_with_the_jax_env():
     env = UAVLanding(trajectory=PAPER_TRAJECTORIES, noise_std=2.0,
                      dropout_prob=0.1, window_len=50)

@@ -34,6 +34,7 @@ def test_literal_reading_lags_by_v_over_ki():
     np.testing.assert_allclose(np.median(lag), 3.0 / TABLE_A1["linear"][2], rtol=0.05)
 
 
+@pytest.mark.slow
 def test_pid_lands_on_the_straight_line_at_sigma_0():
     env = UAVLanding(trajectory="linear", linear_speed=(3.0, 3.0))
     m = episode_metrics(rollout(env, pid_controller(env), jax.random.key(1), 200, 600, straight_line(200)))
@@ -47,6 +48,7 @@ def test_gains_follow_table_a1_per_trajectory():
     np.testing.assert_allclose(table.ki, [0.3, 3.5, 3.5])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("action_dims", [2, 3])
 def test_pid_actions_are_finite_under_noise_and_dropout(action_dims):
     env = UAVLanding(action_dims=action_dims, trajectory=("linear", "random2"), noise_std=4.0, dropout_prob=0.3)

@@ -51,6 +51,7 @@ def test_noise_on_uav_off_leaves_the_uav_values_exact(key):
     assert not np.allclose(state.obs[6:8], sim.plat_pos[:2])
 
 
+@pytest.mark.slow
 def test_dropout_rate(key):
     env = UAVLanding(trajectory="random2", noise_std=1.0, dropout_prob=0.3)
     states = jax.vmap(env.reset)(jax.random.split(key, 500))

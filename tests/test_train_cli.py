@@ -8,13 +8,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import eval as eval_script
-import train as train_script
-from conftest import TINY
+from conftest import TINY, tiny_args
+from scripts import eval_script, export_script, train_script
 from uavland_jax.agents.critic_state import critic_input_size
-from uavland_jax.checkpoint import latest_step
-from uavland_jax.runs import load_policy, load_training
-from uavland_jax.training import TrainArgs, args_from_meta, build, run_meta
+from uavland_jax.training import build, fit, run_dir_saver
+from uavland_jax.training.checkpoint import latest_step
+from uavland_jax.training.load import load_policy, load_training
+from uavland_jax.training.loop import NON_FINITE
+from uavland_jax.training.settings import TrainArgs, args_from_meta, run_meta
+
+pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
 
 
 def one_error_line(capsys):
@@ -57,6 +60,7 @@ def final_actor(run_dir):
     return trainer.policy_params(state)
 
 
+@pytest.mark.slow
 def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tiny_run, tmp_path, capsys):
     whole, split = tiny_run, tmp_path / "split"  # tiny_run: TINY, uninterrupted
     # A time budget stops the second run after its first epoch; --resume continues it.
@@ -74,8 +78,9 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tiny_run, tmp_p
         train_script.main(TINY + ["--run-dir", str(whole)])
 
 
-def test_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, capsys):
-    args = train_script.parse_args(TINY + ["--run-dir", str(tmp_path / "run")])
+@pytest.mark.slow
+def test_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path):
+    args = tiny_args(tmp_path / "run")
     trainer, eval_env = build(args)
     good_epoch = trainer.epoch
 
@@ -84,14 +89,13 @@ def test_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, caps
         return ts, dict(stats, critic_loss=jnp.where(ts.runner.env_steps > 160, jnp.nan, stats["critic_loss"]))
 
     trainer.epoch = poisoned
-    assert train_script.train(args, trainer, eval_env) == 1
-    err = capsys.readouterr().err
-    assert "non-finite loss" in err and "the last good checkpoint is" in err
+    result = fit(trainer, eval_env, args, save=run_dir_saver(args, trainer))
+    assert result.stopped == NON_FINITE and result.error == "non-finite loss at 240 env steps"
     assert latest_step(tmp_path / "run" / "checkpoints") == 160
-    assert str(tmp_path / "run" / "checkpoints" / "160") in err
     load_training(tmp_path / "run")  # still readable
 
 
+@pytest.mark.slow
 def test_algo_and_num_seeds_reach_the_checkpoint_and_eval_reads_it(tmp_path, capsys):
     run = tmp_path / "run"
     assert train_script.main(TINY + ["--run-dir", str(run), "--num-seeds", "2", "--algo", "td3"]) == 0
@@ -124,10 +128,10 @@ def test_saved_settings_rebuild_the_same_args(algo):
     assert args_from_meta(meta) == args
 
 
+@pytest.mark.slow
 def test_windy_run_on_the_attitude_plant_trains_and_evaluates_under_disturbances(tmp_path, capsys):
     """The wind and vehicle flags reach the run; its critic sees the air's velocity, its filter
     estimates the push; the disturbance tables and figure come out whole; export.py refuses it."""
-    import export as export_script
     from uavland_jax.evaluation import plots
     from uavland_jax.evaluation.disturbances import PLANTS, WIND_SPEEDS, disturbance_tables, evaluate_disturbances
 

@@ -16,6 +16,7 @@ from uavland_jax.env import (
 BUILT_IN = PAPER_TRAJECTORIES
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", BUILT_IN)
 def test_platform_stays_in_arena_and_within_speed_limits(key, name):
     env = UAVLanding(trajectory=name, max_steps=4000)
@@ -40,6 +41,7 @@ def test_circular_stays_on_its_circle(key):
     np.testing.assert_allclose(radius, float(aux[2]), atol=1e-3)
 
 
+@pytest.mark.slow
 def test_trajectories_differ_in_roughness(key):
     """linear turns only at walls, random1 now and then, random2 at every step."""
     turning, change = {}, {}

@@ -7,11 +7,12 @@ from pathlib import Path
 
 import pytest
 
-import eval as eval_script
-import train as train_script
 from conftest import TINY
+from scripts import eval_script, train_script
 from uavland_jax.control.pid import gains_table
 from uavland_jax.env import trajectories
+
+pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "figure_eight.py"
 
@@ -24,6 +25,7 @@ def one_error(capsys) -> str:
     return lines[0]
 
 
+@pytest.mark.slow
 def test_a_trajectory_module_is_trained_on_recorded_and_found_again(tmp_path, capsys, monkeypatch):
     module = tmp_path / "my_eight.py"
     shutil.copy(EXAMPLE, module)

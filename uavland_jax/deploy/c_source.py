@@ -15,7 +15,7 @@ import numpy as np
 
 from uavland_jax.control.base import HostController
 from uavland_jax.deploy.numpy_controller import NumpyController
-from uavland_jax.evaluation.report import write_atomically
+from uavland_jax.files import write_atomically
 
 TEMPLATES = Path(__file__).parent / "templates"
 HEADER, SOURCE = "uavland.h", "uavland.c"

@@ -29,7 +29,7 @@ from uavland_jax.deploy import numpy_controller as fmt
 from uavland_jax.deploy.c_source import CLibrary, write_c_files
 from uavland_jax.env.dynamics import lag_gain
 from uavland_jax.env.params import EnvParams
-from uavland_jax.runs import SavedPolicy
+from uavland_jax.training.load import SavedPolicy
 
 EXPORTABLE = tuple(name for name, algo in registry.ALGOS.items() if algo.family == "ddpg")
 # What the controller reads of the simulator's constants: the vehicle's limits and lag, the arena

@@ -12,7 +12,7 @@ from uavland_jax.control.base import HostController
 from uavland_jax.evaluation.metrics import alive_mask
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.rollout import env_keys
-from uavland_jax.runs import SavedPolicy
+from uavland_jax.training.load import SavedPolicy
 
 
 def record_jax(saved: SavedPolicy, evaluator: Evaluator, condition: Condition) -> dict[str, np.ndarray]:

@@ -14,6 +14,8 @@ matplotlib.use("Agg")  # files only, no screen
 import matplotlib.pyplot as plt  # noqa: E402
 from PIL import Image  # noqa: E402
 
+from uavland_jax.files import replaced  # noqa: E402
+
 FRAME_STEP = 4  # env steps a frame: 5 frames a simulated second
 FPS = 5  # so the GIF plays in real time
 SIZE, DPI = (4.0, 5.0), 60  # inches a controller's column, and pixels an inch
@@ -102,7 +104,6 @@ def animate_episode(records: dict[str, dict], episode: int, title: str, path: Pa
             artist.axes.draw_artist(artist)
         images.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
     plt.close(fig)
-    tmp = path.with_name(f".{path.name}.tmp.gif")
-    images[0].save(tmp, save_all=True, append_images=images[1:], duration=round(1000 / FPS), loop=0)
-    tmp.replace(path)
+    with replaced(path) as tmp:
+        images[0].save(tmp, save_all=True, append_images=images[1:], duration=round(1000 / FPS), loop=0)
     return len(frames)

@@ -7,11 +7,10 @@ import csv
 import dataclasses
 import io
 import json
-import os
-import tempfile
 from pathlib import Path
 
 from uavland_jax.evaluation.paper import paper_results
+from uavland_jax.files import write_atomically
 
 PAPER = "paper (MORSE)"
 _PAPER_NAME = {"policy": "proposed", "pid": "PID"}
@@ -177,22 +176,6 @@ def width_table(results: dict) -> Table:
         row = [_paper_pm(published[paper["sigmas"].index(s)]) if s in paper["sigmas"] else "" for s in sigmas]
         table.rows.append(["random2", f"{PAPER}, proposed, width {width}"] + row)
     return table
-
-
-def write_atomically(path: Path, data: str | bytes) -> None:
-    """Writes `data` to `path` through a temporary file in the same folder, renamed when complete."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb" if isinstance(data, bytes) else "w") as f:
-            f.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; a result file is not
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_results(out: Path, results: dict, tables: list[Table], name: str = "results.json") -> None:

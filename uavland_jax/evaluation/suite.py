@@ -13,6 +13,7 @@ from uavland_jax.checks import require
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams
 from uavland_jax.evaluation import plots
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary, tracking_summary
+from uavland_jax.files import replaced
 
 DEFAULT_WINDOW = 50  # steps (2.5 s) of the intermittent window; the paper does not give its L
 
@@ -102,10 +103,8 @@ def run_split(evaluator: Evaluator, name: str, condition: Condition, spec: EvalS
         spec.dump.mkdir(parents=True, exist_ok=True)
         stem = (f"{name.replace('/', '_').replace(' ', '_').replace(':', '')}_{condition.mode}"
                 f"_sigma{condition.sigma:g}_L{condition.window_len}")
-        path = spec.dump / f"{stem}.npz"
-        tmp = spec.dump / f".{stem}.tmp.npz"
-        np.savez_compressed(tmp, **records, trajectory_names=np.array(evaluator.trajectories))
-        tmp.replace(path)
+        with replaced(spec.dump / f"{stem}.npz") as tmp:
+            np.savez_compressed(tmp, **records, trajectory_names=np.array(evaluator.trajectories))
     return evaluator.per_trajectory(metrics)
 
 

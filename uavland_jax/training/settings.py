@@ -160,6 +160,8 @@ class TrainArgs:
         require(self.disturbance_std is None or 0 < self.disturbance_std < float("inf"),
                 f"--disturbance-std must be positive, got {self.disturbance_std}")
         require(not self.faithful or self.family == "ddpg", "--faithful is a variant of the DDPG family's hybrid")
+        require(self.family != "brax" or (self.num_seeds == 1 and self.time_budget is None),
+                f"--algo {self.algo} runs Brax's own loop: no --num-seeds or --time-budget")
         unused = TrainArgs.defaults(self.algo, self.faithful)
         for family in registry.FAMILIES:
             require(family == self.family or getattr(self, family) == getattr(unused, family),

@@ -11,10 +11,10 @@ import jax
 
 from uavland_jax.agents import brax_peers
 from uavland_jax.agents.off_policy import OffPolicyTrainer, TrainState
-from uavland_jax.checkpoint import CheckpointError, load_meta, load_state
 from uavland_jax.control.hybrid import HybridPolicy
 from uavland_jax.env import EnvParams
-from uavland_jax.training import TrainArgs, abstract_state, args_from_meta, build
+from uavland_jax.training.checkpoint import CheckpointError, load_meta, load_state
+from uavland_jax.training.settings import TrainArgs, abstract_state, args_from_meta, build
 
 POLICIES = ("best", "last")
 

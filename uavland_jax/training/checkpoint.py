@@ -15,6 +15,8 @@ from pathlib import Path
 import jax
 import orbax.checkpoint as ocp
 
+from uavland_jax.files import write_atomically
+
 logging.getLogger("absl").setLevel(logging.ERROR)  # orbax logs every save at INFO
 
 DIGEST = "digest.json"
@@ -56,9 +58,7 @@ def save(directory: Path, step: int, state, meta: dict) -> Path:
 
 def seal(folder: Path) -> None:
     """Writes the digest of every file of a finished checkpoint folder (atomically, last)."""
-    tmp = Path(folder) / f".{DIGEST}.tmp"
-    tmp.write_text(json.dumps(_file_digests(Path(folder))))
-    tmp.replace(Path(folder) / DIGEST)
+    write_atomically(Path(folder) / DIGEST, json.dumps(_file_digests(Path(folder))))
 
 
 def verify(directory: Path, step: int) -> None:
