@@ -2,14 +2,16 @@
 repository, and docs/cli.md is the scripts' current --help (rewrite it with
 `python tests/test_docs.py`)."""
 
+import ast
 import contextlib
 import io
 import os
 import re
-import sys
 from pathlib import Path
 
 import pytest
+
+from scripts import eval_script, export_script, train_script
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -40,11 +42,6 @@ def help_text(main) -> str:
 
 
 def cli_reference() -> str:
-    sys.path.insert(0, str(ROOT))
-    import eval as eval_script
-    import export as export_script
-    import train as train_script
-
     parts = ["# Command-line reference\n",
              "Every flag of the three scripts, as their `--help` prints it. `train.py`'s `--ddpg.*` and `--dqn.*`",
              "defaults are the chosen `--algo`'s (`python train.py --help --algo td3` shows TD3's); the defaults",
@@ -53,6 +50,24 @@ def cli_reference() -> str:
                        ("export.py", export_script.main)):
         parts += [f"## `{name}`\n", "```", help_text(main), "```\n"]
     return "\n".join(parts)
+
+
+def python_block(doc: Path, heading: str) -> str:
+    """The first ```python block under `## heading` in `doc`."""
+    section = doc.read_text().split(f"## {heading}\n", 1)[1]
+    return section.split("```python\n", 1)[1].split("\n```", 1)[0]
+
+
+@pytest.mark.slow
+def test_the_readmes_train_from_python_block_runs(tmp_path, monkeypatch, capsys):
+    """build -> fit -> load_policy -> Evaluator, as the README shows it, in a fresh folder."""
+    monkeypatch.chdir(tmp_path)
+    exec(compile(python_block(ROOT / "README.md", "Train from Python"), "README.md", "exec"), {})
+    out = capsys.readouterr().out.splitlines()
+    assert out[-2].startswith("finished 51200 [{'score': ")  # fit's stop reason, env steps and kept actors
+    landing = ast.literal_eval(out[-1])  # the last line: landing per trajectory at sigma 2
+    assert set(landing) == {"linear", "circular", "random1", "random2"} and all(0 <= v <= 1 for v in landing.values())
+    assert (tmp_path / "runs" / "from_python" / "checkpoints" / "51200").is_dir()
 
 
 def flags(text: str) -> list[str]:
