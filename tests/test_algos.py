@@ -184,6 +184,7 @@ def landing_curve(trainer, eval_env, epochs: int, seed: int = 0, num_seeds: int 
     return np.stack(curve, axis=1).tolist()  # (agents, evaluations)
 
 
+@pytest.mark.slow
 def test_filtered_pid_lands_far_more_often_under_noise():
     evaluator = Evaluator({"pid": pid_controller, "pid-kf": pid_kf_controller}, 64, trajectories=("linear",))
     rate = {name: float(np.mean(evaluator.run(name, Condition("landing", 2.0))[0]["landed"] > 0))

@@ -60,6 +60,7 @@ def test_soft_update_is_eq9():
     np.testing.assert_allclose(soft_update(target, online, 1.0)["a"], online["a"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("best", [0.6, -0.3])
 def test_probe_bandit_is_solved(best):
     """One-step probe: reward -(a - best)^2 for every state, no bootstrapping. The optimal action is

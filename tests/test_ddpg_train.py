@@ -102,6 +102,7 @@ def test_keep_best_remembers_the_best_scoring_actor():
     assert float(better.best.score) == np.float32(0.6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("terminal, crash_discount, landing_discount",
                          [("crash", 0, 1), ("both", 0, 0), ("none", 1, 1)])
 def test_which_episode_ends_stop_bootstrapping(terminal, crash_discount, landing_discount):

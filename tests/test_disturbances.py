@@ -40,6 +40,7 @@ def test_wind_zero_is_the_windless_env_bit_for_bit():
     chex.assert_trees_all_equal(roll(calm), roll(windy))
 
 
+@pytest.mark.slow
 def test_windy_env_draws_the_mix_and_moves_the_uav():
     env = UAVLanding(**MIX, wind_speed=(0.0, 2.0, 6.0))
     episodes = jax.vmap(lambda k: env.reset(k).pipeline_state.episode)(jax.random.split(jax.random.key(5), 3000))

@@ -22,6 +22,7 @@ def test_registered_with_brax(key):
     assert {"dist", "height", "success", "crash"} <= set(state.metrics)
 
 
+@pytest.mark.slow
 def test_step_equal_under_jit_and_vmap(key):
     env = UAVLanding(**MIX)
     keys = jax.random.split(key, 4)

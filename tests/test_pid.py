@@ -18,6 +18,7 @@ def straight_line(n):
 OPEN_FIELD = dict(arena_size=(2000.0, 2000.0), spawn_margin=100.0)  # no wall within the episode
 
 
+@pytest.mark.slow
 def test_pid_follows_a_3mps_straight_line_within_the_landing_radius():
     env = UAVLanding(mode="tracking", trajectory="linear", linear_speed=(3.0, 3.0), **OPEN_FIELD)
     records = rollout(env, pid_controller(env), jax.random.key(0), 64, 600, straight_line(64), record_everything)
@@ -56,6 +57,7 @@ def test_pid_actions_are_finite_under_noise_and_dropout(action_dims):
     assert bool(jnp.all(jnp.isfinite(records["action"]))) and bool(jnp.all(jnp.abs(records["action"]) <= 1))
 
 
+@pytest.mark.slow
 def test_default_derivative_filter_does_not_ring():
     """At sigma 0 on a linear platform the UAV's acceleration stays small (no Nyquist ringing)."""
     env = UAVLanding(mode="tracking", trajectory="linear", linear_speed=(3.0, 3.0), **OPEN_FIELD)

@@ -31,6 +31,7 @@ def test_window_start_drawn_inside_the_episode(key):
     assert bool(jnp.all(ep.window_start + ep.window_len <= env.params.max_steps))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sigma", [0.5, 2.0, 4.0])
 def test_empirical_noise_sigma(key, sigma):
     env = UAVLanding(trajectory="linear", noise_std=sigma)
