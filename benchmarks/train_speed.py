@@ -43,6 +43,7 @@ from uavland_jax.agents.off_policy import ReplayConfig  # noqa: E402
 from uavland_jax.env import PAPER_TRAJECTORIES  # noqa: E402
 from uavland_jax.evaluation.protocols import landing_grid  # noqa: E402
 from uavland_jax.training import TrainArgs, build, fit  # noqa: E402
+from uavland_jax.training.loop import epochs  # noqa: E402
 
 TARGET = 0.9
 EVAL_EPISODES = 256  # per trajectory
@@ -69,6 +70,7 @@ def ours(budget_s: float, eval_every: int, robust_targets: bool = True) -> dict:
     start = time.perf_counter()
     args = TrainArgs()
     trainer, eval_env = build(args)  # exploring over train.py's 4 M env steps, trained on past them if need be
+    steps_per_epoch, _ = epochs(trainer, args.total_steps)
     goal = ROBUST if robust_targets else {0.0: TARGET}
     sigmas, targets = tuple(goal), np.asarray(list(goal.values()))
 
@@ -81,7 +83,7 @@ def ours(budget_s: float, eval_every: int, robust_targets: bool = True) -> dict:
 
     def on_record(record, state) -> bool:
         nonlocal eval_s
-        epoch_index = record["env_steps"] // (trainer.num_envs * trainer.steps_per_epoch)
+        epoch_index = record["env_steps"] // steps_per_epoch
         if epoch_index % eval_every:
             return False
         tick = time.perf_counter()
@@ -103,9 +105,9 @@ def ours(budget_s: float, eval_every: int, robust_targets: bool = True) -> dict:
         evals.append(dict(entry, eval_s=eval_s))
         return (met and not robust_targets) or entry["robust"] or train_s > budget_s
 
-    fit(trainer, eval_env, dataclasses.replace(args, total_steps=2**31 - 2 * args.num_envs * args.steps_per_epoch),
-        on_record=on_record, evaluate=False)
-    return dict(evals=evals, eval_every_steps=eval_every * trainer.num_envs * trainer.steps_per_epoch)
+    fit(trainer, eval_env, dataclasses.replace(args, total_steps=2**31 - 2 * steps_per_epoch), on_record=on_record,
+        evaluate=False)
+    return dict(evals=evals, eval_every_steps=eval_every * steps_per_epoch)
 
 
 def brax(algo: str, budget_s: float, num_timesteps: int, num_evals: int) -> dict:

@@ -23,7 +23,7 @@ from uavland_jax.control.kalman import kalman_init
 from uavland_jax.env.landing_rules import landing_vz
 from uavland_jax.env.params import LANDING
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_grid
-from uavland_jax.training import TrainArgs, build, fit
+from uavland_jax.training import TrainArgs, build, fit, loop
 
 
 def belief_at(height, dist):
@@ -178,7 +178,7 @@ def landing_curve(trainer, eval_env, epochs: int, seed: int = 0, num_seeds: int 
                                                    (0.0,), 64).mean()))
     state = jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.PRNGKey(seed), num_seeds))
     curve = [np.asarray(grid(trainer.policy_params(state)))]
-    steps = epochs * trainer.num_envs * trainer.steps_per_epoch
+    steps = epochs * loop.epochs(trainer, 0)[0]
     fit(trainer, eval_env, TrainArgs(total_steps=steps, num_seeds=num_seeds), state, evaluate=False,
         on_record=lambda record, state: curve.append(np.asarray(grid(trainer.policy_params(state)))))
     return np.stack(curve, axis=1).tolist()  # (agents, evaluations)
