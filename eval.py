@@ -201,6 +201,8 @@ def main(argv=None) -> int:
         fail("--animate writes into --out, beside the tables of --checkpoint, --policy-file or --controller")
     if not 0 <= args.animate <= args.spec.episodes:
         fail(f"--animate must be in [0, --episodes = {args.spec.episodes}], got {args.animate}")
+    if not 0 <= args.animate_sigma < float("inf"):
+        fail(f"--animate-sigma must be a finite sensor sigma >= 0, got {args.animate_sigma}")
     if args.disturbances and args.compare:
         fail("--disturbances adds tables to --checkpoint, --policy-file or --controller, not to --compare")
     if args.runtime and not args.policy_file:

@@ -5,6 +5,7 @@ Table 2, vertical priority, the held-reading rule), not the network alone:
 
     controller.json, controller.npz  settings and weights, read by uavland_jax/deploy/numpy_controller.py
                                      (NumPy only) and by eval.py --policy-file
+    digest.json                      the SHA-256 of each file, written last; readers verify it
     uavland.h, uavland.c             C99, float32, no allocation, <math.h> only
     actor.onnx                       the actor network alone (needs the export extra)
 
@@ -21,7 +22,6 @@ from typing import Literal
 
 from uavland_jax.cli import fail, parse
 from uavland_jax.deploy import c_source, export, numpy_controller, onnx_actor
-from uavland_jax.files import write_atomically
 from uavland_jax.training.checkpoint import CheckpointError
 from uavland_jax.training.load import load_policy
 
@@ -50,30 +50,30 @@ def main(argv=None) -> int:
     args = parse(ExportArgs, argv, prog="export.py")
     if (args.checkpoint is None) == (args.policy_file is None):
         fail("give one of --checkpoint RUN (a train.py run) or --policy-file DIR (an exported controller)")
+    if str(args.out) in ("", "."):
+        fail("--out must name a folder for the exported files, not the current one")
     if args.out.exists() and not args.out.is_dir():
         fail(f"--out {args.out} is a file, not a folder")
-    try:  # everything is made in memory first: a failure writes nothing
+    try:  # everything is made and checked in memory first: a failure writes nothing
         if args.checkpoint is not None:
             saved = load_policy(args.checkpoint, args.agent, args.policy)
             source = dict(checkpoint=str(args.checkpoint), env_steps=saved.meta.get("env_steps"), agent=args.agent,
                           policy=args.policy, best=saved.meta.get("best"), trained_with=saved.meta.get("args"))
-            settings, weights = export.controller_files(saved, source)
-            controller = numpy_controller.NumpyController(settings, numpy_controller.layers_of(settings, weights))
-            files = export.controller_bytes(settings, weights)
+            files = export.controller_bytes(*export.controller_files(saved, source))
         else:
-            controller = numpy_controller.load(args.policy_file)
-            files = {name: (args.policy_file / name).read_bytes()
-                     for name in (numpy_controller.SETTINGS_FILE, numpy_controller.WEIGHTS_FILE)}
+            files = numpy_controller.read_files(args.policy_file)
+        # Read back as every reader will: an export that would be refused is not written.
+        origin = args.policy_file or Path(f"{args.checkpoint} (exported)")
+        controller = numpy_controller.NumpyController(*numpy_controller.parse(files, origin))
         files.update(c_source.c_files(controller))
         if args.onnx:
             files[onnx_actor.ONNX_FILE] = onnx_actor.actor_onnx(controller)
     except (ValueError, OSError, CheckpointError, onnx_actor.MissingExtra) as error:
         fail(str(error))
-    written = [args.out / name for name in files]
-    try:  # each file written whole, then renamed into place
-        args.out.mkdir(parents=True, exist_ok=True)
-        for path, data in zip(written, files.values()):
-            write_atomically(path, data)
+    except (KeyError, TypeError) as error:  # settings of this format version that this code cannot use
+        fail(str(numpy_controller.unfit(origin, error)))
+    try:
+        written = export.write_controller(args.out, files)
     except OSError as error:
         fail(f"cannot write into --out {args.out}: {error.strerror or error}")
     print(f"wrote {', '.join(str(p) for p in written)}")

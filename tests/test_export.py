@@ -18,7 +18,6 @@ from uavland_jax.agents.ddpg.networks import Actor
 from uavland_jax.deploy import c_source, export, numpy_controller, onnx_actor
 from uavland_jax.deploy.parity import command_gaps, record_jax, replay
 from uavland_jax.evaluation.protocols import Condition, Evaluator
-from uavland_jax.files import write_atomically
 from uavland_jax.training.load import SavedPolicy, load_policy
 
 pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
@@ -118,8 +117,7 @@ def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter
     settings["actor"]["hidden"] = 16
     weights = {f"{layer}_{kind}": np.asarray(params[layer][kind])
                for layer in ("fc1", "fc2") for kind in ("kernel", "bias")}
-    for name, data in export.controller_bytes(settings, weights).items():
-        write_atomically(tmp_path / name, data)
+    export.write_controller(tmp_path, export.controller_bytes(settings, weights))
     saved = export.exported_policy(tmp_path)
     recorded = synthetic_readings()
     recorded["command"] = replay_jax(saved, recorded)
@@ -163,14 +161,23 @@ print(command.shape, command.dtype)
     assert done.stdout.strip() == "(1, 3) float32"
 
 
+def sealed(folder: Path) -> None:
+    """The digest of the files of an export changed by hand, as if export.py had written them."""
+    names = json.loads((folder / numpy_controller.DIGEST_FILE).read_text())
+    (folder / numpy_controller.DIGEST_FILE).write_text(numpy_controller.digest({n: (folder / n).read_bytes()
+                                                                               for n in names}))
+
+
 def test_bad_exports_get_one_error_line(tmp_path, capsys, monkeypatch):
     other = tmp_path / "other"
     shutil.copytree(PRETRAINED, other)
     settings = json.loads((other / "controller.json").read_text())
     (other / "controller.json").write_text(json.dumps(dict(settings, format_version=99)))
+    sealed(other)
     damaged = tmp_path / "damaged"
     shutil.copytree(PRETRAINED, damaged)
     (damaged / "controller.json").write_text(json.dumps({k: v for k, v in settings.items() if k != "kalman"}))
+    sealed(damaged)
     for main, argv in ((eval_script.main, ["--policy-file", str(other)]),
                        (eval_script.main, ["--policy-file", str(damaged), "--runtime", "numpy"]),
                        (export_script.main, ["--policy-file", str(other), "--out", str(tmp_path / "o")]),
@@ -198,3 +205,92 @@ def test_a_c_compiler_that_refuses_gets_one_line(tmp_path):
     with pytest.raises(c_source.CompileError, match="failed"):
         c_source.CLibrary(tmp_path)
 
+
+
+def with_weight(folder: Path, value) -> None:
+    with np.load(folder / "controller.npz") as weights:
+        arrays = dict(weights)
+    arrays["fc2_kernel"][3, 1] = value
+    np.savez(folder / "controller.npz", **arrays)
+
+
+def with_settings(folder: Path, change) -> None:
+    settings = json.loads((folder / "controller.json").read_text())
+    change(settings)
+    (folder / "controller.json").write_text(json.dumps(settings))
+
+
+def truncated(folder: Path) -> None:
+    data = (folder / "controller.npz").read_bytes()
+    (folder / "controller.npz").write_bytes(data[:len(data) // 2])
+
+
+def flipped(folder: Path) -> None:
+    data = bytearray((folder / "controller.json").read_bytes())
+    data[100] ^= 0x01
+    (folder / "controller.json").write_bytes(bytes(data))
+
+
+# (how the export is damaged, whether its digest is made again to match, what the error line says)
+DAMAGED_EXPORTS = {
+    "nan weight, sealed": (lambda f: with_weight(f, np.nan), True, "weights are not all finite"),
+    "inf weight, sealed": (lambda f: with_weight(f, np.inf), True, "weights are not all finite"),
+    "nan weight": (lambda f: with_weight(f, np.nan), False, "controller.npz is damaged"),
+    "truncated weights, sealed": (truncated, True, "cannot read the actor's weights"),
+    "truncated weights": (truncated, False, "controller.npz is damaged"),
+    "hidden disagrees, sealed": (lambda f: with_settings(f, lambda s: s["actor"].update(hidden=32)), True,
+                                 "do not fit its settings"),
+    "nan setting, sealed": (lambda f: with_settings(f, lambda s: s["env"].update(dt=float("nan"))), True,
+                            "env.dt is not finite"),
+    "flipped byte": (flipped, False, "controller.json is damaged"),
+    "no digest": (lambda f: (f / "digest.json").unlink(), False, "has no digest.json"),
+}
+
+
+@pytest.mark.parametrize("case", DAMAGED_EXPORTS)
+def test_a_damaged_export_is_refused_by_every_reader(case, tmp_path, capsys):
+    """eval.py (JAX and NumPy), export.py and the NumPy reference's load: one line naming the defect,
+    exit 2, the damaged folder as it was, nothing written."""
+    damage, seal, says = DAMAGED_EXPORTS[case]
+    folder = tmp_path / "export"
+    shutil.copytree(PRETRAINED, folder)
+    damage(folder)
+    if seal:
+        sealed(folder)
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    for main, argv in ((eval_script.main, ["--policy-file", str(folder), "--episodes", "2"]),
+                       (eval_script.main, ["--policy-file", str(folder), "--runtime", "numpy", "--episodes", "2"]),
+                       (export_script.main, ["--policy-file", str(folder), "--out", str(tmp_path / "out")])):
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        (line,) = error_lines(capsys)
+        assert exit_.value.code == 2 and says in line, (argv, line)
+    with pytest.raises(numpy_controller.FormatError, match=says):
+        numpy_controller.load(folder)
+    assert not (tmp_path / "out").exists()
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+
+
+def test_export_refuses_a_runs_non_finite_actor_before_writing(tmp_path, capsys, monkeypatch):
+    saved = export.exported_policy(PRETRAINED)
+    params = jax.tree.map(lambda x: x.at[0].set(jnp.nan) if x.ndim == 1 else x, saved.params)
+    monkeypatch.setattr(export_script, "load_policy", lambda *args: saved._replace(params=params))
+    with pytest.raises(SystemExit) as exit_:
+        export_script.main(["--checkpoint", str(tmp_path / "run"), "--out", str(tmp_path / "out")])
+    (line,) = error_lines(capsys)
+    assert exit_.value.code == 2 and "not all finite" in line
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("out", ["", "."])
+def test_export_refuses_the_current_folder(out, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        export_script.main(["--policy-file", str(PRETRAINED), "--out", out])
+    (line,) = error_lines(capsys)
+    assert exit_.value.code == 2 and "--out" in line
+
+
+def test_an_export_is_sealed_last_and_verifies(tmp_path):
+    written = export.write_controller(tmp_path, {"controller.json": "{}", "controller.npz": b"\x00"})
+    assert [p.name for p in written] == ["controller.json", "controller.npz", "digest.json"]
+    assert numpy_controller.read_files(tmp_path) == {"controller.json": b"{}", "controller.npz": b"\x00"}

@@ -17,7 +17,7 @@ from conftest import TINY, tiny_args
 from scripts import eval_script, train_script
 from uavland_jax.control import pid_controller
 from uavland_jax.env import register_trajectory, registered_trajectories
-from uavland_jax.training import build, fit, load_training, resume
+from uavland_jax.training import build, fit, load, load_training, resume
 from uavland_jax.training.checkpoint import CheckpointError, latest_step, steps, verify
 from uavland_jax.training.lock import RunLock
 from uavland_jax.training.loop import FINISHED, SAVE_FAILED, run_dir_saver
@@ -189,6 +189,9 @@ def test_unwritable_places_are_found_before_the_work(tmp_path, capsys):
     (["--episodes", "many"], "many"), (["--no-such-flag"], "no-such-flag"), (["--policy", "worst"], "worst"),
     ([], "--checkpoint"), (["--controller", "pid", "--seed", "-1"], "--seed"),
     (["--controller", "pid", "--episodes", "100000000"], "GB"),
+    (["--controller", "pid", "--animate-sigma", "nan"], "--animate-sigma"),
+    (["--controller", "pid", "--animate-sigma", "inf"], "--animate-sigma"),
+    (["--controller", "pid", "--animate-sigma", "-1"], "--animate-sigma"),
 ])
 def test_eval_argument_errors_are_one_line(argv, says, capsys):
     exits(2, eval_script.main, argv)
@@ -228,6 +231,30 @@ def test_bad_trajectory_definitions_are_refused_by_name(name, init, step, says):
         register_trajectory(name, init, step)
     assert repr(name) in str(error.value) or "name" in str(error.value)
     assert registered_trajectories() == known  # nothing half-registered
+
+
+def test_a_checkpoint_removed_while_it_is_read_gives_way_to_the_newest_intact(tiny_run, tmp_path, capsys,
+                                                                                monkeypatch):
+    """As when a run training into the folder drops a checkpoint that eval.py had just verified."""
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    newer, older = steps(run / "checkpoints")[:2]
+    real, removing = load.latest_verified_step, {newer}
+
+    def then_removed(directory):
+        step = real(directory)
+        if step in removing:
+            shutil.rmtree(directory / str(step))
+        return step
+
+    monkeypatch.setattr(load, "latest_verified_step", then_removed)
+    saved = load.load_policy(run)
+    assert saved.meta["env_steps"] == older
+    (warning,) = capsys.readouterr().err.strip().splitlines()
+    assert warning.startswith("warning: skipped checkpoint") and str(newer) in warning and "removed" in warning
+    removing.add(older)  # every one removed as it is read: one error in the end
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        load.load_policy(run)
 
 
 def test_a_checkpoint_without_its_digest_is_unfinished(tiny_run, tmp_path):

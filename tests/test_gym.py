@@ -92,3 +92,31 @@ def test_vector_env_steps_the_jax_env_and_resets_finished_envs_on_the_next_step(
 def test_the_vector_env_refuses_a_seed_list_of_the_wrong_length():
     with pytest.raises(ValueError, match="one seed or 4"):
         UAVLandingVectorEnv(4).reset(seed=[1, 2])
+
+
+def test_an_action_of_another_shape_is_refused():
+    env = UAVLandingEnv(trajectory="linear")
+    env.reset(seed=0)
+    for action in (np.zeros(3), np.zeros(1), np.zeros((1, 2)), 0.5):
+        with pytest.raises(ValueError, match=r"shape \(2,\)"):
+            env.step(action)
+    envs = UAVLandingVectorEnv(4, trajectory="linear")
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(4, 2\)"):
+        envs.step(np.zeros((2, 2)))
+
+
+def test_a_finished_episode_is_not_stepped_on_without_reset():
+    env = UAVLandingEnv(trajectory="linear", max_steps=5)
+    with pytest.raises(gymnasium.error.ResetNeeded, match="reset"):
+        env.step(np.zeros(2, np.float32))
+    env.reset(seed=0)
+    for _ in range(5):
+        *_, terminated, truncated, _ = env.step(np.zeros(2, np.float32))
+    assert truncated and not terminated
+    with pytest.raises(gymnasium.error.ResetNeeded, match="episode has ended"):
+        env.step(np.zeros(2, np.float32))
+    env.reset()
+    assert not any(env.step(np.zeros(2, np.float32))[2:4])  # a new episode steps again
+    with pytest.raises(gymnasium.error.ResetNeeded):
+        UAVLandingVectorEnv(2).step(np.zeros((2, 2), np.float32))

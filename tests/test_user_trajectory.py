@@ -55,12 +55,20 @@ def test_a_missing_or_broken_trajectory_module_is_one_error_line(tmp_path, capsy
     broken.write_text("from uavland_jax import register_trajectory\nregister_trajectory('bad', len, len)\n")
     raising = tmp_path / "raising.py"
     raising.write_text("raise RuntimeError('no such platform')\n")
+    exiting = tmp_path / "exiting.py"
+    exiting.write_text("import sys\nsys.exit(0)\n")
+    interrupted = tmp_path / "interrupted.py"
+    interrupted.write_text("raise SystemExit('stop here')\n")
     cases = [(train_script.main, ["--trajectory-module", str(tmp_path / "nope.py"), "--run-dir", str(tmp_path / "r")],
               "nope.py not found"),
              (train_script.main, ["--trajectory-module", "no_such_module_here", "--run-dir", str(tmp_path / "r")],
               "no_such_module_here not found"),
              (eval_script.main, ["--controller", "pid", "--trajectory-module", str(broken)], "broken.py failed"),
              (eval_script.main, ["--controller", "pid", "--trajectory-module", str(raising)], "RuntimeError: no such"),
+             (eval_script.main, ["--controller", "pid", "--trajectory-module", str(exiting)],
+              "exiting.py failed: SystemExit"),
+             (train_script.main, ["--trajectory-module", str(interrupted), "--run-dir", str(tmp_path / "r")],
+              "interrupted.py failed: SystemExit: stop here"),
              (train_script.main, ["--trajectory", "spiral", "--run-dir", str(tmp_path / "r")], "--trajectory-module")]
     for main, argv, expected in cases:
         with pytest.raises(SystemExit) as exit_:

@@ -12,6 +12,11 @@ and window mixes, dropout, latency, ...). The observation is the 12 readings (Eq
 m/s), the action the env's in [-1, 1] (vx, vy; with action_dims=3 also vz); `terminated` is a
 landing, a crash or an invalid platform, `truncated` the 30 s limit; `info` holds the env's
 metrics (from the true state). The same seed gives the same episodes.
+
+An action of another shape than the action space's is a ValueError. Stepping before `reset()`,
+or `UAVLandingEnv` stepped again after its episode ended, raises `gymnasium.error.ResetNeeded`
+(Gymnasium's own envs only warn there; the steps after a landing or a crash are not the task's,
+so a learner fed them would learn from transitions that never happen).
 """
 
 from __future__ import annotations
@@ -70,6 +75,13 @@ def _jitted(params: EnvParams):
     return uav, jax.jit(uav.reset_from_seed), jax.jit(step)
 
 
+def _checked_action(action, space: spaces.Box) -> jax.Array:
+    action = np.asarray(action, np.float32)
+    if action.shape != space.shape:
+        raise ValueError(f"the action must have shape {space.shape}, got {action.shape}")
+    return jnp.asarray(action)
+
+
 def _info(metrics: dict) -> dict:
     return {k: float(v) for k, v in jax.device_get(metrics).items()}
 
@@ -89,17 +101,21 @@ class UAVLandingEnv(gymnasium.Env):
         self.uav, self._reset, self._step = _jitted(EnvParams(**params))
         self.observation_space = observation_space(self.uav.params)
         self.action_space = action_space(self.uav.params)
-        self._state = None
+        self._state, self._ended = None, False
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self._state = self._reset(jnp.uint32(self.np_random.integers(2**32)))
+        self._state, self._ended = self._reset(jnp.uint32(self.np_random.integers(2**32))), False
         return np.asarray(self._state.obs), _info(self._state.metrics)
 
     def step(self, action):
-        state, terminated, truncated = self._step(self._state, jnp.asarray(action, jnp.float32))
+        if self._state is None or self._ended:
+            raise gymnasium.error.ResetNeeded("the episode has ended: call reset() before stepping again"
+                                              if self._ended else "call reset() before step()")
+        state, terminated, truncated = self._step(self._state, _checked_action(action, self.action_space))
         self._state = state
         obs, reward, terminated, truncated = jax.device_get((state.obs, state.reward, terminated, truncated))
+        self._ended = bool(terminated or truncated)
         return obs, float(reward), bool(terminated), bool(truncated), _info(state.metrics)
 
 
@@ -150,7 +166,10 @@ class UAVLandingVectorEnv(VectorEnv):
         return np.asarray(self._states.obs), _vector_info(jax.device_get(self._states.metrics))
 
     def step(self, actions):
-        self._states, self._finished, out = self._step(self._states, jnp.asarray(actions, jnp.float32), self._finished)
+        if self._states is None:
+            raise gymnasium.error.ResetNeeded("call reset() before step()")
+        self._states, self._finished, out = self._step(self._states, _checked_action(actions, self.action_space),
+                                                       self._finished)
         obs, reward, terminated, truncated, metrics = jax.device_get(out)  # one transfer of everything
         return obs, reward, terminated, truncated, _vector_info(metrics)
 

@@ -29,6 +29,7 @@ from uavland_jax.deploy import numpy_controller as fmt
 from uavland_jax.deploy.c_source import CLibrary, write_c_files
 from uavland_jax.env.dynamics import lag_gain
 from uavland_jax.env.params import EnvParams
+from uavland_jax.files import write_atomically
 from uavland_jax.training.load import SavedPolicy
 
 EXPORTABLE = tuple(name for name, algo in registry.ALGOS.items() if algo.family == "ddpg")
@@ -81,6 +82,18 @@ def controller_bytes(settings: dict, weights: dict[str, np.ndarray]) -> dict[str
     return {fmt.SETTINGS_FILE: json.dumps(settings, indent=1) + "\n", fmt.WEIGHTS_FILE: buffer.getvalue()}
 
 
+def write_controller(folder: Path, files: dict[str, str | bytes]) -> list[Path]:
+    """Writes an exported controller's files into `folder`, each whole (files.write_atomically),
+    and its digest last: a reader never takes a half-written export for a whole one."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / fmt.DIGEST_FILE).unlink(missing_ok=True)  # until the new digest: an unfinished export
+    for name, data in files.items():
+        write_atomically(folder / name, data)
+    write_atomically(folder / fmt.DIGEST_FILE, fmt.digest(files))
+    return [folder / name for name in (*files, fmt.DIGEST_FILE)]
+
+
 def flax_params(layers) -> dict:
     """Table 1's actor parameters (flax) from an exported file's layers."""
     return {"params": {name: {"kernel": jnp.asarray(kernel), "bias": jnp.asarray(bias)}
@@ -90,15 +103,14 @@ def flax_params(layers) -> dict:
 def exported_policy(path: Path) -> SavedPolicy:
     """The JAX controller of the exported controller at `path` (numpy_controller's FormatError if it
     cannot be read): the same code as a checkpoint's, with the file's weights and settings."""
-    settings = fmt.read_settings(path)
-    layers = fmt.read_layers(path, settings)
+    settings, layers = fmt.read(path)
     try:
         env_params = EnvParams(**settings["env"])
         policy = HybridPolicy(env_params, **settings["policy"], kalman=KalmanConfig(**settings["kalman"]))
-        hidden, outputs = settings["actor"]["hidden"], settings["actor"]["output_size"]
+        hidden, sizes = settings["actor"]["hidden"], (settings["actor"]["input_size"], settings["actor"]["output_size"])
     except (KeyError, TypeError, ValueError) as error:
         raise fmt.unfit(path, error) from None
-    if len(layers) != len(ACTOR_LAYERS) or outputs != policy.action_size:
+    if len(layers) != len(ACTOR_LAYERS) or sizes != (policy.actor_input_size, policy.action_size):
         raise fmt.FormatError(f"{path}: the actor is not Table 1's network for this policy")
     actor, params = Actor(hidden=hidden, action_size=policy.action_size), flax_params(layers)
     return SavedPolicy(settings["algo"], lambda env: hybrid_controller(env, policy, lambda x: actor.apply(params, x)),

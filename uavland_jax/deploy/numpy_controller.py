@@ -6,6 +6,8 @@ it can be copied onto a companion computer beside an exported controller's two f
 
     controller.json  settings (format_version, the vehicle, the filter, the policy) and the layers
     controller.npz   the actor's weights, float32
+    digest.json      the SHA-256 of every file export.py wrote, written last: load() uses the two
+                     files above only if they match it, and only if every weight and setting is finite
 
     ctrl = load("pretrained/ddpg")
     state = ctrl.init(first_reading)               # readings: (n, 12), Eq. 1 order, m and m/s
@@ -20,7 +22,11 @@ float32 rounding.
 
 from __future__ import annotations
 
+import hashlib
+import io
 import json
+import math
+import zipfile
 from pathlib import Path
 from typing import NamedTuple
 
@@ -28,7 +34,7 @@ import numpy as np
 
 FORMAT = "uavland_jax controller"
 FORMAT_VERSION = 1
-SETTINGS_FILE, WEIGHTS_FILE = "controller.json", "controller.npz"
+SETTINGS_FILE, WEIGHTS_FILE, DIGEST_FILE = "controller.json", "controller.npz", "digest.json"
 LANDING, TRACKING = 0, 1  # the task, as the env's MODES index it
 F = np.float32
 
@@ -63,56 +69,113 @@ class State(NamedTuple):
     started: np.ndarray  # (n,) bool: a step has been taken since init
 
 
-def read_settings(path) -> dict:
-    """The settings of the exported controller in folder `path` (or of its controller.json)."""
-    path = Path(path)
-    file = path / SETTINGS_FILE if path.is_dir() else path
+def digest(files: dict[str, str | bytes]) -> str:
+    """digest.json's contents for {file name: contents}: the SHA-256 of each file."""
+    data = {name: body.encode() if isinstance(body, str) else body for name, body in files.items()}
+    return json.dumps({name: hashlib.sha256(body).hexdigest() for name, body in sorted(data.items())}, indent=1) + "\n"
+
+
+def read_files(folder) -> dict[str, bytes]:
+    """The bytes of controller.json and controller.npz in `folder`, each matching digest.json."""
+    folder = Path(folder)
+    if not (folder / SETTINGS_FILE).is_file():
+        raise FormatError(f"no exported controller at {folder} (expected {SETTINGS_FILE})")
     try:
-        settings = json.loads(file.read_text())
+        expected = json.loads((folder / DIGEST_FILE).read_text())
+        if not isinstance(expected, dict):
+            raise ValueError("not a table of files")
     except FileNotFoundError:
-        raise FormatError(f"no exported controller at {path} (expected {SETTINGS_FILE})") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise FormatError(f"cannot read {file}: {error}") from None
+        raise FormatError(f"{folder} has no {DIGEST_FILE} (its export did not finish, or an older version wrote "
+                          "it): export the run again with export.py") from None
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise FormatError(f"{folder / DIGEST_FILE} cannot be read ({error})") from None
+    files = {}
+    for name in (SETTINGS_FILE, WEIGHTS_FILE):
+        try:
+            files[name] = (folder / name).read_bytes()
+        except OSError as error:
+            raise FormatError(f"cannot read {folder / name}: {error.strerror or error}") from None
+        if expected.get(name) != hashlib.sha256(files[name]).hexdigest():
+            raise FormatError(f"{folder / name} is damaged: it does not match {DIGEST_FILE}")
+    return files
+
+
+def parse_settings(data: bytes, where) -> dict:
+    """An exported controller's settings from controller.json's bytes (`where` names the file)."""
+    try:
+        settings = json.loads(data)
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise FormatError(f"cannot read {where}: {error}") from None
     if not isinstance(settings, dict) or settings.get("format") != FORMAT:
-        raise FormatError(f"{file} is not an exported uavland_jax controller")
+        raise FormatError(f"{where} is not an exported uavland_jax controller")
     if settings.get("format_version") != FORMAT_VERSION:
-        raise FormatError(f"{file} has format version {settings.get('format_version')}; this version of "
+        raise FormatError(f"{where} has format version {settings.get('format_version')}; this version of "
                           f"uavland_jax reads version {FORMAT_VERSION} (export the run again with export.py)")
+    bad = non_finite(settings)
+    if bad:
+        raise FormatError(f"{where}: the setting {bad} is not finite")
     return settings
 
 
+def non_finite(tree, name="") -> str | None:
+    """The first number in a JSON tree that is NaN or infinite, by its path (None if there is none)."""
+    if isinstance(tree, float) and not math.isfinite(tree):
+        return name
+    children = tree.items() if isinstance(tree, dict) else enumerate(tree) if isinstance(tree, list) else ()
+    for key, child in children:
+        found = non_finite(child, f"{name}.{key}" if name else str(key))
+        if found:
+            return found
+    return None
+
+
 def layers_of(settings: dict, weights, where: str = "the weights") -> list[tuple[np.ndarray, np.ndarray, str]]:
-    """The actor's (kernel, bias, activation) layers, as the settings name them in `weights`."""
+    """The actor's (kernel, bias, activation) layers, as the settings name them in `weights`:
+    finite, chaining from the settings' input size through their hidden width to their output size."""
     try:
         layers = [(np.asarray(weights[layer["kernel"]], F), np.asarray(weights[layer["bias"]], F),
                    layer["activation"]) for layer in settings["actor"]["layers"]]
-        width = settings["actor"]["input_size"]
+        actor = settings["actor"]
+        width, widths = actor["input_size"], [actor["hidden"], actor["output_size"]]
     except (KeyError, TypeError) as error:
         raise FormatError(f"{where}: no {error} in the actor's layers") from None
-    for kernel, bias, activation in layers:
-        if kernel.shape != (width, bias.shape[0]) or activation not in ACTIVATIONS:
-            raise FormatError(f"{where}: the actor's layers do not chain (a {kernel.shape} kernel after width {width})")
-        width = bias.shape[0]
+    if len(layers) != len(widths):
+        raise FormatError(f"{where}: the actor has {len(layers)} layers, its settings {len(widths)}")
+    for (kernel, bias, activation), size in zip(layers, widths):
+        if kernel.shape != (width, size) or bias.shape != (size,) or activation not in ACTIVATIONS:
+            raise FormatError(f"{where}: the actor's layers do not fit its settings (a {kernel.shape} kernel and a "
+                              f"{bias.shape} bias where the sizes make ({width}, {size}))")
+        if not (np.all(np.isfinite(kernel)) and np.all(np.isfinite(bias))):
+            raise FormatError(f"{where}: the actor's weights are not all finite")
+        width = size
     return layers
 
 
-def read_layers(path, settings: dict) -> list[tuple[np.ndarray, np.ndarray, str]]:
-    """The actor's layers from the controller.npz beside `path`."""
-    path = Path(path)
-    file = (path if path.is_dir() else path.parent) / WEIGHTS_FILE
+def parse_layers(data: bytes, settings: dict, where) -> list[tuple[np.ndarray, np.ndarray, str]]:
+    """The actor's layers from controller.npz's bytes (`where` names the file)."""
     try:
-        with np.load(file) as weights:
-            return layers_of(settings, weights, str(file))
-    except (OSError, ValueError) as error:
-        if isinstance(error, FormatError):
-            raise
-        raise FormatError(f"cannot read the actor's weights in {file}: {error}") from None
+        with np.load(io.BytesIO(data)) as weights:
+            return layers_of(settings, weights, str(where))
+    except FormatError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
+        raise FormatError(f"cannot read the actor's weights in {where}: {error}") from None
+
+
+def parse(files: dict[str, bytes], folder) -> tuple[dict, list[tuple[np.ndarray, np.ndarray, str]]]:
+    """(settings, layers) from read_files' bytes of the exported controller in `folder`."""
+    settings = parse_settings(files[SETTINGS_FILE], Path(folder) / SETTINGS_FILE)
+    return settings, parse_layers(files[WEIGHTS_FILE], settings, Path(folder) / WEIGHTS_FILE)
+
+
+def read(folder) -> tuple[dict, list[tuple[np.ndarray, np.ndarray, str]]]:
+    """(settings, layers) of the exported controller in `folder`, verified (FormatError otherwise)."""
+    return parse(read_files(folder), folder)
 
 
 def load(path) -> "NumpyController":
-    """The exported controller in folder `path` (controller.json and controller.npz)."""
-    settings = read_settings(path)
-    layers = read_layers(path, settings)
+    """The exported controller in folder `path` (controller.json and controller.npz, verified)."""
+    settings, layers = read(path)
     try:
         return NumpyController(settings, layers)
     except (KeyError, TypeError, ValueError) as error:

@@ -118,8 +118,8 @@ def load_trajectory_module(spec: str) -> None:
             importlib.import_module(name)
     except ModuleNotFoundError as error:
         raise ValueError(f"trajectory module {spec} not found ({error})") from None
-    except Exception as error:  # whatever the user's code raised, register_trajectory's refusals included
-        first = (str(error).strip().splitlines() or [""])[0]
+    except (Exception, SystemExit) as error:  # whatever the user's code raised or exited with, register_trajectory's
+        first = (str(error).strip().splitlines() or [""])[0]  # refusals included
         raise ValueError(f"trajectory module {spec} failed: {type(error).__name__}: {first}") from None
     _LOADED.add(name)
 

@@ -145,12 +145,17 @@ def load_meta(directory: Path, step: int | None = None) -> tuple[int, dict]:
         step = latest_verified_step(directory)
     else:
         verify(directory, step)
+    return step, read_meta(directory, step)
+
+
+def read_meta(directory: Path, step: int) -> dict:
+    """The meta of checkpoint `step`, already verified (load_meta verifies and reads)."""
     try:
         with _manager(directory, None) as manager:
             meta = manager.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
     except Exception as error:  # orbax raises many kinds; the user needs one line
         raise CheckpointError(f"cannot read the checkpoint in {directory}: {_first_line(error)}") from None
-    return step, meta
+    return meta
 
 
 def load_state(directory: Path, step: int, abstract_state):

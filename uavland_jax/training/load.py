@@ -4,6 +4,7 @@ folder, or one checkpoint) in, the policy and what it was trained with out."""
 from __future__ import annotations
 
 import dataclasses
+import sys
 from pathlib import Path
 from typing import Callable, NamedTuple
 
@@ -13,10 +14,11 @@ from uavland_jax.agents import brax_peers
 from uavland_jax.agents.off_policy import OffPolicyTrainer, TrainState
 from uavland_jax.control.hybrid import HybridPolicy
 from uavland_jax.env import EnvParams
-from uavland_jax.training.checkpoint import CheckpointError, load_meta, load_state
+from uavland_jax.training.checkpoint import CheckpointError, latest_verified_step, load_state, read_meta, verify
 from uavland_jax.training.settings import TrainArgs, abstract_state, args_from_meta, build
 
 POLICIES = ("best", "last")
+READ_ATTEMPTS = 3  # a checkpoint removed under the reader: tries the newest intact one again, this often
 
 
 class SavedPolicy(NamedTuple):
@@ -43,19 +45,32 @@ def resolve(path: Path) -> tuple[Path, int | None]:
     return path, None
 
 
-def _open(path: Path) -> tuple[Path, int, dict, TrainArgs]:
-    """(checkpoints folder, step, meta, saved settings) of the checkpoint at `path`."""
-    directory, step = resolve(path)
-    step, meta = load_meta(directory, step)
-    try:
-        return directory, step, meta, args_from_meta(meta)
-    except ValueError as error:
-        raise CheckpointError(f"cannot use the checkpoint in {directory}: {error}") from None
+def _open(path: Path, read: Callable):
+    """read(checkpoints folder, step, meta, saved settings) of the checkpoint at `path`. Asked for the
+    newest, if the checkpoint is removed while it is read (a run training into that folder keeps its
+    last two), the newest intact one then, with a one-line warning."""
+    directory, asked = resolve(path)
+    for attempt in range(READ_ATTEMPTS):
+        step = asked if asked is not None else latest_verified_step(directory)
+        if asked is not None:
+            verify(directory, step)
+        try:
+            meta = read_meta(directory, step)
+            try:
+                args = args_from_meta(meta)
+            except ValueError as error:
+                raise CheckpointError(f"cannot use the checkpoint in {directory}: {error}") from None
+            return read(directory, step, meta, args)
+        except CheckpointError:
+            if asked is not None or (directory / str(step)).is_dir() or attempt == READ_ATTEMPTS - 1:
+                raise
+        print(f"warning: skipped checkpoint {directory / str(step)}: removed while it was read (a run is training "
+              "into this folder); reading the newest intact one", file=sys.stderr)
 
 
 def restore_training(directory: Path, step: int, args: TrainArgs) -> tuple[OffPolicyTrainer, TrainState]:
     """The trainer `args` build and the state of checkpoint `step` of `directory` (its meta already
-    read, and so verified, by load_meta)."""
+    verified when it was found)."""
     if args.family == "brax":
         raise CheckpointError(f"{directory} holds a Brax run: Brax's own loop cannot resume")
     try:
@@ -68,9 +83,11 @@ def restore_training(directory: Path, step: int, args: TrainArgs) -> tuple[OffPo
 def load_training(path: Path, **overrides) -> tuple[OffPolicyTrainer, TrainState, TrainArgs, dict]:
     """(trainer, state batched over the run's seeds, settings, meta) of an off-policy run's
     checkpoint at `path`; `overrides` replace saved settings (train.py --resume: time budget, devices)."""
-    directory, step, meta, args = _open(path)
-    args = dataclasses.replace(args, **overrides)
-    return (*restore_training(directory, step, args), args, meta)
+    def read(directory, step, meta, args):
+        args = dataclasses.replace(args, **overrides)
+        return (*restore_training(directory, step, args), args, meta)
+
+    return _open(path, read)
 
 
 def load_policy(path: Path, agent: int = 0, which: str = "best") -> SavedPolicy:
@@ -78,7 +95,10 @@ def load_policy(path: Path, agent: int = 0, which: str = "best") -> SavedPolicy:
     Brax run has one agent and its final parameters)."""
     if which not in POLICIES:
         raise ValueError(f"the policy must be one of {POLICIES}, got {which!r}")
-    directory, step, meta, args = _open(path)
+    return _open(path, lambda directory, step, meta, args: _policy(directory, step, meta, args, agent, which))
+
+
+def _policy(directory: Path, step: int, meta: dict, args: TrainArgs, agent: int, which: str) -> SavedPolicy:
     if args.family == "brax":
         env_params = brax_peers.env_params(args.algo, args.env_params())
         state = load_state(directory, step, jax.eval_shape(lambda: brax_peers.policy_template(args.algo)))
