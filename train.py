@@ -12,8 +12,9 @@ import dataclasses
 import json
 import sys
 import time
+from pathlib import Path
 
-from uavland_jax import distributed
+from uavland_jax import distributed, supervisor
 from uavland_jax.checks import require, require_memory, require_room
 from uavland_jax.cli import fail, parse
 from uavland_jax.env import UAVLanding
@@ -42,16 +43,37 @@ def parse_args(argv=None) -> TrainArgs:
 def main(argv=None) -> int:
     args = parse_args(argv)
     try:
-        distributed.initialize(*distributed.settings(args.coordinator, args.num_processes, args.process_id))
+        processes = distributed.settings(args.coordinator, args.num_processes, args.process_id, args.peer_timeout_s)
     except ValueError as error:
         fail(str(error))
-    except Exception as error:  # jax.distributed's own (an unreachable coordinator, a timeout)
+    coordinator, num_processes, process_id = processes
+    if num_processes > 1 and not supervisor.is_worker():  # the work runs in a child that cannot end natively
+        command = [sys.executable, str(Path(__file__).resolve()), *(sys.argv[1:] if argv is None else argv)]
+        return supervisor.supervise(command, process_id, coordinator, args.peer_timeout_s)
+    if num_processes > 1:
+        supervisor.become_worker()
+    try:
+        distributed.initialize(*processes, timeout_s=args.peer_timeout_s)
+    except Exception as error:  # jax.distributed's own, where it raises (a malformed address)
         fail(f"cannot join the run's other processes: {str(error).strip().splitlines()[0]}")
+    if num_processes > 1:
+        supervisor.joined()
     try:
         return run(args)
     except SystemExit:
         distributed.stop_before_start()  # a process that stops before training stops the others too
         raise
+    except Exception as error:
+        if num_processes == 1:
+            raise
+        # A peer lost mid-run fails this process's next collective; it stops at once, and so the others.
+        supervisor.stop(f"process {process_id} stopped: {first_line(error)}; every process of the run stops"
+                        + (f", {kept(args.run_dir / 'checkpoints', loop.SAVE_FAILED)}" if process_id == 0 else ""),
+                        error)
+
+
+def first_line(error: Exception) -> str:
+    return f"{type(error).__name__}: {(str(error).strip().splitlines() or [''])[0]}"
 
 
 def run(args: TrainArgs) -> int:

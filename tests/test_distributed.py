@@ -5,6 +5,7 @@ import os
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import jax
@@ -14,7 +15,7 @@ import pytest
 from conftest import TINY
 from scripts import train_script
 from uavland_jax import distributed
-from uavland_jax.training.checkpoint import latest_step, steps
+from uavland_jax.training.checkpoint import latest_step, newest_intact, steps
 from uavland_jax.training.load import load_training
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,17 +35,19 @@ def free_port() -> int:
 CACHE = jax.config.jax_compilation_cache_dir  # conftest's: the resumed processes reuse the first ones' programs
 
 
-def launch(args, devices=1):
+def launch(args, devices=1, tmp=None):
+    """train.py in a process of its own (`tmp`: its temporary folder, where a worker's log goes)."""
     env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}",
-               JAX_COMPILATION_CACHE_DIR=CACHE, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0.5")
+               JAX_COMPILATION_CACHE_DIR=CACHE, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0.5",
+               **({"TMPDIR": str(tmp)} if tmp else {}))
     return subprocess.Popen([sys.executable, str(ROOT / "train.py"), *args], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def two_processes(args, extra=((), ())):
+def two_processes(args, extra=((), ()), tmp=None):
     port = free_port()
     return [launch(args + ["--coordinator", f"localhost:{port}", "--num-processes", "2", "--process-id", str(i),
-                           *extra[i]]) for i in range(2)]
+                           *extra[i]], tmp=tmp) for i in range(2)]
 
 
 def own_lines(text):
@@ -81,6 +84,46 @@ def test_two_processes_train_as_one_process_with_two_devices(tmp_path):
         np.testing.assert_allclose(np.asarray(y, np.float64), np.asarray(x, np.float64), rtol=1e-6, atol=1e-7)
     np.testing.assert_allclose(b.runner.env_state.pipeline_state.uav_pos, a.runner.env_state.pipeline_state.uav_pos,
                                rtol=1e-6, atol=1e-6)
+
+
+def native_free(err: str) -> list[str]:
+    """The error lines of a process's stderr, which holds no traceback and no native stack."""
+    assert "Traceback" not in err and "Check failure" not in err and " @ 0x" not in err, err[-3000:]
+    return [line for line in err.splitlines() if line.startswith("error:")]
+
+
+@pytest.mark.slow
+def test_a_process_whose_peers_never_start_stops_in_one_line(tmp_path):
+    start = time.monotonic()
+    job = launch(TINY + ["--run-dir", str(tmp_path / "run"), "--coordinator", f"localhost:{free_port()}",
+                         "--num-processes", "2", "--process-id", "0", "--peer-timeout-s", "5"], tmp=tmp_path)
+    rc, _, err = finish(job)
+    (line,) = native_free(err)
+    assert rc == 1 and "cannot join the run's other processes within 5 s" in line, err[-2000:]
+    log = Path(line.rsplit("its log: ", 1)[1])
+    assert log.parent == tmp_path and "DEADLINE_EXCEEDED" in log.read_text()  # the native report, where the line says
+    assert time.monotonic() - start < 120  # 5 s, after two interpreters' start-up (not a speed test: a bound)
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("victim", [0, 1])
+def test_a_process_that_loses_its_peer_mid_run_stops_in_one_line(victim, tmp_path):
+    """kill -9 of one process of a training run: the other ends within seconds, one error line, exit 1;
+    the checkpoint written before is intact."""
+    run = tmp_path / "run"
+    jobs = two_processes(FLAGS + ["--run-dir", str(run), "--total-steps", "100000", "--peer-timeout-s", "30"],
+                         tmp=tmp_path)
+    deadline = time.monotonic() + 240
+    while newest_intact(run / "checkpoints")[0] is None and time.monotonic() < deadline:  # a checkpoint is written
+        time.sleep(0.5)
+    jobs[victim].kill()
+    killed = time.monotonic()
+    rc, _, err = finish(jobs[1 - victim])
+    (line,) = native_free(err)
+    assert rc == 1 and f"process {1 - victim} " in line, err[-2000:]
+    assert time.monotonic() - killed < 60  # within the 30 s heartbeat at most; a closed connection is seen at once
+    assert newest_intact(run / "checkpoints")[0] is not None
 
 
 @pytest.mark.slow

@@ -21,12 +21,14 @@ from jax.experimental import multihost_utils
 # The standard variables; a flag wins over its variable.
 ENV_VARS = {"coordinator": "JAX_COORDINATOR_ADDRESS", "num_processes": "JAX_NUM_PROCESSES",
             "process_id": "JAX_PROCESS_ID"}
-INIT_TIMEOUT_S = 120  # how long a process waits for the others to join
 
 
-def settings(coordinator: str | None, num_processes: int | None, process_id: int | None) -> tuple:
+def settings(coordinator: str | None, num_processes: int | None, process_id: int | None,
+             peer_timeout_s: float = 60) -> tuple:
     """(coordinator, num_processes, process_id) from the flags, else the environment; ValueError if
     they do not describe a run of several processes or one."""
+    if not 1 <= peer_timeout_s < float("inf"):
+        raise ValueError(f"--peer-timeout-s must be at least 1 second, got {peer_timeout_s}")
     given = dict(coordinator=coordinator, num_processes=num_processes, process_id=process_id)
     for name, var in ENV_VARS.items():
         if given[name] is None and os.environ.get(var):
@@ -50,12 +52,15 @@ def settings(coordinator: str | None, num_processes: int | None, process_id: int
     return coordinator, num_processes, process_id
 
 
-def initialize(coordinator: str | None, num_processes: int, process_id: int) -> None:
-    """Joins the run's other processes (a no-op for one process). Call before any JAX computation."""
+def initialize(coordinator: str | None, num_processes: int, process_id: int, timeout_s: float = 60) -> None:
+    """Joins the run's other processes (a no-op for one process). Call before any JAX computation.
+    A process waits `timeout_s` for the others to join, and as long for a silent one (its heartbeat)."""
     if num_processes == 1:
         return
     jax.config.update("jax_cpu_collectives_implementation", "gloo")  # cross-process collectives on CPU
-    jax.distributed.initialize(coordinator, num_processes, process_id, initialization_timeout=INIT_TIMEOUT_S)
+    seconds = max(1, round(timeout_s))
+    jax.distributed.initialize(coordinator, num_processes, process_id, initialization_timeout=seconds,
+                               heartbeat_timeout_seconds=seconds)
 
 
 def is_primary() -> bool:

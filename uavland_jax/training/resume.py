@@ -19,7 +19,8 @@ from uavland_jax.training.load import restore_training
 from uavland_jax.training.settings import TrainArgs, abstract_state, args_from_meta, build
 
 # What a --resume invocation may set: where the run is, this invocation's time, devices and processes.
-RESUMABLE = {"run_dir", "resume", "time_budget", "devices", "coordinator", "num_processes", "process_id"}
+RESUMABLE = {"run_dir", "resume", "time_budget", "devices", "coordinator", "num_processes", "process_id",
+             "peer_timeout_s"}
 
 
 def restore(cli: TrainArgs) -> tuple[TrainArgs, OffPolicyTrainer, TrainState, dict]:

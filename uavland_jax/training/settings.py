@@ -91,6 +91,8 @@ class TrainArgs:
     else 1)"""
     process_id: int | None = None
     """this process's index in [0, --num-processes) (default: $JAX_PROCESS_ID); process 0 writes the run folder"""
+    peer_timeout_s: float = 60.0
+    """seconds a process waits for the others to join, and for one that falls silent, before every process stops"""
     eval_every: int = 20
     """epochs between landing evaluations"""
     eval_episodes: int = 64
