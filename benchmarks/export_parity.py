@@ -79,8 +79,11 @@ def main(argv=None) -> int:
     episodes = 25 if args.quick else args.episodes
     start = time.perf_counter()
 
-    saved = exported_policy(args.policy_file)
-    controller = numpy_controller.load(args.policy_file)
+    try:
+        saved, controller = exported_policy(args.policy_file), numpy_controller.load(args.policy_file)
+    except numpy_controller.FormatError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     with tempfile.TemporaryDirectory() as tmp:
         c_source.write_c_files(Path(tmp), controller)
         lib, size = c_source.CLibrary(Path(tmp)), c_source.object_size(Path(tmp))

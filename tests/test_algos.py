@@ -13,10 +13,10 @@ from scripts import eval_script
 from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import registry
 from uavland_jax.agents.critic_state import critic_input_size
-from uavland_jax.agents.ddpg.agent import landing_reward
 from uavland_jax.agents.ddpg.losses import td3_critic_loss
 from uavland_jax.agents.dqn import ActionSet, DQNConfig
 from uavland_jax.agents.off_policy import OffPolicyTrainer, Transition
+from uavland_jax.agents.rewards import RewardSettings
 from uavland_jax.control import HybridPolicy, KalmanConfig, pid_controller, pid_kf_controller
 from uavland_jax.control.hybrid import vz_to_actor
 from uavland_jax.control.kalman import kalman_init
@@ -250,7 +250,7 @@ def test_speed_shaping_pays_descending_not_hovering_low():
     def reward(height, vz, shaping):
         placed = sim.replace(uav_pos=sim.plat_pos.at[2].set(height), uav_vel=jnp.array([0.0, 0.0, vz]))
         stepped = env.step(state.replace(pipeline_state=placed), env.velocity_to_action(jnp.array([0.0, 0.0, vz])))
-        return float(landing_reward(stepped, env.params, 1000.0, 100.0, shaping))
+        return float(RewardSettings(descent_shaping=shaping).landing_reward(stepped, env.params))
 
     assert reward(0.5, 0.0, "height") > reward(4.5, 0.0, "height") + 5.0
     assert reward(0.5, 0.0, "speed") == pytest.approx(reward(4.5, 0.0, "speed"), abs=0.5)

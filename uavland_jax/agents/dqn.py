@@ -28,9 +28,10 @@ import numpy as np
 import optax
 from flax import struct
 
-from uavland_jax.agents.ddpg.agent import DESCENT_SHAPINGS, MAX_LR, decaying, landing_reward, require_rewards
+from uavland_jax.agents.ddpg.agent import MAX_LR, decaying
 from uavland_jax.agents.ddpg.losses import soft_update
 from uavland_jax.agents.off_policy import Agent
+from uavland_jax.agents.rewards import RewardSettings
 from uavland_jax.checks import require
 from uavland_jax.control.hybrid import INPUT_SCALE, HybridPolicy, vz_to_actor
 from uavland_jax.control.kalman import KalmanConfig
@@ -43,7 +44,7 @@ HIERARCHIES = ("single", "multi")
 
 
 @dataclasses.dataclass(frozen=True)
-class DQNConfig:
+class DQNConfig(RewardSettings):
     """Hyperparameters of the DQN baselines."""
 
     hierarchy: Literal[HIERARCHIES] = "single"
@@ -66,15 +67,6 @@ class DQNConfig:
     """... and at its end"""
     epsilon_decay_steps: int | None = 1_000_000
     """env steps over which epsilon decays (None: the whole run)"""
-    landing_bonus: float = 1000.0
-    """the landing reward's bonus for touching down"""
-    crash_penalty: float = 100.0
-    """the landing reward's penalty for touching the ground off the platform"""
-    descent_shaping: Literal[DESCENT_SHAPINGS] = "speed"
-    """the landing reward's pay while aligned: for being low (height), for descending (speed), or for
-    descending no faster than half the height per second (glide)"""
-    reward_scale: float = 1.0
-    """both rewards are multiplied by this (the Huber loss is quadratic only within 1 of the target)"""
 
     def validate(self) -> None:
         require(self.hierarchy in HIERARCHIES, f"hierarchy must be one of {HIERARCHIES}, got {self.hierarchy!r}")
@@ -85,7 +77,7 @@ class DQNConfig:
         require(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
         require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
         require(0 <= self.epsilon_end <= 1 and 0 <= self.epsilon_start <= 1, "epsilon must be in [0, 1]")
-        require_rewards(self.landing_bonus, self.crash_penalty, self.descent_shaping, self.reward_scale)
+        self.validate_rewards()
         require(self.epsilon_decay_steps is not None and self.epsilon_decay_steps >= 1,
                 "epsilon_decay_steps must be positive (the registry sets it to the run's length)")
 
@@ -176,7 +168,7 @@ def make_agent(config: DQNConfig, env_params: EnvParams, kalman: KalmanConfig = 
     def reward(stepped):
         """(Eq. 3, landing reward) and their discounts (a crash ends both; a landing the second)."""
         crash, landing = stepped.metrics["crash"], stepped.metrics["success"]
-        shaped = landing_reward(stepped, env_params, c.landing_bonus, c.crash_penalty, c.descent_shaping)
+        shaped = c.landing_reward(stepped, env_params)
         rewards = c.reward_scale * jnp.stack([stepped.reward, shaped], -1)
         return rewards, jnp.stack([1.0 - crash, 1.0 - crash - landing], -1)
 

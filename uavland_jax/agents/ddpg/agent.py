@@ -17,19 +17,14 @@ from uavland_jax.agents.critic_state import critic_input_size
 from uavland_jax.agents.ddpg.losses import actor_loss, critic_loss, soft_update, td3_critic_loss
 from uavland_jax.agents.ddpg.networks import Actor, Critic
 from uavland_jax.agents.off_policy import Agent
+from uavland_jax.agents.rewards import RewardSettings
 from uavland_jax.checks import require
 from uavland_jax.control.hybrid import FILTERS, VERTICALS, HybridPolicy
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env.params import EnvParams
 
 TERMINALS = ("none", "crash", "both")
-REWARDS = ("env", "landing")
-# The "landing" reward (for a vertical the actor flies; see docs/modelling.md): Eq. 3, a descent
-# reward while aligned (DESCENT_SHAPINGS), a landing bonus and a crash penalty (the configs'
-# landing_bonus, crash_penalty). "height": up to 10 a step for being low; "speed": 10 a step per
-# m/s of descent; "glide": the same, for descent up to half the height per second (Table 2's slope).
-DESCENT_SHAPINGS = ("height", "speed", "glide")
-DESCENT_REWARD = 10.0
+REWARDS = ("env", "landing")  # what the critic learns from (agents/rewards.py)
 GOLDEN = 0.6180339887  # spreads the guided envs evenly over any part of the batch (a trajectory group, a shard)
 MAX_LR = 1.0  # Adam steps each weight by about the learning rate: beyond 1 a 30-unit network only diverges
 # The paper's variant of the hybrid (train.py --faithful): memoryless raw readings, a symmetric
@@ -38,7 +33,7 @@ FAITHFUL_CHANGES = dict(filter="none", asymmetric=False, vertical_priority=False
 
 
 @dataclasses.dataclass(frozen=True)
-class DDPGConfig:
+class DDPGConfig(RewardSettings):
     """Hyperparameters of DDPG (§3.2) and of what the actor and critic see."""
 
     hidden: int = 30
@@ -69,16 +64,6 @@ class DDPGConfig:
     """who flies vz: Table 2 (rules), a fixed descent when aligned (fixed), or the actor"""
     reward: Literal[REWARDS] = "env"
     """env (Eq. 3) or landing (Eq. 3 with descent shaping, landing bonus, crash penalty)"""
-    landing_bonus: float = 1000.0
-    """the landing reward's bonus for touching down"""
-    crash_penalty: float = 100.0
-    """the landing reward's penalty for touching the ground off the platform"""
-    descent_shaping: Literal[DESCENT_SHAPINGS] = "speed"
-    """the landing reward's pay while aligned: for being low (height), for descending (speed), or for
-    descending no faster than half the height per second (glide)"""
-    reward_scale: float = 1.0
-    """the learning reward is multiplied by this (the landing reward's 1000s make Q values a small
-    critic grows slowly into)"""
     twin_critics: bool = False
     """TD3: two critics, the target takes their minimum"""
     policy_delay: int = 1
@@ -96,7 +81,7 @@ class DDPGConfig:
         require(self.vertical in VERTICALS, f"vertical must be one of {VERTICALS}, got {self.vertical!r}")
         require(self.terminal in TERMINALS, f"terminal must be one of {TERMINALS}, got {self.terminal!r}")
         require(self.reward in REWARDS, f"reward must be one of {REWARDS}, got {self.reward!r}")
-        require_rewards(self.landing_bonus, self.crash_penalty, self.descent_shaping, self.reward_scale)
+        self.validate_rewards()
         require(self.policy_delay >= 1, f"policy_delay must be positive, got {self.policy_delay}")
         require(self.target_noise >= 0 and self.target_noise_clip >= 0, "target noise must be >= 0")
         require(not self.guide or self.vertical == "actor", "guide is a curriculum for the actor's vz: it needs"
@@ -126,27 +111,6 @@ def decaying(env_steps, start: float, end: float, decay_steps: int):
     """Linear decay from `start` to `end` over `decay_steps` env steps, then flat."""
     frac = jnp.minimum(env_steps / decay_steps, 1.0)
     return start + frac * (end - start)
-
-
-def landing_reward(stepped, params: EnvParams, bonus: float, crash: float, shaping: str):
-    """Eq. 3 with descent shaping, a landing bonus and a crash penalty (the "landing" reward).
-    Paid for being low, hovering low earns as much as landing; paid for descending, it does not."""
-    m = stepped.metrics
-    if shaping == "height":
-        pay = 1.0 - jnp.clip(m["height"] / params.start_altitude, 0.0, 1.0)
-    else:
-        pay = jnp.maximum(-stepped.pipeline_state.uav_vel[..., 2], 0.0)  # m/s of descent
-        if shaping == "glide":  # a faster final approach earns nothing more
-            pay = jnp.minimum(pay, 0.5 * m["height"])
-    return (stepped.reward + DESCENT_REWARD * (m["dist"] < params.land_dist) * pay
-            + bonus * m["success"] - crash * m["crash"])
-
-
-def require_rewards(bonus: float, crash: float, shaping: str, scale: float) -> None:
-    """Checks the landing reward's settings and the reward scale (both families' configs hold them)."""
-    require(bonus >= 0 and crash >= 0, "landing_bonus and crash_penalty must be >= 0")
-    require(shaping in DESCENT_SHAPINGS, f"descent_shaping must be one of {DESCENT_SHAPINGS}, got {shaping!r}")
-    require(scale > 0, f"reward_scale must be positive, got {scale}")
 
 
 def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig = KalmanConfig()) -> Agent:
@@ -194,7 +158,7 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
         if c.reward == "env":
             r = stepped.reward
         else:
-            r = landing_reward(stepped, env_params, c.landing_bonus, c.crash_penalty, c.descent_shaping)
+            r = c.landing_reward(stepped, env_params)
         return c.reward_scale * r, 1.0 - terminal
 
     def update(state: DDPGState, batch, key):
