@@ -37,23 +37,25 @@ def parse_args(argv=None) -> TrainArgs:
         default = TrainArgs()
     args = parse(TrainArgs, argv, prog="train.py", default=default)
     # Files are recorded by absolute path, so eval.py and --resume find them from any folder.
-    return dataclasses.replace(args, trajectory_module=tuple(map(trajectory_module_name, args.trajectory_module)))
+    modules = tuple(map(trajectory_module_name, args.env.trajectory_module))
+    return dataclasses.replace(args, env=dataclasses.replace(args.env, trajectory_module=modules))
 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
     try:
-        processes = distributed.settings(args.coordinator, args.num_processes, args.process_id, args.peer_timeout_s)
+        p = args.processes
+        processes = distributed.settings(p.coordinator, p.num_processes, p.process_id, p.peer_timeout_s)
     except ValueError as error:
         fail(str(error))
     coordinator, num_processes, process_id = processes
     if num_processes > 1 and not supervisor.is_worker():  # the work runs in a child that cannot end natively
         command = [sys.executable, str(Path(__file__).resolve()), *(sys.argv[1:] if argv is None else argv)]
-        return supervisor.supervise(command, process_id, coordinator, args.peer_timeout_s)
+        return supervisor.supervise(command, process_id, coordinator, args.processes.peer_timeout_s)
     if num_processes > 1:
         supervisor.become_worker()
     try:
-        distributed.initialize(*processes, timeout_s=args.peer_timeout_s)
+        distributed.initialize(*processes, timeout_s=args.processes.peer_timeout_s)
     except Exception as error:  # jax.distributed's own, where it raises (a malformed address)
         fail(f"cannot join the run's other processes: {str(error).strip().splitlines()[0]}")
     if num_processes > 1:
@@ -86,7 +88,7 @@ def run(args: TrainArgs) -> int:
         require(args.family != "brax" or not distributed.multi_process(),
                 f"--algo {args.algo} runs Brax's own loop, in one process")
         if args.family == "brax":  # checked here; loop.fit_brax builds the env from the same mix
-            args.validate(), args.env_params()
+            args.validate(), args.env.params()
             trainer = eval_env = None
         else:
             trainer, eval_env = build(args)  # checks the settings, once
@@ -108,7 +110,9 @@ def run(args: TrainArgs) -> int:
 
 def start(cli: TrainArgs) -> None:
     """Every process ready, with the same flags (one line and exit 2 on every process otherwise)."""
-    same = dataclasses.replace(cli, coordinator=None, num_processes=None, process_id=None)  # flags or variables
+    # Each process's own (or its variables'): its id, and the others as each was given them.
+    same = dataclasses.replace(cli, processes=dataclasses.replace(cli.processes, coordinator=None, num_processes=None,
+                                                                  process_id=None))
     error = distributed.agree(True, json.dumps(jsonable(dataclasses.asdict(same))))
     if error:
         fail(error)

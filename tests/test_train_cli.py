@@ -1,6 +1,7 @@
 """train.py end to end on tiny runs: bad input, checkpoints, resume, non-finite losses; eval.py
 on the checkpoint."""
 
+import dataclasses
 import json
 
 import jax
@@ -15,7 +16,7 @@ from uavland_jax.training import build, fit, run_dir_saver
 from uavland_jax.training.checkpoint import latest_step
 from uavland_jax.training.load import load_policy, load_training
 from uavland_jax.training.loop import NON_FINITE
-from uavland_jax.training.settings import TrainArgs, args_from_meta, run_meta
+from uavland_jax.training.settings import GROUPS, TrainArgs, args_from_meta, run_meta
 
 pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
 
@@ -120,11 +121,21 @@ def test_saved_settings_rebuild_the_same_args(algo):
     them, for every family's config (a list would otherwise differ from the tuple default), and
     another version's defaults of the family the run did not use do not stop it loading."""
     args = TrainArgs.defaults(algo)
-    meta = json.loads(json.dumps(run_meta(args, args.env_params())))
+    meta = json.loads(json.dumps(run_meta(args, args.env.params())))
     assert args_from_meta(meta) == args
     # The other family's saved settings never shaped the run: other defaults then still load.
     other = "dqn" if args.family == "ddpg" else "ddpg"
     meta["args"][other]["gamma"] = 0.5
+    assert args_from_meta(meta) == args
+
+
+def test_settings_saved_before_they_were_grouped_still_load():
+    """A checkpoint of the version whose env, filter and process settings were TrainArgs' own fields."""
+    args = TrainArgs.defaults("ddpg")
+    args = dataclasses.replace(args, env=dataclasses.replace(args.env, noise_std=(1.0,), trajectory="linear"))
+    meta = json.loads(json.dumps(run_meta(args, args.env.params())))
+    for group in GROUPS:
+        meta["args"].update(meta["args"].pop(group))
     assert args_from_meta(meta) == args
 
 

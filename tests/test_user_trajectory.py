@@ -34,7 +34,7 @@ def test_a_trajectory_module_is_trained_on_recorded_and_found_again(tmp_path, ca
     argv = tiny + ["--trajectory-module", str(module), "--trajectory", "figure8", "--run-dir", str(run)]
     assert train_script.main(argv) == 0
     meta = json.loads(next((run / "checkpoints").glob("*/meta/metadata")).read_text())
-    assert meta["args"]["trajectory_module"] == [str(module.resolve())]
+    assert meta["args"]["env"]["trajectory_module"] == [str(module.resolve())]
     assert "figure8" in (run / "metrics.jsonl").read_text()  # the in-training evaluation flew it
     # eval.py imports the run's module itself; the PIDs fly Table A1's random1 row on it.
     out = tmp_path / "out"

@@ -100,10 +100,11 @@ def load_policy(path: Path, agent: int = 0, which: str = "best") -> SavedPolicy:
 
 def _policy(directory: Path, step: int, meta: dict, args: TrainArgs, agent: int, which: str) -> SavedPolicy:
     if args.family == "brax":
-        env_params = brax_peers.env_params(args.algo, args.env_params())
+        env_params = brax_peers.env_params(args.algo, args.env.params())
         state = load_state(directory, step, jax.eval_shape(lambda: brax_peers.policy_template(args.algo)))
         settings = {k: v for k, v in brax_peers.settings(args.algo).items() if k != "network_factory"}
-        return SavedPolicy(args.algo, lambda env: brax_peers.brax_controller(args.algo, state, env, args.kalman()),
+        kalman = args.kalman.config()
+        return SavedPolicy(args.algo, lambda env: brax_peers.brax_controller(args.algo, state, env, kalman),
                            settings, env_params, directory.parent, meta)
     if not 0 <= agent < args.num_seeds:
         raise ValueError(f"--agent must be in [0, {args.num_seeds}), got {agent}")

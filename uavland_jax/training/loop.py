@@ -206,7 +206,7 @@ def fit_brax(args: TrainArgs, on_eval: Callable[[dict], None]) -> tuple[dict, ob
     on raw readings or on our filter's estimate (the --algo's perception). on_eval(record) at each
     of Brax's greedy evaluations on the training mix: env steps, wall and training seconds, landing
     (%) per trajectory. Returns (the final policy as a checkpoint's state, the env params it trained on)."""
-    env, began = UAVLanding(brax_peers.env_params(args.algo, args.env_params())), time.perf_counter()
+    env, began = UAVLanding(brax_peers.env_params(args.algo, args.env.params())), time.perf_counter()
 
     def on_brax_eval(record):
         on_eval(dict(env_steps=record["step"], wall_s=time.perf_counter() - began, train_s=record["train_s"],
@@ -216,5 +216,5 @@ def fit_brax(args: TrainArgs, on_eval: Callable[[dict], None]) -> tuple[dict, ob
     progress = brax_peers.timed_progress(env.trajectory_names, float("inf"), float("inf"), on_brax_eval)
     overrides = {} if args.num_envs == TrainArgs.num_envs else dict(num_envs=args.num_envs)  # else Brax's settings'
     _, params, _ = brax_peers.train(args.algo, env, args.total_steps, num_evals, seed=args.seed, num_eval_envs=256,
-                                    progress=progress, kalman=args.kalman(), **overrides)
+                                    progress=progress, kalman=args.kalman.config(), **overrides)
     return brax_peers.policy_state(params), env.params

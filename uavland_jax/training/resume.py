@@ -16,11 +16,11 @@ from uavland_jax.checks import require_room
 from uavland_jax.files import write_atomically
 from uavland_jax.training.checkpoint import CheckpointError, load_meta, set_aside, state_bytes, steps
 from uavland_jax.training.load import restore_training
-from uavland_jax.training.settings import TrainArgs, abstract_state, args_from_meta, build
+from uavland_jax.training.settings import GROUPS, TrainArgs, abstract_state, args_from_meta, build
 
 # What a --resume invocation may set: where the run is, this invocation's time, devices and processes.
-RESUMABLE = {"run_dir", "resume", "time_budget", "devices", "coordinator", "num_processes", "process_id",
-             "peer_timeout_s"}
+RESUMABLE = {"run_dir", "resume", "time_budget", "devices", "processes"}
+UNPREFIXED = {"replay", *GROUPS}  # TrainArgs' groups whose flags have no prefix
 
 
 def restore(cli: TrainArgs) -> tuple[TrainArgs, OffPolicyTrainer, TrainState, dict]:
@@ -72,7 +72,7 @@ def changed_flags(cli: TrainArgs, saved: TrainArgs) -> list[str]:
             continue
         given, default, kept = (getattr(a, field.name) for a in (cli, defaults, saved))
         if dataclasses.is_dataclass(given):
-            prefix = "" if field.name == "replay" else f"{field.name}."
+            prefix = "" if field.name in UNPREFIXED else f"{field.name}."
             changed += [f"--{prefix}{f.name.replace('_', '-')}" for f in dataclasses.fields(given)
                         if getattr(given, f.name) != getattr(default, f.name)
                         and getattr(given, f.name) != getattr(kept, f.name)]

@@ -34,20 +34,9 @@ ALGO_HELP = ("; ".join(f"{name}: {algo.about}" for name, algo in registry.ALGOS.
 
 
 @dataclasses.dataclass(frozen=True)
-class TrainArgs:
-    """Train a tracking-and-landing policy; by default the paper's hybrid (§3): DDPG flies vx, vy, Table 2 flies vz."""
+class EnvMix:
+    """the training episodes (each draws its task, trajectory, sigma, window and wind from these) and the vehicle"""
 
-    algo: Annotated[AlgoName, tyro.conf.arg(help=ALGO_HELP)] = "ddpg"
-    num_envs: int = 256
-    """parallel environments per agent"""
-    total_steps: int = 4_000_000
-    """env steps per agent (all envs together)"""
-    time_budget: float | None = None
-    """seconds: stop at the first epoch past this (the run is then not step-reproducible)"""
-    seed: int = 0
-    """seed of the networks, the envs and the exploration"""
-    num_seeds: int = 1
-    """independent agents trained at once in one vmapped jit"""
     trajectory: str = "all"
     """platform trajectory: 'all' mixes the paper's four per episode (linear, circular, random1, random2), or one
     trajectory by name (yours with --trajectory-module)"""
@@ -68,22 +57,44 @@ class TrainArgs:
     """the vehicle: point_mass (first-order velocity lag) or attitude (tilt loop, tilt and thrust bounds)"""
     command_delay: int = 0
     """steps between a velocity command and the vehicle acting on it"""
+
+    def params(self, action_dims: int = 3) -> EnvParams:
+        """The env's parameters for this mix (a user's trajectory modules imported first, so that
+        EnvParams knows their names)."""
+        for module in self.trajectory_module:
+            load_trajectory_module(module)
+        trajectory = PAPER_TRAJECTORIES if self.trajectory == "all" else (self.trajectory,)
+        return EnvParams(mode=self.task, action_dims=action_dims, trajectory=trajectory,
+                         noise_std=self.noise_std, window_len=self.window_len, wind_speed=self.wind_speed,
+                         gust_intensity=self.gust_intensity, plant=self.plant, command_delay=self.command_delay)
+
+
+@dataclasses.dataclass(frozen=True)
+class FilterSettings:
+    """what the Kalman filter knows and estimates"""
+
     disturbance_std: float | None = None
     """the filter also estimates the UAV's unexplained horizontal acceleration (wind) and the controller cancels
     it: how fast it may change, m/s^2 per sqrt(s) (None: not estimated)"""
-    faithful: bool = False
-    """the paper's DDPG variant (sets the --ddpg.filter, .asymmetric and .vertical-priority defaults)"""
     filter_priors: bool = True
     """the filter knows the UAV starts at rest at 5 m and the platform's top is at z = 0"""
     noise_inflation: float = KalmanConfig.noise_inflation
     """the filter's measurement sigma is this times its online estimate of the sensor's sigma"""
-    trajectory_groups: bool = False
-    """env slots grouped by trajectory: each slot flies one trajectory of the mix, in equal shares, and computes only
-    it (faster env steps; each trajectory's share of env steps is then exact, not drawn per episode)"""
-    steps_per_epoch: int = 100
-    """vectorised env steps per jitted epoch"""
-    devices: int | None = None
-    """devices to split the envs and minibatches over (default: all of jax.devices(), every process's)"""
+
+    def config(self) -> KalmanConfig:
+        kalman = KalmanConfig(noise_inflation=self.noise_inflation, disturbance_std=self.disturbance_std)
+        return kalman if self.filter_priors else dataclasses.replace(kalman, known_start=False, platform_top=None)
+
+    def validate(self) -> None:
+        require(self.noise_inflation > 0, f"--noise-inflation must be positive, got {self.noise_inflation}")
+        require(self.disturbance_std is None or 0 < self.disturbance_std < float("inf"),
+                f"--disturbance-std must be positive, got {self.disturbance_std}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Processes:
+    """a run over several processes (hosts), each stepping its share of the envs"""
+
     coordinator: str | None = None
     """a run over several processes (hosts): process 0's HOST:PORT (default: $JAX_COORDINATOR_ADDRESS)"""
     num_processes: int | None = None
@@ -93,6 +104,35 @@ class TrainArgs:
     """this process's index in [0, --num-processes) (default: $JAX_PROCESS_ID); process 0 writes the run folder"""
     peer_timeout_s: float = 60.0
     """seconds a process waits for the others to join, and for one that falls silent, before every process stops"""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainArgs:
+    """Train a tracking-and-landing policy; by default the paper's hybrid (§3): DDPG flies vx, vy, Table 2 flies vz."""
+
+    algo: Annotated[AlgoName, tyro.conf.arg(help=ALGO_HELP)] = "ddpg"
+    num_envs: int = 256
+    """parallel environments per agent"""
+    total_steps: int = 4_000_000
+    """env steps per agent (all envs together)"""
+    time_budget: float | None = None
+    """seconds: stop at the first epoch past this (the run is then not step-reproducible)"""
+    seed: int = 0
+    """seed of the networks, the envs and the exploration"""
+    num_seeds: int = 1
+    """independent agents trained at once in one vmapped jit"""
+    env: Annotated[EnvMix, tyro.conf.OmitArgPrefixes] = EnvMix()
+    kalman: Annotated[FilterSettings, tyro.conf.OmitArgPrefixes] = FilterSettings()
+    faithful: bool = False
+    """the paper's DDPG variant (sets the --ddpg.filter, .asymmetric and .vertical-priority defaults)"""
+    trajectory_groups: bool = False
+    """env slots grouped by trajectory: each slot flies one trajectory of the mix, in equal shares, and computes only
+    it (faster env steps; each trajectory's share of env steps is then exact, not drawn per episode)"""
+    steps_per_epoch: int = 100
+    """vectorised env steps per jitted epoch"""
+    devices: int | None = None
+    """devices to split the envs and minibatches over (default: all of jax.devices(), every process's)"""
+    processes: Annotated[Processes, tyro.conf.OmitArgPrefixes] = Processes()
     eval_every: int = 20
     """epochs between landing evaluations"""
     eval_episodes: int = 64
@@ -129,18 +169,6 @@ class TrainArgs:
         """The config of the algorithm's family (None for Brax's)."""
         return getattr(self, self.family) if self.family in registry.FAMILIES else None
 
-    def env_params(self, action_dims: int = 3) -> EnvParams:
-        for module in self.trajectory_module:  # a user's trajectory is registered before EnvParams checks its name
-            load_trajectory_module(module)
-        trajectory = PAPER_TRAJECTORIES if self.trajectory == "all" else (self.trajectory,)
-        return EnvParams(mode=self.task, action_dims=action_dims, trajectory=trajectory,
-                         noise_std=self.noise_std, window_len=self.window_len, wind_speed=self.wind_speed,
-                         gust_intensity=self.gust_intensity, plant=self.plant, command_delay=self.command_delay)
-
-    def kalman(self) -> KalmanConfig:
-        kalman = KalmanConfig(noise_inflation=self.noise_inflation, disturbance_std=self.disturbance_std)
-        return kalman if self.filter_priors else dataclasses.replace(kalman, known_start=False, platform_top=None)
-
     def validate(self) -> None:
         require(self.num_envs >= 1, f"--num-envs must be positive, got {self.num_envs}")
         require(self.total_steps >= 1, f"--total-steps must be positive, got {self.total_steps}")
@@ -158,9 +186,7 @@ class TrainArgs:
         require(self.total_steps + epoch_steps < 2**31,
                 f"--total-steps plus one epoch ({epoch_steps} env steps) must stay below 2^31, got {self.total_steps}")
         require(self.eval_episodes <= 2**20, f"--eval-episodes must be at most 2^20, got {self.eval_episodes}")
-        require(self.noise_inflation > 0, f"--noise-inflation must be positive, got {self.noise_inflation}")
-        require(self.disturbance_std is None or 0 < self.disturbance_std < float("inf"),
-                f"--disturbance-std must be positive, got {self.disturbance_std}")
+        self.kalman.validate()
         require(not self.faithful or self.family == "ddpg", "--faithful is a variant of the DDPG family's hybrid")
         require(self.family != "brax" or (self.num_seeds == 1 and self.time_budget is None),
                 f"--algo {self.algo} runs Brax's own loop: no --num-seeds or --time-budget")
@@ -173,8 +199,8 @@ class TrainArgs:
 def build(args: TrainArgs) -> tuple[OffPolicyTrainer, UAVLanding]:
     """The trainer and the env its evaluation episodes run in; ValueError on bad settings."""
     args.validate()
-    params = args.env_params()
-    agent = registry.make_agent(args.algo, params, args.agent_config, args.kalman(), args.total_steps)
+    params = args.env.params()
+    agent = registry.make_agent(args.algo, params, args.agent_config, args.kalman.config(), args.total_steps)
     trainer = OffPolicyTrainer(UAVLanding(params), agent, args.num_envs, args.steps_per_epoch, args.replay,
                                make_mesh(args.devices), args.trajectory_groups)
     return trainer, UAVLanding(params)
@@ -185,10 +211,13 @@ def abstract_state(trainer: OffPolicyTrainer, num_seeds: int):
     return jax.eval_shape(jax.vmap(trainer.init), jax.random.split(jax.random.PRNGKey(0), num_seeds))
 
 
+GROUPS = {"env": EnvMix, "kalman": FilterSettings, "processes": Processes}  # TrainArgs' groups of flags
+
+
 def run_meta(args: TrainArgs, env_params: EnvParams) -> dict:
     """What a checkpoint records beside the state: enough to rebuild the run (args_from_meta)."""
     return dict(format=RUN_FORMAT, package_version=uavland_jax.__version__, args=jsonable(dataclasses.asdict(args)),
-                kalman=dataclasses.asdict(args.kalman()), env=jsonable(dataclasses.asdict(env_params)))
+                kalman=dataclasses.asdict(args.kalman.config()), env=jsonable(dataclasses.asdict(env_params)))
 
 
 def args_from_meta(meta: dict) -> TrainArgs:
@@ -198,10 +227,14 @@ def args_from_meta(meta: dict) -> TrainArgs:
                          f"this version reads {RUN_FORMAT}); retrain it with this version")
     try:
         saved = dict(meta["args"])
+        for name, group in GROUPS.items():
+            if name not in saved:  # written before the settings were grouped: the group's fields at the top
+                saved[name] = {f.name: saved.pop(f.name) for f in dataclasses.fields(group) if f.name in saved}
+        env = saved["env"]
+        for name in ("noise_std", "window_len", "task", "wind_speed", "trajectory_module"):
+            env[name] = tuple(env.get(name, ()))
         saved["run_dir"] = Path(saved["run_dir"])
-        for name in ("noise_std", "window_len", "task", "wind_speed"):
-            saved[name] = tuple(saved[name])
-        saved["trajectory_module"] = tuple(saved.get("trajectory_module", ()))
+        saved.update({name: group(**saved[name]) for name, group in GROUPS.items()})
         saved["replay"] = ReplayConfig(**saved["replay"])
         # The run's own family config comes back with JSON's lists as the tuples it holds; another
         # family's settings never shaped the run: today's defaults, whatever they were then.
