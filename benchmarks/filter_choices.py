@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from uavland_jax import UAVLanding
-from uavland_jax.control import HybridPolicy, KalmanConfig, hybrid_controller
+from uavland_jax.control import HybridStrategy, KalmanConfig, hybrid_controller
 from uavland_jax.env import PAPER_TRAJECTORIES
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 
@@ -33,7 +33,7 @@ SETTINGS = {
 def tracker(kalman: KalmanConfig, gain: float = 2.5):
     """make(env) -> Controller: the fixed tracker on this filter's estimate."""
     def make(env: UAVLanding):
-        policy = HybridPolicy(env.params, kalman=kalman)
+        policy = HybridStrategy(env.params, kalman=kalman)
 
         def actor(x):  # actor input: relative position and platform velocity in units of 5 m, 5 m/s
             return jnp.clip((x[..., 6:8] + gain * x[..., 0:2]) * 5.0 / env.params.uav_vxy_max, -1.0, 1.0)

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from uavland_jax import EnvParams, EpisodeParams, UAVLanding
-from uavland_jax.control import HybridPolicy, KalmanConfig, hybrid_controller
+from uavland_jax.control import HybridStrategy, KalmanConfig, hybrid_controller
 from uavland_jax.control.kalman import noise_std_estimate
 
 SETTINGS = {"default (priors)": KalmanConfig(), "no priors": KalmanConfig(known_start=False, platform_top=None)}
@@ -25,7 +25,7 @@ def estimates(kalman: KalmanConfig, sigma: float, episodes: int, readings: int =
     """(readings + 1, episodes) sigma estimates along hovering landing episodes at `sigma`: row r
     after r fused readings (the first act fuses nothing: the filter starts from the first one)."""
     env = UAVLanding(EnvParams(action_dims=3, trajectory="random2"))
-    controller = hybrid_controller(env, HybridPolicy(env.params, kalman=kalman), lambda x: jnp.zeros(2))
+    controller = hybrid_controller(env, HybridStrategy(env.params, kalman=kalman), lambda x: jnp.zeros(2))
     ones = jnp.ones(episodes, jnp.int32)
     batch = EpisodeParams(0 * ones, jnp.full(episodes, sigma, jnp.float32), 0 * ones, ones, 0 * ones,
                           jnp.zeros((episodes, 2)), jnp.zeros(episodes), jnp.ones(episodes))

@@ -17,7 +17,7 @@ from uavland_jax.agents.ddpg.losses import td3_critic_loss
 from uavland_jax.agents.dqn import ActionSet, DQNConfig
 from uavland_jax.agents.off_policy import OffPolicyTrainer, Transition
 from uavland_jax.agents.rewards import RewardSettings
-from uavland_jax.control import HybridPolicy, KalmanConfig, pid_controller, pid_kf_controller
+from uavland_jax.control import HybridStrategy, KalmanConfig, pid_controller, pid_kf_controller
 from uavland_jax.control.hybrid import vz_to_actor
 from uavland_jax.control.kalman import kalman_init
 from uavland_jax.env.landing_rules import landing_vz
@@ -33,7 +33,7 @@ def belief_at(height, dist):
 
 
 def test_actor_vertical_maps_both_ways_and_zero_hovers():
-    policy = HybridPolicy(EnvParams(), vertical="actor", vertical_priority=False)
+    policy = HybridStrategy(EnvParams(), vertical="actor", vertical_priority=False)
     belief = belief_at(3.0, 2.0)
     assert policy.action_size == 3
     assert float(policy.command(jnp.zeros(3), belief, LANDING)[2]) == 0.0
@@ -45,7 +45,7 @@ def test_actor_vertical_maps_both_ways_and_zero_hovers():
 
 
 def test_fixed_vertical_descends_only_when_aligned():
-    policy = HybridPolicy(EnvParams(), vertical="fixed", vertical_priority=False)
+    policy = HybridStrategy(EnvParams(), vertical="fixed", vertical_priority=False)
     assert float(policy.command(jnp.zeros(2), belief_at(3.0, 0.3), LANDING)[2]) == pytest.approx(-1.0)
     assert float(policy.command(jnp.zeros(2), belief_at(3.0, 2.0), LANDING)[2]) == 0.0
     assert float(policy.command(jnp.zeros(2), belief_at(3.0, 8.0), LANDING)[2]) > 0  # lost: climbs back as Table 2 does

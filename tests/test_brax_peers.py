@@ -10,7 +10,7 @@ from brax.envs.wrappers.training import EpisodeWrapper, EvalWrapper, VmapWrapper
 from scripts import eval_script, train_script
 from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import brax_peers
-from uavland_jax.control.hybrid import HybridPolicy, hybrid_controller
+from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
 from uavland_jax.env import PAPER_TRAJECTORIES
 from uavland_jax.rollout import rollout
 
@@ -49,7 +49,7 @@ def test_filtered_perception_is_the_hybrid_controller():
     params = EnvParams(action_dims=3, trajectory=TRAJECTORIES, noise_std=(2.0,), window_len=(30,), max_steps=150)
     env = UAVLanding(params)
     steps, n = 200, 16  # past the time limit: every episode ends
-    records = rollout(env, hybrid_controller(env, HybridPolicy(params), fixed_actor), jax.random.PRNGKey(5), n, steps,
+    records = rollout(env, hybrid_controller(env, HybridStrategy(params), fixed_actor), jax.random.PRNGKey(5), n, steps,
                       record=lambda s, a: dict(pos=s.pipeline_state.uav_pos, done=s.done))
     wrapped = brax_peers.FilteredPerception(env)
     assert (wrapped.observation_size, wrapped.action_size) == (8, 2)

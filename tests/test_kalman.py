@@ -8,7 +8,7 @@ import pytest
 
 from helpers import episode, truth
 from uavland_jax import UAVLanding
-from uavland_jax.control.hybrid import HybridPolicy, hybrid_controller
+from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
 from uavland_jax.control.kalman import KalmanConfig, kalman_init, kalman_step
 from uavland_jax.env.params import LANDING
 from uavland_jax.rollout import rollout
@@ -71,7 +71,7 @@ def test_hybrid_without_filter_matches_the_env_rules():
     vz that the env's own Table 2 (action_dims=2) flies."""
     kwargs = dict(mode="landing", trajectory="random1", noise_std=1.0)
     env3, env2 = UAVLanding(action_dims=3, **kwargs), UAVLanding(action_dims=2, **kwargs)
-    policy = HybridPolicy(env3.params, filter="none")
+    policy = HybridStrategy(env3.params, filter="none")
     actor = lambda x: jnp.tanh(x[..., 6:8] - x[..., 0:2])  # noqa: E731  any fixed function of the input
     hybrid = hybrid_controller(env3, policy, actor)
     key = jax.random.key(3)
@@ -89,7 +89,7 @@ def test_hybrid_without_filter_matches_the_env_rules():
 def test_vertical_priority_leaves_the_descent_its_acceleration():
     env = UAVLanding(mode="landing", action_dims=3)
     known_height = KalmanConfig(known_start=False)  # take the height from the observation below
-    policy = HybridPolicy(env.params, kalman=known_height)
+    policy = HybridStrategy(env.params, kalman=known_height)
     p = env.params
     belief = policy.perceive_first(jnp.zeros(12).at[2].set(0.5).at[5].set(-1.5))  # descending at 1.5 m/s
     command = policy.command(jnp.array([1.0, -1.0]), belief, LANDING)  # a hard horizontal demand
@@ -97,6 +97,6 @@ def test_vertical_priority_leaves_the_descent_its_acceleration():
     accel = gain * (np.asarray(command) - np.asarray(belief.mean[3:6]))
     assert np.linalg.norm(accel) <= p.accel_max * (1 + 1e-5)
     np.testing.assert_allclose(command[2], -0.25, rtol=1e-5)  # Table 2's 0.5 h, untouched
-    free_policy = HybridPolicy(env.params, kalman=known_height, vertical_priority=False)
+    free_policy = HybridStrategy(env.params, kalman=known_height, vertical_priority=False)
     free = free_policy.command(jnp.array([1.0, -1.0]), belief, LANDING)
     np.testing.assert_allclose(free[:2], [10.0, -10.0])

@@ -16,7 +16,7 @@ from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import brax_peers, registry
 from uavland_jax.agents.ddpg.agent import FAITHFUL_CHANGES
 from uavland_jax.control import KalmanConfig, pid_controller, pid_kf_controller
-from uavland_jax.control.hybrid import HybridPolicy, hybrid_controller
+from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
 from uavland_jax.env.params import LANDING, MODES, TRACKING
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.rollout import rollout
@@ -130,7 +130,7 @@ def test_commands_do_not_depend_on_the_wind_or_the_vehicle(name, readings):
     actor = lambda x: jnp.tanh(x[:2] - 0.3 * x[3:5])  # noqa: E731  (any fixed function of the input)
     kalman = KalmanConfig(disturbance_std=0.3) if "disturbance" in name else KalmanConfig()
     make = {"pid": pid_controller, "pid-kf": lambda env: pid_kf_controller(env, kalman)}.get(
-        name, lambda env: hybrid_controller(env, HybridPolicy(env.params, kalman=kalman), actor))
+        name, lambda env: hybrid_controller(env, HybridStrategy(env.params, kalman=kalman), actor))
 
     def commands(env):
         controller = make(env)

@@ -28,7 +28,7 @@ from flax import struct
 
 from uavland_jax.agents import registry
 from uavland_jax.control.base import Controller
-from uavland_jax.control.hybrid import HybridPolicy, hybrid_controller
+from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
 from uavland_jax.control.kalman import KalmanConfig, KalmanState
 from uavland_jax.env.landing_rules import landing_vz
 from uavland_jax.env.params import EnvParams
@@ -86,7 +86,7 @@ class FilteredPerception(Wrapper):
         if env.params.action_dims != 3:
             raise ValueError("the filtered perception flies vz itself: give an env with action_dims=3")
         super().__init__(env)
-        self.policy = HybridPolicy(env.params, filter="kalman", kalman=kalman)
+        self.policy = HybridStrategy(env.params, filter="kalman", kalman=kalman)
 
     @property
     def observation_size(self) -> int:
@@ -195,7 +195,7 @@ def settings(algo: str) -> dict:
 
 
 def observation_size(algo: str) -> int:
-    return OBS_SIZE if peer(algo)[1] == "raw" else HybridPolicy(EnvParams()).actor_input_size
+    return OBS_SIZE if peer(algo)[1] == "raw" else HybridStrategy(EnvParams()).actor_input_size
 
 
 def _networks(algo: str, action_size: int = 2):
@@ -225,7 +225,7 @@ def brax_controller(algo: str, state: dict, env: UAVLanding, kalman: KalmanConfi
     policy = _NETWORKS[learner].make_inference_fn(_networks(algo))((state["normalizer"], state["policy"]),
                                                                     deterministic=True)
     if perception == "kalman":
-        hybrid = HybridPolicy(env.params, filter="kalman", kalman=kalman)
+        hybrid = HybridStrategy(env.params, filter="kalman", kalman=kalman)
         return hybrid_controller(env, hybrid, lambda x: policy(x, jax.random.PRNGKey(0))[0])
     p = env.params
 

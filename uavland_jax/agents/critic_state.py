@@ -6,7 +6,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from uavland_jax.control.hybrid import INPUT_SCALE, HybridPolicy
+from uavland_jax.control.hybrid import INPUT_SCALE, HybridStrategy
 from uavland_jax.env.dynamics import GRAVITY
 from uavland_jax.env.params import EnvParams
 from uavland_jax.env.uav_landing import SimState
@@ -14,7 +14,7 @@ from uavland_jax.env.uav_landing import SimState
 TRUE_STATE_SIZE = 8  # relative position and height, UAV velocity, platform velocity
 
 
-def critic_input_size(policy: HybridPolicy, sees_state: bool) -> int:
+def critic_input_size(policy: HybridStrategy, sees_state: bool) -> int:
     """The critic's input: the actor's, after the true state when it sees that."""
     p = policy.params
     state_size = TRUE_STATE_SIZE + (2 if p.windy else 0) + (2 if p.plant == "attitude" else 0)

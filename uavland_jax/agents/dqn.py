@@ -33,7 +33,7 @@ from uavland_jax.agents.ddpg.losses import soft_update
 from uavland_jax.agents.off_policy import Agent
 from uavland_jax.agents.rewards import RewardSettings
 from uavland_jax.checks import require
-from uavland_jax.control.hybrid import INPUT_SCALE, HybridPolicy, vz_to_actor
+from uavland_jax.control.hybrid import INPUT_SCALE, HybridStrategy, vz_to_actor
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env.landing_rules import climb_back_vz
 from uavland_jax.env.params import EnvParams
@@ -135,7 +135,7 @@ def make_agent(config: DQNConfig, env_params: EnvParams, kalman: KalmanConfig = 
     config.validate()
     c = config
     # The actions' vertical goes through the actor-vertical path; the inputs are the Kalman estimate's.
-    policy = HybridPolicy(env_params, filter="kalman", kalman=kalman, vertical="actor")
+    policy = HybridStrategy(env_params, filter="kalman", kalman=kalman, vertical="actor")
     actions = ActionSet(c.hierarchy, env_params, c.speeds, c.relative)
     nets = {name: QNetwork(n, c.hidden) for name, n in actions.sizes.items()}
     opt = optax.adam(c.lr)

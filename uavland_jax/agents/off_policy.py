@@ -24,7 +24,7 @@ from flax import struct
 from uavland_jax.agents.critic_state import critic_input_size, critic_state_input
 from uavland_jax.checks import require
 from uavland_jax.control.base import Controller
-from uavland_jax.control.hybrid import HybridPolicy, hybrid_controller
+from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
 from uavland_jax.env import random
 from uavland_jax.env.groups import even_groups
 from uavland_jax.env.uav_landing import UAVLanding
@@ -36,7 +36,7 @@ class Agent(NamedTuple):
     its own learner state (networks, targets, optimiser states). Batched arguments carry a
     leading env (or minibatch) axis."""
 
-    policy: HybridPolicy  # how readings become the actor's input and actions become commands
+    policy: HybridStrategy  # how readings become the actor's input and actions become commands
     init: Callable  # (two PRNG keys) -> learner state
     explore: Callable  # (state, actor inputs, beliefs, modes, env_steps, key) -> (commands, stored actions)
     greedy: Callable  # (policy params, one actor input) -> the action the policy flies, no exploration

@@ -35,8 +35,9 @@ INPUT_SCALE = 5.0  # m and m/s: typical relative distances and speeds, to keep n
 
 
 @dataclasses.dataclass(frozen=True)
-class HybridPolicy:
-    """How the actor and the landing rules perceive the observations, and what the actor sees."""
+class HybridStrategy:
+    """Everything of the hybrid strategy but the actor: how the actor and the landing rules perceive
+    the readings, what the actor sees, and how its action becomes a velocity command."""
 
     params: EnvParams
     filter: str = "kalman"
@@ -136,7 +137,7 @@ def vz_to_actor(vz, params: EnvParams):
     return vz / jnp.where(vz > 0, high, -low)
 
 
-def hybrid_controller(env: UAVLanding, policy: HybridPolicy, actor: Callable) -> Controller:
+def hybrid_controller(env: UAVLanding, policy: HybridStrategy, actor: Callable) -> Controller:
     """A Controller for rollouts: `actor(actor_input) -> action in [-1, 1]^action_size`. The env must take
     3-D actions (action_dims=3), since the vertical comes from the rules here."""
     if env.params.action_dims != 3:

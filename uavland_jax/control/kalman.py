@@ -21,7 +21,7 @@ twice: the filter predicts through, and its noise estimate skips it too.
 Optionally (KalmanConfig.disturbance_std) the UAV's x and y filters gain a third state: the
 horizontal acceleration its commands do not explain (the wind's push, or a vehicle that does
 not follow the model), a random walk added to the model's prediction. The hybrid controller
-then subtracts it from its commands (`HybridPolicy.command`), as a velocity loop's integrator
+then subtracts it from its commands (`HybridStrategy.command`), as a velocity loop's integrator
 would. It is never told the wind: it sees only the UAV's readings drift from its commands.
 """
 

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 
 from uavland_jax.control.base import Controller
-from uavland_jax.control.hybrid import HybridPolicy
+from uavland_jax.control.hybrid import HybridStrategy
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.control.pid import gains_table, pid_init, pid_velocity
 from uavland_jax.env.uav_landing import UAVLanding
@@ -25,7 +25,7 @@ def pid_kf_controller(env: UAVLanding, kalman: KalmanConfig = KalmanConfig(), de
     if env.params.action_dims != 3:
         raise ValueError("the filtered PID needs an env with action_dims=3 (it gives vz itself)")
     p = env.params
-    policy = HybridPolicy(p, filter="kalman", kalman=kalman)
+    policy = HybridStrategy(p, filter="kalman", kalman=kalman)
     table = gains_table(env.trajectory_names, other_row)
 
     def init(obs, episode):

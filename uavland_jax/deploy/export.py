@@ -23,7 +23,7 @@ import uavland_jax
 from uavland_jax.agents import registry
 from uavland_jax.agents.ddpg.networks import Actor
 from uavland_jax.control.base import HostController
-from uavland_jax.control.hybrid import FIXED_DESCENT, INPUT_SCALE, HybridPolicy, hybrid_controller
+from uavland_jax.control.hybrid import FIXED_DESCENT, INPUT_SCALE, HybridStrategy, hybrid_controller
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.deploy import numpy_controller as fmt
 from uavland_jax.deploy.c_source import CLibrary, write_c_files
@@ -106,7 +106,7 @@ def exported_policy(path: Path) -> SavedPolicy:
     settings, layers = fmt.read(path)
     try:
         env_params = EnvParams(**settings["env"])
-        policy = HybridPolicy(env_params, **settings["policy"], kalman=KalmanConfig(**settings["kalman"]))
+        policy = HybridStrategy(env_params, **settings["policy"], kalman=KalmanConfig(**settings["kalman"]))
         hidden, sizes = settings["actor"]["hidden"], (settings["actor"]["input_size"], settings["actor"]["output_size"])
     except (KeyError, TypeError, ValueError) as error:
         raise fmt.unfit(path, error) from None

@@ -12,7 +12,7 @@ import jax
 
 from uavland_jax.agents import brax_peers
 from uavland_jax.agents.off_policy import OffPolicyTrainer, TrainState
-from uavland_jax.control.hybrid import HybridPolicy
+from uavland_jax.control.hybrid import HybridStrategy
 from uavland_jax.env import EnvParams
 from uavland_jax.training.checkpoint import CheckpointError, latest_verified_step, load_state, read_meta, verify
 from uavland_jax.training.settings import TrainArgs, abstract_state, args_from_meta, build
@@ -29,7 +29,7 @@ class SavedPolicy(NamedTuple):
     run_dir: Path | None  # None: an exported controller (deploy/), no run
     meta: dict  # the checkpoint's record (args, env, in-training evaluation, best)
     params: object = None  # the greedy policy's parameters (an off-policy run's; deploy/export.py reads them)
-    hybrid: HybridPolicy | None = None  # its perception and command (the same)
+    hybrid: HybridStrategy | None = None  # its perception and command (the same)
 
 
 def resolve(path: Path) -> tuple[Path, int | None]:

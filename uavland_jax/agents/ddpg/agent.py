@@ -19,7 +19,7 @@ from uavland_jax.agents.ddpg.networks import Actor, Critic
 from uavland_jax.agents.off_policy import Agent
 from uavland_jax.agents.rewards import RewardSettings
 from uavland_jax.checks import require
-from uavland_jax.control.hybrid import FILTERS, VERTICALS, HybridPolicy
+from uavland_jax.control.hybrid import FILTERS, VERTICALS, HybridStrategy
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env.params import EnvParams
 
@@ -116,7 +116,7 @@ def decaying(env_steps, start: float, end: float, decay_steps: int):
 def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig = KalmanConfig()) -> Agent:
     config.validate()
     c = config
-    policy = HybridPolicy(env_params, filter=c.filter, kalman=kalman, vertical_priority=c.vertical_priority,
+    policy = HybridStrategy(env_params, filter=c.filter, kalman=kalman, vertical_priority=c.vertical_priority,
                           vertical=c.vertical)
     actor, critic = Actor(hidden=c.hidden, action_size=policy.action_size), Critic(hidden=c.hidden)
     actor_opt, critic_opt = optax.adam(c.actor_lr), optax.adam(c.critic_lr)
