@@ -7,11 +7,13 @@ import contextlib
 import io
 import os
 import re
+import shlex
 from pathlib import Path
 
 import pytest
 
 from scripts import eval_script, export_script, train_script
+from uavland_jax.cli import parse
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -68,6 +70,37 @@ def test_the_readmes_train_from_python_block_runs(tmp_path, monkeypatch, capsys)
     landing = ast.literal_eval(out[-1])  # the last line: landing per trajectory at sigma 2
     assert set(landing) == {"linear", "circular", "random1", "random2"} and all(0 <= v <= 1 for v in landing.values())
     assert (tmp_path / "runs" / "from_python" / "checkpoints" / "51200").is_dir()
+
+
+# A documented command: a script and its flags on a code block's line (up to a comment, `&` or
+# `&&`), and what its placeholders stand for.
+CODE_LINE = re.compile(r"^ {4}.*$", re.MULTILINE)
+COMMAND = re.compile(r"python3? ((?:train|eval|export)\.py)([^&#\n]*)")
+PLACEHOLDERS = {"NAME": "ddpg", "N": "2", "i": "0"}
+
+
+def documented_commands() -> list[tuple[str, str, list[str]]]:
+    found = []
+    for doc in [*DOCS, *sorted(ROOT.glob("pretrained/*/MODEL_CARD.md"))]:
+        if doc != CLI_DOC:
+            for line in CODE_LINE.findall(doc.read_text()):
+                for script, argv in COMMAND.findall(line):
+                    found.append((doc.name, script, [PLACEHOLDERS.get(a, a) for a in shlex.split(argv)]))
+    return found
+
+
+def test_every_documented_command_parses(capsys):
+    """The flags of every command in the README's and docs' code blocks exist and take the values
+    shown (a renamed or removed flag fails here, not in a user's terminal)."""
+    parsers = {"train.py": train_script.parse_args, "eval.py": lambda argv: parse(eval_script.EvalArgs, argv),
+               "export.py": lambda argv: parse(export_script.ExportArgs, argv)}
+    commands = documented_commands()
+    assert len(commands) >= 30 and {script for _, script, _ in commands} == set(parsers)
+    for doc, script, argv in commands:
+        try:
+            parsers[script](argv)
+        except SystemExit:
+            pytest.fail(f"{doc}: {script} {' '.join(argv)}: {capsys.readouterr().err.strip()}")
 
 
 def flags(text: str) -> list[str]:
