@@ -10,7 +10,7 @@ Table 2, vertical priority, the held-reading rule), not the network alone:
     actor.onnx                       the actor network alone (needs the export extra)
 
 `--policy-file DIR` writes the C and ONNX files of an exported controller again. The DDPG
-family's runs (ddpg, ddpg-2d, ddpg-3d, td3) are exportable.
+family's runs (ddpg, ddpg-faithful, ddpg-2d, ddpg-3d, td3) are exportable.
 """
 
 from __future__ import annotations

@@ -26,13 +26,12 @@ from uavland_jax.training.settings import TrainArgs, abstract_state, build, json
 
 
 def parse_args(argv=None) -> TrainArgs:
-    """TrainArgs from the command line, with the chosen --algo's (and --faithful's) defaults."""
+    """TrainArgs from the command line, with the chosen --algo's defaults."""
     early = argparse.ArgumentParser(add_help=False)
     early.add_argument("--algo", default="ddpg")
-    early.add_argument("--faithful", action="store_true")
     known, _ = early.parse_known_args(argv)
     try:
-        default = TrainArgs.defaults(known.algo, known.faithful)
+        default = TrainArgs.defaults(known.algo)
     except ValueError:  # an unknown --algo: tyro names the choices
         default = TrainArgs()
     args = parse(TrainArgs, argv, prog="train.py", default=default)

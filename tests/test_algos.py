@@ -135,6 +135,8 @@ LEARNING = [
     # One seed of five still at 0 after 12 epochs; the others rose 1.0 by epoch 6-10.
     ("ddpg", "easy", 3, 10, 1_000_000, 0.5),
     ("ddpg-2d", "easy", 1, 16, 1_000_000, 0.5),  # worst of five 0.656 (at 10 epochs: 0.0)
+    # The paper's memoryless variant learned nothing on the easy setting in 20 epochs (5 seeds).
+    ("ddpg-faithful", "train mix", 1, 10, 1_500_000, 0.2),  # worst of five 0.441 (from epoch 8)
     ("td3", "easy", 1, 16, 1_000_000, 0.5),  # worst of five 0.781 (at 10: 0.266)
     # On the easy setting ddpg-3d learned to climb out of reach of crashes in one seed of two.
     ("ddpg-3d", "train mix", 1, 10, 1_500_000, 0.2),  # worst of five 0.441

@@ -195,7 +195,7 @@ def test_bad_exports_get_one_error_line(tmp_path, capsys, monkeypatch):
     with pytest.raises(SystemExit):
         export_script.main(["--checkpoint", str(tmp_path), "--out", str(tmp_path / "o")])
     (line,) = error_lines(capsys)
-    assert "dqn-multi" in line and "ddpg, ddpg-2d, ddpg-3d, td3" in line
+    assert "dqn-multi" in line and "ddpg, ddpg-faithful, ddpg-2d, ddpg-3d, td3" in line
     assert not (tmp_path / "o").exists()
 
 

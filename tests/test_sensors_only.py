@@ -2,7 +2,6 @@
 the episode's noise level, window, wind or vehicle. Also the noise estimator that replaces the told sigma, the
 window-start rule and the per-episode task."""
 
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -14,7 +13,6 @@ import pytest
 from helpers import episode
 from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import brax_peers, registry
-from uavland_jax.agents.ddpg.agent import FAITHFUL_CHANGES
 from uavland_jax.control import KalmanConfig, pid_controller, pid_kf_controller
 from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
 from uavland_jax.env.params import LANDING, MODES, TRACKING
@@ -31,8 +29,8 @@ def learner_controllers():
     """Every learner's greedy controller, with freshly initialised networks."""
     made = {}
 
-    def greedy(algo, config=None):
-        agent = registry.make_agent(algo, ENV.params, config, total_steps=1)
+    def greedy(algo):
+        agent = registry.make_agent(algo, ENV.params, total_steps=1)
         params = agent.policy_params(agent.init(jax.random.split(jax.random.key(1))))
         return hybrid_controller(ENV, agent.policy, lambda x: agent.greedy(params, x))
 
@@ -41,7 +39,6 @@ def learner_controllers():
             made[algo] = greedy(algo)
         else:
             made[algo] = brax_peers.brax_controller(algo, brax_peers.policy_template(algo), ENV)
-    made["ddpg --faithful"] = greedy("ddpg", dataclasses.replace(registry.default_config("ddpg"), **FAITHFUL_CHANGES))
     return made
 
 

@@ -129,6 +129,13 @@ def test_saved_settings_rebuild_the_same_args(algo):
     assert args_from_meta(meta) == args
 
 
+def test_a_run_saved_with_the_faithful_flag_loads_as_ddpg_faithful():
+    args = TrainArgs.defaults("ddpg-faithful")
+    meta = json.loads(json.dumps(run_meta(args, args.env.params())))
+    meta["args"].update(algo="ddpg", faithful=True)  # as the version with --faithful wrote it
+    assert args_from_meta(meta) == args
+
+
 def test_settings_saved_before_they_were_grouped_still_load():
     """A checkpoint of the version whose env, filter and process settings were TrainArgs' own fields."""
     args = TrainArgs.defaults("ddpg")

@@ -32,8 +32,12 @@ FAMILIES = {
 }
 
 TD3_CRITICS = dict(twin_critics=True, policy_delay=2, target_noise=0.2)  # TD3's changes to DDPG
+# The paper's own variant of the hybrid: its memoryless raw readings, a symmetric critic, no vertical priority.
+FAITHFUL_CHANGES = dict(filter="none", asymmetric=False, vertical_priority=False)
 ALGOS = {
     "ddpg": Algo("ddpg", {}, "the paper's hybrid: DDPG flies vx, vy; Table 2 flies vz"),
+    "ddpg-faithful": Algo("ddpg", FAITHFUL_CHANGES, "the hybrid as the paper built it: raw readings, memoryless, "
+                          "a critic that sees them too, no vertical priority"),
     "ddpg-2d": Algo("ddpg", dict(vertical="fixed"), "DDPG flies vx, vy; a fixed-rate descent while aligned"),
     # ddpg-3d: with one critic it crashed or hovered; with rewards in the 1000s and a crash costing
     # 100 it dived for the platform at once; without the guide one agent in three hovered

@@ -2,7 +2,7 @@
 rules give the vertical. Both read only the sensors, through one of two perceptions:
 
 - "kalman": the Kalman filter of `kalman.py` (noise-robust; the default),
-- "none": the raw observation, memoryless, as in the paper (`--faithful`).
+- "none": the raw observation, memoryless, as in the paper (`--algo ddpg-faithful`).
 
 The vertical can also come from elsewhere, for the paper's comparisons (`VERTICALS`):
 - "rules": Table 2 (the paper's method),

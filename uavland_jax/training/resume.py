@@ -65,7 +65,7 @@ def invocation(saved: TrainArgs, cli: TrainArgs) -> TrainArgs:
 
 def changed_flags(cli: TrainArgs, saved: TrainArgs) -> list[str]:
     """The flags given on the command line (off their defaults) whose values differ from the saved run's."""
-    defaults = TrainArgs.defaults(cli.algo, cli.faithful)
+    defaults = TrainArgs.defaults(cli.algo)
     changed = []
     for field in dataclasses.fields(TrainArgs):
         if field.name in RESUMABLE:

@@ -13,7 +13,7 @@ import tyro
 
 import uavland_jax
 from uavland_jax.agents import registry
-from uavland_jax.agents.ddpg.agent import FAITHFUL_CHANGES, DDPGConfig
+from uavland_jax.agents.ddpg.agent import DDPGConfig
 from uavland_jax.agents.dqn import DQNConfig
 from uavland_jax.agents.off_policy import OffPolicyTrainer, ReplayConfig
 from uavland_jax.checks import require
@@ -123,8 +123,6 @@ class TrainArgs:
     """independent agents trained at once in one vmapped jit"""
     env: Annotated[EnvMix, tyro.conf.OmitArgPrefixes] = EnvMix()
     kalman: Annotated[FilterSettings, tyro.conf.OmitArgPrefixes] = FilterSettings()
-    faithful: bool = False
-    """the paper's DDPG variant (sets the --ddpg.filter, .asymmetric and .vertical-priority defaults)"""
     trajectory_groups: bool = False
     """env slots grouped by trajectory: each slot flies one trajectory of the mix, in equal shares, and computes only
     it (faster env steps; each trajectory's share of env steps is then exact, not drawn per episode)"""
@@ -146,19 +144,17 @@ class TrainArgs:
     """continue the run in --run-dir from its last checkpoint (its saved settings win)"""
     replay: Annotated[ReplayConfig, tyro.conf.OmitArgPrefixes] = ReplayConfig()
     ddpg: DDPGConfig = DDPGConfig()
-    """the DDPG family (ddpg, ddpg-2d, ddpg-3d, td3)"""
+    """the DDPG family (ddpg, ddpg-faithful, ddpg-2d, ddpg-3d, td3)"""
     dqn: DQNConfig = DQNConfig()
     """the DQN family (dqn-single, dqn-multi)"""
 
     @staticmethod
-    def defaults(algo: str = "ddpg", faithful: bool = False) -> "TrainArgs":
-        """The defaults for `algo`: its family's config with its preset (and --faithful's)."""
+    def defaults(algo: str = "ddpg") -> "TrainArgs":
+        """The defaults for `algo`: its family's config with its preset."""
         family = registry.family_of(algo)
         configs = {name: registry.default_config(algo) if name == family else f.config()
                    for name, f in registry.FAMILIES.items()}
-        if faithful:
-            configs["ddpg"] = dataclasses.replace(configs["ddpg"], **FAITHFUL_CHANGES)
-        return TrainArgs(algo=algo, faithful=faithful, **configs)
+        return TrainArgs(algo=algo, **configs)
 
     @property
     def family(self) -> str:
@@ -187,10 +183,9 @@ class TrainArgs:
                 f"--total-steps plus one epoch ({epoch_steps} env steps) must stay below 2^31, got {self.total_steps}")
         require(self.eval_episodes <= 2**20, f"--eval-episodes must be at most 2^20, got {self.eval_episodes}")
         self.kalman.validate()
-        require(not self.faithful or self.family == "ddpg", "--faithful is a variant of the DDPG family's hybrid")
         require(self.family != "brax" or (self.num_seeds == 1 and self.time_budget is None),
                 f"--algo {self.algo} runs Brax's own loop: no --num-seeds or --time-budget")
-        unused = TrainArgs.defaults(self.algo, self.faithful)
+        unused = TrainArgs.defaults(self.algo)
         for family in registry.FAMILIES:
             require(family == self.family or getattr(self, family) == getattr(unused, family),
                     f"--{family}.* flags do not apply to --algo {self.algo}")
@@ -236,9 +231,11 @@ def args_from_meta(meta: dict) -> TrainArgs:
         saved["run_dir"] = Path(saved["run_dir"])
         saved.update({name: group(**saved[name]) for name, group in GROUPS.items()})
         saved["replay"] = ReplayConfig(**saved["replay"])
+        if saved.pop("faithful", False) and saved["algo"] == "ddpg":  # before --faithful was an algorithm
+            saved["algo"] = "ddpg-faithful"
         # The run's own family config comes back with JSON's lists as the tuples it holds; another
         # family's settings never shaped the run: today's defaults, whatever they were then.
-        own, unused = registry.family_of(saved["algo"]), TrainArgs.defaults(saved["algo"], saved["faithful"])
+        own, unused = registry.family_of(saved["algo"]), TrainArgs.defaults(saved["algo"])
         for name, family in registry.FAMILIES.items():
             saved[name] = (family.config(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved[name].items()})
                            if name == own else getattr(unused, name))

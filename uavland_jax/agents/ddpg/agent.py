@@ -27,9 +27,6 @@ TERMINALS = ("none", "crash", "both")
 REWARDS = ("env", "landing")  # what the critic learns from (agents/rewards.py)
 GOLDEN = 0.6180339887  # spreads the guided envs evenly over any part of the batch (a trajectory group, a shard)
 MAX_LR = 1.0  # Adam steps each weight by about the learning rate: beyond 1 a 30-unit network only diverges
-# The paper's variant of the hybrid (train.py --faithful): memoryless raw readings, a symmetric
-# critic, no vertical priority.
-FAITHFUL_CHANGES = dict(filter="none", asymmetric=False, vertical_priority=False)
 
 
 @dataclasses.dataclass(frozen=True)
