@@ -34,6 +34,7 @@ from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams
 from uavland_jax.env.trajectories import load_trajectory_module
 from uavland_jax.evaluation import plots
 from uavland_jax.evaluation.animation import animate_episode
+from uavland_jax.evaluation.cells import POLICY
 from uavland_jax.evaluation.compare import compare, comparison_table
 from uavland_jax.evaluation.disturbances import disturbance_tables, evaluate_disturbances
 from uavland_jax.evaluation.protocols import Condition, Evaluator
@@ -123,10 +124,10 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
     controllers, widths, env_params, run_dir = {}, {}, EnvParams(), None
     for i, (path, saved) in enumerate(zip(args.checkpoint + args.policy_file, runs)):
         if i == 0:
-            controllers["policy"], env_params, run_dir = saved.controller, saved.env_params, saved.run_dir
+            controllers[POLICY], env_params, run_dir = saved.controller, saved.env_params, saved.run_dir
         widths[f"hidden {saved.settings.get('hidden', saved.algo)}: {path}"] = saved.controller
     for runtime, host in hosts.items():
-        controllers[f"policy ({runtime})"] = lambda env, host=host: host
+        controllers[f"{POLICY} ({runtime})"] = lambda env, host=host: host
     pids = classical(args)
     for name in args.controller or ("pid",):
         controllers[name] = pids[name]
@@ -161,7 +162,7 @@ def disturbance_controllers(args: EvalArgs, controllers: dict, runs: list) -> di
     """The first policy (JAX), pid and pid-kf; and pid-kf with the policy's disturbance estimate
     where the policy's filter has one (so that its row says what the estimate does alone)."""
     pids = classical(args)
-    chosen = {name: make for name, make in controllers.items() if name == "policy"}
+    chosen = {name: make for name, make in controllers.items() if name == POLICY}
     chosen.update({"pid": pids["pid"], "pid-kf": pids["pid-kf"]})
     kalman = runs[0].hybrid.kalman if runs and runs[0].hybrid is not None else None
     if kalman is not None and kalman.disturbance_std is not None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 from typing import Callable
 
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams
+from uavland_jax.evaluation.cells import Cell, add, summary
 from uavland_jax.evaluation.paper import paper_results
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary
 from uavland_jax.evaluation.report import PAPER, Table, _outcomes
@@ -31,26 +32,25 @@ def compare(controllers: dict[str, Callable], episodes: int, seed: int, sigmas=(
         for sigma in sigmas:
             metrics, _ = four.run(name, Condition("landing", sigma))
             for trajectory, m in four.per_trajectory(metrics).items():
-                cells = results["landing"].setdefault(name, {}).setdefault(trajectory, {})
-                cells[str(float(sigma))] = landing_summary(m)
+                add(results, Cell("landing", name, trajectory, sigma, None, landing_summary(m)))
     return results
 
 
 def comparison_table(results: dict, train_seconds: dict[str, float | None]) -> Table:
     """One row per controller (with its training wall time, where it has one), then the paper's."""
-    sigmas = [str(float(s)) for s in results["sigmas"]]
+    sigmas = [float(s) for s in results["sigmas"]]
     header = ["controller", "source", f"Fig. 10: line at {FIG10_SPEED:g} m/s"]
-    header += [f"{t} sigma {float(s):g}" for s in sigmas for t in PAPER_TRAJECTORIES] + ["training (s)"]
+    header += [f"{t} sigma {s:g}" for s in sigmas for t in PAPER_TRAJECTORIES] + ["training (s)"]
     rows = []
     for name, fig10 in results["fig10"].items():
-        cells = [_outcomes(results["landing"][name][t][s]) for s in sigmas for t in PAPER_TRAJECTORIES]
+        cells = [_outcomes(summary(results, "landing", name, t, s)) for s in sigmas for t in PAPER_TRAJECTORIES]
         seconds = train_seconds.get(name)
         rows.append([name, "ours", _outcomes(fig10), *cells, "-" if seconds is None else f"{seconds:.0f}"])
     paper = paper_results()
     fig10, table5 = paper["fig10_landing_line_3ms"], paper["table5_landing"]
     for label, fig10_key, table5_key in _PAPER_ROWS:
         landing = table5[table5_key] if table5_key else None  # sigma 0 only
-        cells = [f"{landing[i]:g}" if landing and s == "0.0" else ""
+        cells = [f"{landing[i]:g}" if landing and s == 0.0 else ""
                  for s in sigmas for i in range(len(PAPER_TRAJECTORIES))]
         rows.append([label, PAPER, f"{fig10[fig10_key]:g}" if fig10_key else "", *cells, ""])
     return Table("comparison", f"Landing success [99.7 % Wilson] / crash / timeout (%) of every controller, "

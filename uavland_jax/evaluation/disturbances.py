@@ -13,6 +13,7 @@ results.json: section[controller][trajectory][sigma][wind speed or vehicle] = la
 from __future__ import annotations
 
 from uavland_jax.env import EnvParams
+from uavland_jax.evaluation.cells import Cell, add, cells
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary
 from uavland_jax.evaluation.report import SUCCESS, Table, _outcomes
 
@@ -37,20 +38,19 @@ def evaluate_disturbances(controllers: dict, env_params: EnvParams, episodes: in
     for name in controllers:
         for sigma in SIGMAS:
             for speed in WIND_SPEEDS:
-                _store(results["landing_wind"], windy, name, Condition("landing", sigma, window_len, speed), speed)
+                _store(results, "landing_wind", windy, name, Condition("landing", sigma, window_len, speed), str(speed))
     for label, fields in PLANTS.items():
         vehicle = Evaluator(controllers, episodes, seed, trajectories, env_params.replace(**fields))
         for name in controllers:
             for sigma in SIGMAS:
-                _store(results["landing_plant"], vehicle, name, Condition("landing", sigma, window_len), label)
+                _store(results, "landing_plant", vehicle, name, Condition("landing", sigma, window_len), label)
     return results
 
 
-def _store(section: dict, evaluator: Evaluator, name: str, condition: Condition, column) -> None:
+def _store(results: dict, section: str, evaluator: Evaluator, name: str, condition: Condition, column: str) -> None:
     metrics, _ = evaluator.run(name, condition)
     for trajectory, m in evaluator.per_trajectory(metrics).items():
-        cells = section.setdefault(name, {}).setdefault(trajectory, {}).setdefault(str(float(condition.sigma)), {})
-        cells[str(column)] = landing_summary(m)
+        add(results, Cell(section, name, trajectory, condition.sigma, column, landing_summary(m)))
 
 
 def _vehicle(p: EnvParams) -> dict:
@@ -63,21 +63,22 @@ def disturbance_tables(results: dict) -> list[Table]:
     window = results["disturbances_meta"]["window_len"]
     meta = results["disturbances_meta"]
     return [
-        _table(results["landing_wind"], "landing_wind", [f"wind {float(w):g} m/s" for w in meta["wind_speeds"]],
+        _table(results, "landing_wind", [f"wind {float(w):g} m/s" for w in meta["wind_speeds"]],
                f"Beyond the paper: landing under steady wind with gusts (std {meta['gust_intensity']:g} x the speed, "
                f"correlation time {meta['gust_length']:g} m / the speed), window L = {window}: "
                f"{SUCCESS} / crashes / timeouts"),
-        _table(results["landing_plant"], "landing_plant", list(meta["plants"]),
+        _table(results, "landing_plant", list(meta["plants"]),
                f"Beyond the paper: landing on another vehicle, no retraining, window L = {window}: "
                f"{SUCCESS} / crashes / timeouts"),
     ]
 
 
-def _table(section: dict, name: str, columns: list, title: str) -> Table:
-    rows = []
-    for controller, per_traj in section.items():
-        for trajectory, per_sigma in per_traj.items():
-            for sigma, cells in per_sigma.items():
-                rows.append([trajectory, controller, f"{float(sigma):g}"] + [_outcomes(s) for s in cells.values()]
-                            + [next(iter(cells.values()))["episodes"]])
+def _table(results: dict, name: str, columns: list, title: str) -> Table:
+    """One row per (trajectory, controller, sigma), one column per wind speed or vehicle."""
+    rows, episodes = {}, {}
+    for cell in cells(results, name):
+        key = (cell.controller, cell.trajectory, cell.sigma)
+        rows.setdefault(key, [cell.trajectory, cell.controller, f"{cell.sigma:g}"]).append(_outcomes(cell.summary))
+        episodes.setdefault(key, cell.summary["episodes"])
+    rows = [row + [episodes[key]] for key, row in rows.items()]
     return Table(name, title, ["trajectory", "controller", "sigma"] + columns + ["episodes"], rows)

@@ -11,6 +11,7 @@ import matplotlib
 matplotlib.use("Agg")  # files only, no screen
 import matplotlib.pyplot as plt  # noqa: E402
 
+from uavland_jax.evaluation.cells import lines, summary  # noqa: E402
 from uavland_jax.files import replaced  # noqa: E402
 
 
@@ -57,12 +58,10 @@ def noise_curves(results: dict, out: Path) -> None:
     """RMSE x, RMSE y and TSR against sigma, per trajectory and controller (as Fig. 8)."""
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
     for ax, (metric, label) in zip(axes, [("rmse_x", "RMSE x (m)"), ("rmse_y", "RMSE y (m)"), ("tsr", "TSR (%)")]):
-        for controller, per_traj in results["noise"].items():
-            for trajectory, cells in per_traj.items():
-                sigmas = sorted(cells, key=float)
-                ax.errorbar([float(s) for s in sigmas], [cells[s][metric] for s in sigmas],
-                            yerr=[(cells[s][f"{metric}_ci_high"] - cells[s][f"{metric}_ci_low"]) / 2 for s in sigmas],
-                            marker="o", ms=3, capsize=2, label=f"{controller}, {trajectory}")
+        for (controller, trajectory), line in lines(results, "noise").items():
+            ax.errorbar([c.sigma for c in line], [c.summary[metric] for c in line],
+                        yerr=[(c.summary[f"{metric}_ci_high"] - c.summary[f"{metric}_ci_low"]) / 2 for c in line],
+                        marker="o", ms=3, capsize=2, label=f"{controller}, {trajectory}")
         ax.set(xlabel="sensor noise sigma", ylabel=label)
     axes[0].legend(fontsize=7)
     fig.suptitle("Tracking under sensor noise, 99.7 % intervals (as Fig. 8)")
@@ -89,6 +88,13 @@ def learning_curve(metrics_jsonl: Path, out: Path) -> bool:
     return True
 
 
+def rate_errors(summaries: list[dict]) -> list[list[float]]:
+    """Error bars below and above each success rate, to its Wilson interval (the interval's end
+    can sit a rounding below a 100 % rate, and matplotlib refuses negative bars)."""
+    return [[max(s["success_rate"] - s["ci_low"], 0.0) for s in summaries],
+            [max(s["ci_high"] - s["success_rate"], 0.0) for s in summaries]]
+
+
 def comparison_bars(results: dict, out: Path) -> None:
     """Fig. 10 (line at 3 m/s) and Table 5's trajectories at each sigma: one bar per controller,
     99.7 % intervals as error bars (results of evaluation.compare.compare)."""
@@ -97,14 +103,14 @@ def comparison_bars(results: dict, out: Path) -> None:
     for sigma in results["sigmas"]:
         for trajectory in next(iter(results["landing"].values())):
             groups.append((f"{trajectory}\nsigma {sigma:g}",
-                           {n: results["landing"][n][trajectory][str(float(sigma))] for n in names}))
+                           {n: summary(results, "landing", n, trajectory, sigma) for n in names}))
     fig, ax = plt.subplots(figsize=(max(8, 1.1 * len(groups) * len(names) / 2), 4.5))
     width = 0.8 / len(names)
     for i, name in enumerate(names):
         xs = [g + (i - (len(names) - 1) / 2) * width for g in range(len(groups))]
         s = [cells[name] for _, cells in groups]
         rate = [c["success_rate"] for c in s]
-        err = [[r - c["ci_low"] for r, c in zip(rate, s)], [c["ci_high"] - r for r, c in zip(rate, s)]]
+        err = rate_errors(s)
         ax.bar(xs, rate, width, yerr=err, capsize=2, label=name)
     ax.set_xticks(range(len(groups)), [g for g, _ in groups], fontsize=8)
     ax.set(ylabel="landing success (%)", ylim=(0, 105), title="Landing success of every controller (as Fig. 10)")
@@ -120,17 +126,19 @@ def disturbance_curves(results: dict, out: Path) -> None:
                                              ("landing_plant", "vehicle")]):
         for col, sigma in enumerate(results["disturbances_meta"]["sigmas"]):
             ax = axes[row][col]
-            for i, (controller, per_traj) in enumerate(results[section].items()):
-                for j, (trajectory, per_sigma) in enumerate(per_traj.items()):
-                    cells = per_sigma[str(float(sigma))]
-                    xs = [float(c) for c in cells] if row == 0 else list(range(len(cells)))
-                    rate = [c["success_rate"] for c in cells.values()]
-                    err = [[r - c["ci_low"] for r, c in zip(rate, cells.values())],
-                           [c["ci_high"] - r for r, c in zip(rate, cells.values())]]
-                    ax.errorbar(xs, rate, yerr=err, color=f"C{i}", marker="o", ms=3, capsize=2, lw=1,
-                                alpha=0.5 + 0.5 / (j + 1), label=controller if j == 0 else None)
+            by_line = lines(results, section)
+            controllers = list(dict.fromkeys(controller for controller, _ in by_line))
+            for (controller, trajectory), line in by_line.items():
+                i = controllers.index(controller)  # a colour a controller, fainter for each next trajectory
+                j = [t for c, t in by_line if c == controller].index(trajectory)
+                line = [c for c in line if c.sigma == sigma]
+                xs = [float(c.column) for c in line] if row == 0 else list(range(len(line)))
+                rate = [c.summary["success_rate"] for c in line]
+                err = rate_errors([c.summary for c in line])
+                ax.errorbar(xs, rate, yerr=err, color=f"C{i}", marker="o", ms=3, capsize=2, lw=1,
+                            alpha=0.5 + 0.5 / (j + 1), label=controller if j == 0 else None)
                 if row == 1:
-                    ax.set_xticks(range(len(cells)), list(cells))
+                    ax.set_xticks(range(len(line)), [c.column for c in line])
             ax.set(xlabel=xlabel, ylabel="landing success (%)", ylim=(0, 101), title=f"sigma {sigma:g}")
     axes[0][0].legend(fontsize=8)
     fig.subplots_adjust(hspace=0.35)  # room for the lower panels' titles under the upper x labels

@@ -9,11 +9,12 @@ import io
 import json
 from pathlib import Path
 
+from uavland_jax.evaluation.cells import POLICY, cells, lines, summary
 from uavland_jax.evaluation.paper import paper_results
 from uavland_jax.files import write_atomically
 
 PAPER = "paper (MORSE)"
-_PAPER_NAME = {"policy": "proposed", "pid": "PID"}
+_PAPER_NAME = {POLICY: "proposed", "pid": "PID"}
 
 
 @dataclasses.dataclass
@@ -60,14 +61,13 @@ def tracking_table(results: dict, section: str, paper_table: str | None, name: s
     header = ["trajectory", "controller", "RMSE x (m)", "RMSE y (m)", "TSR (%)", "episodes"]
     paper = paper_results()
     rows = []
-    for controller, per_traj in results[section].items():
-        for trajectory, s in per_traj.items():
-            rows.append([trajectory, controller, _ci(s, "rmse_x"), _ci(s, "rmse_y"), _ci(s, "tsr"), s["episodes"]])
-            if paper_table and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
-                t = paper["trajectories"].index(trajectory)
-                p = paper[paper_table][controller]
-                rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}", f"{p['rmse_x'][t]:g}",
-                             f"{p['rmse_y'][t]:g}", f"{p['tsr'][t]:g}", ""])
+    for _, controller, trajectory, _, _, s in cells(results, section):
+        rows.append([trajectory, controller, _ci(s, "rmse_x"), _ci(s, "rmse_y"), _ci(s, "tsr"), s["episodes"]])
+        if paper_table and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
+            t = paper["trajectories"].index(trajectory)
+            p = paper[paper_table][controller]
+            rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}", f"{p['rmse_x'][t]:g}",
+                         f"{p['rmse_y'][t]:g}", f"{p['tsr'][t]:g}", ""])
     return Table(name, title, header, rows)
 
 
@@ -88,54 +88,47 @@ def _any_invalid(summaries) -> bool:
 
 
 def landing_table(results: dict, section: str, name: str, title: str, with_paper: bool) -> Table:
-    invalid = _any_invalid(s for per_traj in results[section].values() for s in per_traj.values())
+    invalid = _any_invalid(cell.summary for cell in cells(results, section))
     header = ["trajectory", "controller", SUCCESS, "crashes (%)", "timeouts (%)"] + [INVALID] * invalid + ["episodes"]
     paper = paper_results()
     rows = []
-    for controller, per_traj in results[section].items():
-        for trajectory, s in per_traj.items():
-            rows.append([trajectory, controller, *_outcome_cells(s, invalid), s["episodes"]])
-            if with_paper and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
-                t = paper["trajectories"].index(trajectory)
-                published = paper["table5_landing"]
-                rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}", f"{published[controller][t]:g}", "", ""]
-                            + [""] * invalid + [published["episodes"]])
+    for _, controller, trajectory, _, _, s in cells(results, section):
+        rows.append([trajectory, controller, *_outcome_cells(s, invalid), s["episodes"]])
+        if with_paper and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
+            t = paper["trajectories"].index(trajectory)
+            published = paper["table5_landing"]
+            rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}", f"{published[controller][t]:g}", "", ""]
+                        + [""] * invalid + [published["episodes"]])
     return Table(name, title, header, rows)
 
 
 def noise_table(results: dict, metric: str, paper_table: str | None, name: str, title: str,
                 section: str = "noise") -> Table:
     paper = paper_results()
-    sigmas = sorted({s for per_traj in results[section].values() for cells in per_traj.values() for s in cells},
-                    key=float)
-    header = ["trajectory", "controller"] + [f"sigma {float(s):g}" for s in sigmas]
+    sigmas = sorted({cell.sigma for cell in cells(results, section)})
+    header = ["trajectory", "controller"] + [f"sigma {s:g}" for s in sigmas]
     rows = []
-    for controller, per_traj in results[section].items():
-        for trajectory, cells in per_traj.items():
-            rows.append([trajectory, controller] + [_ci(cells[s], metric) for s in sigmas])
-            if paper_table and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
-                published = paper[paper_table][controller][trajectory]
-                row = []
-                for s in sigmas:
-                    index = paper["sigmas"].index(float(s)) if float(s) in paper["sigmas"] else None
-                    row.append(_paper_pm(published[index]) if index is not None else "")
-                rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}"] + row)
+    for controller, trajectory in lines(results, section):
+        rows.append([trajectory, controller] + [_ci(summary(results, section, controller, trajectory, s), metric)
+                                                for s in sigmas])
+        if paper_table and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
+            published = paper[paper_table][controller][trajectory]
+            row = [_paper_pm(published[paper["sigmas"].index(s)]) if s in paper["sigmas"] else "" for s in sigmas]
+            rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}"] + row)
     return Table(name, title, header, rows)
 
 
 def landing_noise_table(results: dict, section: str, name: str, title: str, window: bool = False) -> Table:
     """One row per (trajectory, controller, sigma): success, crash and timeout rates; with
     `window`, the share of episodes that lived to their window's first held reading."""
-    invalid = _any_invalid(s for per_traj in results[section].values() for cells in per_traj.values()
-                           for s in cells.values())
+    invalid = _any_invalid(cell.summary for cell in cells(results, section))
     header = ["trajectory", "controller", "sigma", SUCCESS, "crashes (%)", "timeouts (%)"] + [INVALID] * invalid
     header += ["window seen (%)"] * window + ["episodes"]
     rows = []
-    for controller, per_traj in results[section].items():
-        for trajectory, cells in per_traj.items():
-            for sigma, s in sorted(cells.items(), key=lambda item: float(item[0])):
-                row = [trajectory, controller, f"{float(sigma):g}", *_outcome_cells(s, invalid)]
-                rows.append(row + [f"{s['window_seen_rate']:.1f}"] * window + [s["episodes"]])
+    for line in lines(results, section).values():
+        for _, controller, trajectory, sigma, _, s in line:
+            row = [trajectory, controller, f"{sigma:g}", *_outcome_cells(s, invalid)]
+            rows.append(row + [f"{s['window_seen_rate']:.1f}"] * window + [s["episodes"]])
     return Table(name, title, header, rows)
 
 

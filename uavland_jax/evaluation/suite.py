@@ -12,6 +12,7 @@ import uavland_jax
 from uavland_jax.checks import require
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams
 from uavland_jax.evaluation import plots
+from uavland_jax.evaluation.cells import POLICY, Cell, add, summary
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary, tracking_summary
 from uavland_jax.files import replaced
 
@@ -69,30 +70,30 @@ def evaluate(controllers: dict, widths: dict, env_params: EnvParams, spec: EvalS
     }
     for name in controllers:
         for sigma in sigmas:
-            key = str(float(sigma))
             tracking = run_split(evaluator, name, Condition("tracking", sigma), spec)
             landing = run_split(evaluator, name, Condition("landing", sigma), spec)
             windowed = run_split(evaluator, name, Condition("landing", sigma, spec.window_len), spec)
             for trajectory in spec.trajectories:
-                cell = lambda section: results[section].setdefault(name, {}).setdefault(trajectory, {})  # noqa: E731
-                cell("noise")[key] = tracking_summary(tracking[trajectory])
-                cell("landing_noise")[key] = landing_summary(landing[trajectory])
-                cell("landing_intermittent")[key] = landing_summary(windowed[trajectory])
-        results["tracking"][name] = {t: cells["0.0"] for t, cells in results["noise"][name].items()}
-        results["landing"][name] = {t: cells["0.0"] for t, cells in results["landing_noise"][name].items()}
+                add(results, Cell("noise", name, trajectory, sigma, None, tracking_summary(tracking[trajectory])))
+                add(results, Cell("landing_noise", name, trajectory, sigma, None, landing_summary(landing[trajectory])))
+                add(results, Cell("landing_intermittent", name, trajectory, sigma, None,
+                                  landing_summary(windowed[trajectory])))
+        for trajectory in spec.trajectories:  # Tables 3 and 5: the sweeps' sigma-0 cells
+            for table, sweep in (("tracking", "noise"), ("landing", "landing_noise")):
+                add(results, Cell(table, name, trajectory, None, None, summary(results, sweep, name, trajectory, 0.0)))
         tracking = run_split(evaluator, name, Condition("tracking", 0.0, spec.window_len), spec)
-        results["intermittent"][name] = {t: tracking_summary(m) for t, m in tracking.items()}
+        for trajectory, m in tracking.items():
+            add(results, Cell("intermittent", name, trajectory, None, None, tracking_summary(m)))
     if widths:
         results["width"] = {}
         for label, make in widths.items():
-            if make is controllers.get("policy"):  # the first checkpoint's sweep is already done
-                results["width"][label] = results["noise"]["policy"]
+            if make is controllers.get(POLICY):  # the first checkpoint's sweep is already done
+                results["width"][label] = results["noise"][POLICY]
                 continue
             for sigma in sigmas:
                 tracking = run_split(evaluator, f"width/{label}", Condition("tracking", sigma), spec)
                 for trajectory, m in tracking.items():
-                    cells = results["width"].setdefault(label, {}).setdefault(trajectory, {})
-                    cells[str(float(sigma))] = tracking_summary(m)
+                    add(results, Cell("width", label, trajectory, sigma, None, tracking_summary(m)))
     return results
 
 
