@@ -12,13 +12,11 @@ import dataclasses
 import json
 import sys
 import time
-from pathlib import Path
 
 from uavland_jax import distributed, supervisor
 from uavland_jax.checks import require, require_memory, require_room
 from uavland_jax.cli import fail, parse
 from uavland_jax.env import UAVLanding
-from uavland_jax.env.trajectories import trajectory_module_name
 from uavland_jax.training import checkpoint, loop, resume
 from uavland_jax.training.lock import RunFolderLocked, RunLock
 from uavland_jax.training.log import RunLog, Silent, progress_bar
@@ -34,47 +32,32 @@ def parse_args(argv=None) -> TrainArgs:
         default = TrainArgs.defaults(known.algo)
     except ValueError:  # an unknown --algo: tyro names the choices
         default = TrainArgs()
-    args = parse(TrainArgs, argv, prog="train.py", default=default)
-    # Files are recorded by absolute path, so eval.py and --resume find them from any folder.
-    modules = tuple(map(trajectory_module_name, args.env.trajectory_module))
-    return dataclasses.replace(args, env=dataclasses.replace(args.env, trajectory_module=modules))
+    return parse(TrainArgs, argv, prog="train.py", default=default)
 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    p = args.processes
     try:
-        p = args.processes
         processes = distributed.settings(p.coordinator, p.num_processes, p.process_id, p.peer_timeout_s)
+        if processes[1] > 1 and not supervisor.is_worker():  # the work runs in a child that cannot end natively
+            return supervisor.supervise([__file__, *(sys.argv[1:] if argv is None else argv)], processes,
+                                        p.peer_timeout_s)
+        supervisor.become_worker()
+        distributed.initialize(*processes, timeout_s=p.peer_timeout_s)
     except ValueError as error:
         fail(str(error))
-    coordinator, num_processes, process_id = processes
-    if num_processes > 1 and not supervisor.is_worker():  # the work runs in a child that cannot end natively
-        command = [sys.executable, str(Path(__file__).resolve()), *(sys.argv[1:] if argv is None else argv)]
-        return supervisor.supervise(command, process_id, coordinator, args.processes.peer_timeout_s)
-    if num_processes > 1:
-        supervisor.become_worker()
-    try:
-        distributed.initialize(*processes, timeout_s=args.processes.peer_timeout_s)
-    except Exception as error:  # jax.distributed's own, where it raises (a malformed address)
-        fail(f"cannot join the run's other processes: {str(error).strip().splitlines()[0]}")
-    if num_processes > 1:
-        supervisor.joined()
+    supervisor.joined()
     try:
         return run(args)
     except SystemExit:
         distributed.stop_before_start()  # a process that stops before training stops the others too
         raise
     except Exception as error:
-        if num_processes == 1:
+        if not supervisor.is_worker():
             raise
-        # A peer lost mid-run fails this process's next collective; it stops at once, and so the others.
-        supervisor.stop(f"process {process_id} stopped: {first_line(error)}; every process of the run stops"
-                        + (f", {kept(args.run_dir / 'checkpoints', loop.SAVE_FAILED)}" if process_id == 0 else ""),
-                        error)
-
-
-def first_line(error: Exception) -> str:
-    return f"{type(error).__name__}: {(str(error).strip().splitlines() or [''])[0]}"
+        # A peer lost mid-run fails this process's next collective: it stops at once, and so do the others.
+        supervisor.stop(error, processes[2], loop.kept(args.run_dir / "checkpoints", loop.SAVE_FAILED))
 
 
 def run(args: TrainArgs) -> int:
@@ -198,24 +181,13 @@ def train(args: TrainArgs, trainer, eval_env, state=None, resumed=None) -> int:
                          on_record=lambda record, _: log.write(record) or bar.update(record))
     log.close()
     if result.error is not None:
-        print(f"error: {result.error}; stopped, {kept(checkpoints, result.stopped)}", file=sys.stderr)
+        print(f"error: {result.error}; stopped, {loop.kept(checkpoints, result.stopped)}", file=sys.stderr)
         return 1
     if not primary:
         return 0
     print(loop.report(result, trainer.env.trajectory_names))
     print(f"{result.wall_s:.1f} s in all; final checkpoint: {result.checkpoint}")
     return 0
-
-
-def kept(checkpoints, stopped: str) -> str:
-    """Where a failed run can be continued from."""
-    if not distributed.is_primary():
-        return "see process 0"
-    step, _ = checkpoint.newest_intact(checkpoints)
-    if step is None:
-        return "no checkpoint was written yet"
-    return f"the last good checkpoint is {checkpoints / str(step)}" + (
-        "; --resume continues from it" if stopped == loop.SAVE_FAILED else "")
 
 
 if __name__ == "__main__":

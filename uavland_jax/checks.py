@@ -10,6 +10,13 @@ def require(ok: bool, message: str) -> None:
         raise ValueError(message)
 
 
+def first_line(error: BaseException) -> str:
+    """An exception in one line: its type and the first line of its message (for an error line
+    about code that is not ours: a library's, a user's module)."""
+    text = str(error).strip().splitlines()
+    return f"{type(error).__name__}: {text[0] if text else ''}"
+
+
 def available_memory() -> int | None:
     """Bytes of memory available to new allocations (Linux's MemAvailable; None elsewhere)."""
     try:

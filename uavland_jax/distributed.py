@@ -18,6 +18,8 @@ import jax
 import numpy as np
 from jax.experimental import multihost_utils
 
+from uavland_jax.checks import first_line
+
 # The standard variables; a flag wins over its variable.
 ENV_VARS = {"coordinator": "JAX_COORDINATOR_ADDRESS", "num_processes": "JAX_NUM_PROCESSES",
             "process_id": "JAX_PROCESS_ID"}
@@ -54,13 +56,17 @@ def settings(coordinator: str | None, num_processes: int | None, process_id: int
 
 def initialize(coordinator: str | None, num_processes: int, process_id: int, timeout_s: float = 60) -> None:
     """Joins the run's other processes (a no-op for one process). Call before any JAX computation.
-    A process waits `timeout_s` for the others to join, and as long for a silent one (its heartbeat)."""
+    A process waits `timeout_s` for the others to join, and as long for a silent one (its heartbeat);
+    ValueError where jax.distributed raises (on a timeout it ends the process natively: supervisor.py)."""
     if num_processes == 1:
         return
     jax.config.update("jax_cpu_collectives_implementation", "gloo")  # cross-process collectives on CPU
     seconds = max(1, round(timeout_s))
-    jax.distributed.initialize(coordinator, num_processes, process_id, initialization_timeout=seconds,
-                               heartbeat_timeout_seconds=seconds)
+    try:
+        jax.distributed.initialize(coordinator, num_processes, process_id, initialization_timeout=seconds,
+                                   heartbeat_timeout_seconds=seconds)
+    except Exception as error:  # jax.distributed's own, where it raises rather than aborts (a malformed address)
+        raise ValueError(f"cannot join the run's other processes: {first_line(error)}") from None
 
 
 def is_primary() -> bool:

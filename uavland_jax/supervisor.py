@@ -21,6 +21,8 @@ import traceback
 from pathlib import Path
 from typing import NoReturn
 
+from uavland_jax.checks import first_line
+
 WORKER_LOG = "UAVLAND_JAX_WORKER_LOG"  # set in the worker's environment: where its native output goes
 JOINED = "uavland_jax: joined the run's processes"  # written into the log once they have
 OWN_EXITS = (0, 1, 2)  # the worker's own outcomes, its lines already printed
@@ -31,12 +33,13 @@ def is_worker() -> bool:
     return WORKER_LOG in os.environ
 
 
-def supervise(command: list[str], process_id: int, coordinator: str, timeout_s: float) -> int:
-    """Runs `command` (this script again) as the worker and returns its exit status, or 1 with one
-    error line if it ended natively."""
+def supervise(argv: list[str], processes: tuple, timeout_s: float) -> int:
+    """Runs `argv` (this script and its flags) again as the worker, for `processes` (coordinator,
+    number, this one's id), and returns its exit status, or 1 with one error line if it ended natively."""
+    coordinator, _, process_id = processes
     fd, log = tempfile.mkstemp(prefix=f"uavland-train-process{process_id}-", suffix=".log")
     os.close(fd)
-    worker = subprocess.Popen(command, env=dict(os.environ, **{WORKER_LOG: log}))
+    worker = subprocess.Popen([sys.executable, *argv], env=dict(os.environ, **{WORKER_LOG: log}))
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the terminal's Ctrl-C reaches the worker itself
     signal.signal(signal.SIGTERM, lambda *_: worker.terminate())
     code = worker.wait()
@@ -57,7 +60,9 @@ def supervise(command: list[str], process_id: int, coordinator: str, timeout_s: 
 
 def become_worker() -> None:
     """In the worker, first: native output (file descriptor 2) into the log, Python's stderr still
-    on the terminal; the worker dies with its supervisor."""
+    on the terminal; the worker dies with its supervisor. Nothing in a process of its own."""
+    if not is_worker():
+        return
     sys.stderr.flush()
     sys.stderr = os.fdopen(os.dup(2), "w", buffering=1)
     log = os.open(os.environ[WORKER_LOG], os.O_WRONLY | os.O_APPEND)
@@ -69,14 +74,18 @@ def become_worker() -> None:
 
 def joined() -> None:
     """Tells the supervisor (through the log) that the processes have joined."""
-    os.write(2, f"{JOINED}\n".encode())
+    if is_worker():
+        os.write(2, f"{JOINED}\n".encode())
 
 
-def stop(message: str, error: BaseException) -> NoReturn:
-    """Ends the worker at once on an exception: its traceback into the log, one error line, exit 1.
-    (JAX's exit handlers would wait at a shutdown barrier for the peers, then abort.)"""
+def stop(error: BaseException, process_id: int, kept: str) -> NoReturn:
+    """Ends the worker at once on an exception: its traceback into the log, one error line (with
+    `kept`, where the run can be continued from, on process 0), exit 1. (JAX's exit handlers
+    would wait at a shutdown barrier for the peers, then abort.)"""
     traceback.print_exception(error, file=sys.__stderr__)
     sys.__stderr__.flush()
-    print(f"error: {message} (its traceback: {os.environ[WORKER_LOG]})", file=sys.stderr, flush=True)
+    where = f", {kept}" if process_id == 0 else ""
+    print(f"error: process {process_id} stopped: {first_line(error)}; every process of the run stops{where} (its "
+          f"traceback: {os.environ[WORKER_LOG]})", file=sys.stderr, flush=True)
     sys.stdout.flush()
     os._exit(1)

@@ -26,6 +26,8 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from uavland_jax.checks import first_line
+
 AUX_SIZE = 8
 STEP_RANDOMS = 3
 INIT_RANDOMS = 4
@@ -79,8 +81,8 @@ def _check_form(name: str, init: Callable, step: Callable) -> None:
         try:
             out = jax.eval_shape(fn, *inputs)
         except Exception as error:  # whatever the user's code raised while traced
-            raise ValueError(f"trajectory {name!r}: {role} failed when traced ({type(error).__name__}: "
-                             f"{str(error).splitlines()[0] if str(error) else ''}); expected {expected}") from None
+            raise ValueError(f"trajectory {name!r}: {role} failed when traced ({first_line(error)}); "
+                             f"expected {expected}") from None
         leaves = out if isinstance(out, (tuple, list)) else (out,)
         ok = len(leaves) == len(shapes) and all(
             hasattr(x, "shape") and tuple(x.shape) == s and jnp.issubdtype(x.dtype, jnp.floating)
@@ -118,9 +120,8 @@ def load_trajectory_module(spec: str) -> None:
             importlib.import_module(name)
     except ModuleNotFoundError as error:
         raise ValueError(f"trajectory module {spec} not found ({error})") from None
-    except (Exception, SystemExit) as error:  # whatever the user's code raised or exited with, register_trajectory's
-        first = (str(error).strip().splitlines() or [""])[0]  # refusals included
-        raise ValueError(f"trajectory module {spec} failed: {type(error).__name__}: {first}") from None
+    except (Exception, SystemExit) as error:  # whatever the user's code raised or exited with (refusals included)
+        raise ValueError(f"trajectory module {spec} failed: {first_line(error)}") from None
     _LOADED.add(name)
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import jax
 import orbax.checkpoint as ocp
 
+from uavland_jax.checks import first_line
 from uavland_jax.files import write_atomically
 
 logging.getLogger("absl").setLevel(logging.ERROR)  # orbax logs every save at INFO
@@ -133,11 +134,6 @@ def set_aside(directory: Path, step: int) -> Path:
     return target
 
 
-def _first_line(error: Exception) -> str:
-    text = str(error).strip().splitlines()
-    return f"{type(error).__name__}: {text[0] if text else ''}"
-
-
 def load_meta(directory: Path, step: int | None = None) -> tuple[int, dict]:
     """(step, meta) of checkpoint `step` (verified), or of the newest one that verifies."""
     directory = Path(directory)
@@ -154,7 +150,7 @@ def read_meta(directory: Path, step: int) -> dict:
         with _manager(directory, None) as manager:
             meta = manager.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
     except Exception as error:  # orbax raises many kinds; the user needs one line
-        raise CheckpointError(f"cannot read the checkpoint in {directory}: {_first_line(error)}") from None
+        raise CheckpointError(f"cannot read the checkpoint in {directory}: {first_line(error)}") from None
     return meta
 
 
@@ -165,7 +161,7 @@ def load_state(directory: Path, step: int, abstract_state):
         with _manager(directory, None) as manager:
             restored = manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract_state)))
     except Exception as error:
-        raise CheckpointError(f"cannot read the checkpoint in {directory}: {_first_line(error)}") from None
+        raise CheckpointError(f"cannot read the checkpoint in {directory}: {first_line(error)}") from None
     state = restored["state"]
     for (path, got), want in zip(jax.tree_util.tree_leaves_with_path(state), jax.tree.leaves(abstract_state)):
         if got.shape != want.shape:  # orbax restores some layouts as saved, whatever the shapes asked for

@@ -155,6 +155,17 @@ def run_dir_saver(args: TrainArgs, trainer: OffPolicyTrainer) -> Callable:
                                                                  dict(meta, **record))
 
 
+def kept(checkpoints, stopped: str) -> str:
+    """Where a stopped run can be continued from (on process 0; the others point to it)."""
+    if not distributed.is_primary():
+        return "see process 0"
+    step, _ = checkpoint.newest_intact(checkpoints)
+    if step is None:
+        return "no checkpoint was written yet"
+    return f"the last good checkpoint is {checkpoints / str(step)}" + (
+        "; --resume continues from it" if stopped == SAVE_FAILED else "")
+
+
 def grid_record(scores, trajectory_names) -> dict:
     """Per-cell landing success and TSR (%), mean over seeds, and the spread when there are several."""
     record = {}

@@ -20,7 +20,7 @@ from uavland_jax.checks import require
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, UAVLanding
 from uavland_jax.env.params import PLANTS
-from uavland_jax.env.trajectories import load_trajectory_module
+from uavland_jax.env.trajectories import load_trajectory_module, trajectory_module_name
 from uavland_jax.parallel import make_mesh
 
 # Checkpoints' layout: 2 = learner / runner / buffer / best (agents/off_policy.py); 3 = the same, with
@@ -57,6 +57,9 @@ class EnvMix:
     """the vehicle: point_mass (first-order velocity lag) or attitude (tilt loop, tilt and thrust bounds)"""
     command_delay: int = 0
     """steps between a velocity command and the vehicle acting on it"""
+
+    def __post_init__(self):  # files by absolute path, so eval.py and --resume find them from any folder
+        object.__setattr__(self, "trajectory_module", tuple(map(trajectory_module_name, self.trajectory_module)))
 
     def params(self, action_dims: int = 3) -> EnvParams:
         """The env's parameters for this mix (a user's trajectory modules imported first, so that
