@@ -43,13 +43,12 @@ def supervise(argv: list[str], processes: tuple, timeout_s: float) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the terminal's Ctrl-C reaches the worker itself
     signal.signal(signal.SIGTERM, lambda *_: worker.terminate())
     code = worker.wait()
-    if code == 0:
-        Path(log).unlink(missing_ok=True)
-    if code in OWN_EXITS:
-        return code
-    if -code in (signal.SIGINT, signal.SIGTERM):  # stopped on request, not by the run
-        return 128 - code
-    joined = JOINED in Path(log).read_text(errors="replace")
+    written = Path(log).read_text(errors="replace")
+    if code in OWN_EXITS or -code in (signal.SIGINT, signal.SIGTERM):  # its own end, or stopped on request
+        if "Traceback" not in written:  # kept only where the worker's error line names it (stop)
+            Path(log).unlink(missing_ok=True)
+        return code if code >= 0 else 128 - code
+    joined = JOINED in written
     why = ("lost contact with the run's other processes (one of them stopped, or cannot be reached)" if joined else
            f"cannot join the run's other processes within {timeout_s:g} s (is every process started, and "
            f"{coordinator} reachable?)")
