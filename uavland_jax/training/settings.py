@@ -99,7 +99,7 @@ class Processes:
     """a run over several processes (hosts), each stepping its share of the envs"""
 
     coordinator: str | None = None
-    """a run over several processes (hosts): process 0's HOST:PORT (default: $JAX_COORDINATOR_ADDRESS)"""
+    """process 0's HOST:PORT (default: $JAX_COORDINATOR_ADDRESS)"""
     num_processes: int | None = None
     """processes training the run together, each stepping its share of the envs (default: $JAX_NUM_PROCESSES,
     else 1)"""
