@@ -54,6 +54,7 @@ def main(argv=None) -> int:
         fail("--out must name a folder for the exported files, not the current one")
     if args.out.exists() and not args.out.is_dir():
         fail(f"--out {args.out} is a file, not a folder")
+    origin = args.policy_file or Path(f"{args.checkpoint} (exported)")  # what error lines name
     try:  # everything is made and checked in memory first: a failure writes nothing
         if args.checkpoint is not None:
             saved = load_policy(args.checkpoint, args.agent, args.policy)
@@ -63,7 +64,6 @@ def main(argv=None) -> int:
         else:
             files = numpy_controller.read_files(args.policy_file)
         # Read back as every reader will: an export that would be refused is not written.
-        origin = args.policy_file or Path(f"{args.checkpoint} (exported)")
         controller = numpy_controller.NumpyController(*numpy_controller.parse(files, origin))
         files.update(c_source.c_files(controller))
         if args.onnx:

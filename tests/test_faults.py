@@ -17,7 +17,7 @@ from conftest import TINY, tiny_args
 from scripts import eval_script, train_script
 from uavland_jax.control import pid_controller
 from uavland_jax.env import register_trajectory, registered_trajectories
-from uavland_jax.training import build, fit, load, load_training, resume
+from uavland_jax.training import build, checkpoint, fit, load, load_training, resume
 from uavland_jax.training.checkpoint import CheckpointError, latest_step, steps, verify
 from uavland_jax.training.lock import RunLock
 from uavland_jax.training.loop import FINISHED, SAVE_FAILED, run_dir_saver
@@ -239,7 +239,7 @@ def test_a_checkpoint_removed_while_it_is_read_gives_way_to_the_newest_intact(ti
     run = tmp_path / "run"
     shutil.copytree(tiny_run, run)
     newer, older = steps(run / "checkpoints")[:2]
-    real, removing = load.latest_verified_step, {newer}
+    real, removing = checkpoint.latest_verified_step, {newer}
 
     def then_removed(directory):
         step = real(directory)
@@ -247,7 +247,7 @@ def test_a_checkpoint_removed_while_it_is_read_gives_way_to_the_newest_intact(ti
             shutil.rmtree(directory / str(step))
         return step
 
-    monkeypatch.setattr(load, "latest_verified_step", then_removed)
+    monkeypatch.setattr(checkpoint, "latest_verified_step", then_removed)
     saved = load.load_policy(run)
     assert saved.meta["env_steps"] == older
     (warning,) = capsys.readouterr().err.strip().splitlines()

@@ -124,10 +124,10 @@ def disturbance_curves(results: dict, out: Path) -> None:
     fig, axes = plt.subplots(2, len(results["disturbances_meta"]["sigmas"]), figsize=(12, 8), squeeze=False)
     for row, (section, xlabel) in enumerate([("landing_wind", "steady wind (m/s), with gusts"),
                                              ("landing_plant", "vehicle")]):
+        by_line = lines(results, section)
+        controllers = list(dict.fromkeys(controller for controller, _ in by_line))
         for col, sigma in enumerate(results["disturbances_meta"]["sigmas"]):
             ax = axes[row][col]
-            by_line = lines(results, section)
-            controllers = list(dict.fromkeys(controller for controller, _ in by_line))
             for (controller, trajectory), line in by_line.items():
                 i = controllers.index(controller)  # a colour a controller, fainter for each next trajectory
                 j = [t for c, t in by_line if c == controller].index(trajectory)

@@ -134,13 +134,17 @@ def set_aside(directory: Path, step: int) -> Path:
     return target
 
 
+def verified_step(directory: Path, step: int | None = None) -> int:
+    """`step` once its files verify, or (None) the newest checkpoint that verifies."""
+    if step is None:
+        return latest_verified_step(directory)
+    verify(directory, step)
+    return step
+
+
 def load_meta(directory: Path, step: int | None = None) -> tuple[int, dict]:
     """(step, meta) of checkpoint `step` (verified), or of the newest one that verifies."""
-    directory = Path(directory)
-    if step is None:
-        step = latest_verified_step(directory)
-    else:
-        verify(directory, step)
+    step = verified_step(Path(directory), step)
     return step, read_meta(directory, step)
 
 

@@ -14,7 +14,7 @@ from uavland_jax.agents import brax_peers
 from uavland_jax.agents.off_policy import OffPolicyTrainer, TrainState
 from uavland_jax.control.hybrid import HybridStrategy
 from uavland_jax.env import EnvParams
-from uavland_jax.training.checkpoint import CheckpointError, latest_verified_step, load_state, read_meta, verify
+from uavland_jax.training.checkpoint import CheckpointError, load_state, read_meta, verified_step
 from uavland_jax.training.settings import TrainArgs, abstract_state, args_from_meta, build
 
 POLICIES = ("best", "last")
@@ -51,9 +51,7 @@ def _open(path: Path, read: Callable):
     last two), the newest intact one then, with a one-line warning."""
     directory, asked = resolve(path)
     for attempt in range(READ_ATTEMPTS):
-        step = asked if asked is not None else latest_verified_step(directory)
-        if asked is not None:
-            verify(directory, step)
+        step = verified_step(directory, asked)
         try:
             meta = read_meta(directory, step)
             try:
