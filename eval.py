@@ -32,6 +32,7 @@ from uavland_jax.deploy.c_source import CompileError
 from uavland_jax.deploy.export import RUNTIMES, exported_policy, host_controller
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams
 from uavland_jax.env.trajectories import load_trajectory_module
+from uavland_jax.env.vehicles import require_available
 from uavland_jax.evaluation import plots
 from uavland_jax.evaluation.animation import animate_episode
 from uavland_jax.evaluation.cells import POLICY
@@ -40,6 +41,7 @@ from uavland_jax.evaluation.disturbances import disturbance_tables, evaluate_dis
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.evaluation.report import all_tables, write_results
 from uavland_jax.evaluation.suite import EvalSpec, evaluate, write_figures
+from uavland_jax.evaluation.vehicles import evaluate_vehicles, vehicle_tables
 from uavland_jax.parallel import make_mesh
 from uavland_jax.training.checkpoint import CheckpointError
 from uavland_jax.training.load import load_policy
@@ -82,6 +84,10 @@ class EvalArgs:
     disturbances: bool = False
     """also landing under steady wind with gusts (0-6 m/s) and on the attitude plant with a command delay, sigma 0
     and 2, window on, for the first policy, pid and pid-kf (results.json's landing_wind and landing_plant)"""
+    vehicles: bool = False
+    """also landing on each vehicle (the point mass, the attitude plant with a 1-step delay, crazyflow's hb_x500
+    and cf2x_L250: the crazyflow extra), sigma 0 and 2, window on and off, for the first policy, pid and pid-kf
+    (results.json's vehicles and vehicles_no_window)"""
     spec: Annotated[EvalSpec, tyro.conf.OmitArgPrefixes] = EvalSpec()
     out: Path | None = None
     """write results.json, one CSV per table and PNG figures here"""
@@ -141,6 +147,11 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
                                              args.spec.episodes, args.spec.seed, args.spec.trajectories,
                                              args.spec.window_len))
         result_tables += disturbance_tables(results)
+    if args.vehicles:
+        results.update(evaluate_vehicles(disturbance_controllers(args, controllers, runs), env_params,
+                                         args.spec.episodes, args.spec.seed, args.spec.trajectories,
+                                         args.spec.window_len))
+        result_tables += vehicle_tables(results)
     print(f"{', '.join(controllers)}: {args.spec.episodes} episodes per trajectory and condition, "
           f"seed {args.spec.seed}; "
           f"ours in this simulator, the paper's rows from MORSE\n")
@@ -151,6 +162,8 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
         write_figures(controllers, env_params, args.spec, results, args.out, run_dir)
         if args.disturbances:
             plots.disturbance_curves(results, args.out)
+        if args.vehicles:
+            plots.vehicle_curves(results, args.out)
         print(f"wrote {args.out / 'results.json'}, {len(result_tables)} CSVs and the figures")
         if args.animate:
             write_animations(args, controllers, env_params)
@@ -204,8 +217,9 @@ def main(argv=None) -> int:
         fail(f"--animate must be in [0, --episodes = {args.spec.episodes}], got {args.animate}")
     if not 0 <= args.animate_sigma < float("inf"):
         fail(f"--animate-sigma must be a finite sensor sigma >= 0, got {args.animate_sigma}")
-    if args.disturbances and args.compare:
-        fail("--disturbances adds tables to --checkpoint, --policy-file or --controller, not to --compare")
+    for flag, asked in (("--disturbances", args.disturbances), ("--vehicles", args.vehicles)):
+        if asked and args.compare:
+            fail(f"{flag} adds tables to --checkpoint, --policy-file or --controller, not to --compare")
     if args.runtime and not args.policy_file:
         fail("--runtime flies an exported controller: give --policy-file DIR (export.py writes one from a run)")
     try:
@@ -214,6 +228,8 @@ def main(argv=None) -> int:
         runs = [load_policy(path, args.agent, args.policy) for path in args.compare or args.checkpoint]
         runs += [exported_policy(path) for path in args.policy_file]  # (a run's trajectory modules are now imported)
         args.spec.validate()
+        if args.vehicles:
+            require_available("hb_x500")
         require_memory(args.spec.rollout_bytes(EnvParams().max_steps),
                        f"one condition's rollout (--episodes {args.spec.episodes} x {len(args.spec.trajectories)} "
                        "trajectories)")

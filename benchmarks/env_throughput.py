@@ -11,6 +11,10 @@ and what the task and the mix cost (`VARIANTS`): landing mode (Table 2 inside th
 agent steps it) against tracking mode, and the four-trajectory mix, plain and with the envs grouped by
 trajectory (each env computes its own trajectory only: `env.vstep`), against random2 alone, each
 pair measured in turn, `--pairs` times, the median ratio printed.
+With the crazyflow extra, crazyflow's hb_x500 and cf2x_L250 (env/vehicles.py) are measured beside
+the point mass too, and the same vehicle is stepped by crazyflow's own `Sim` (state control at
+100 Hz, dynamics at 500 Hz, as ours) with as many worlds: simulated seconds per wall second, ours
+(the whole env step: platform, sensors, reward) against crazyflow's (the vehicle alone).
 Prints the tables, writes JSON (with the machine) and a PNG plot.
 """
 
@@ -28,7 +32,7 @@ import jax.numpy as jnp
 
 import uavland_jax
 from uavland_jax import UAVLanding
-from uavland_jax.env import PAPER_TRAJECTORIES
+from uavland_jax.env import PAPER_TRAJECTORIES, vehicles
 from uavland_jax.env.groups import even_groups
 
 
@@ -47,6 +51,8 @@ def machine() -> dict:
 BENCH_ENV = dict(trajectory=PAPER_TRAJECTORIES, noise_std=2.0, dropout_prob=0.1, window_len=50)
 DISTURBED = {"wind 4 m/s + gusts": dict(wind_speed=4.0),
              "wind + attitude plant + delay 1": dict(wind_speed=4.0, plant="attitude", command_delay=1)}
+CRAZYFLOW = ("hb_x500", "cf2x_L250") if vehicles.available() else ()
+DISTURBED |= {f"crazyflow {name}": dict(plant=name) for name in CRAZYFLOW}
 
 # Each pair's ratio is the first's steps/s over the second's, measured one after the other.
 VARIANTS = {"landing / tracking (mix)": (dict(mode=("landing",)), dict(mode=("tracking",))),
@@ -122,12 +128,41 @@ def main() -> None:
     for i, n in enumerate(args.num_envs):
         cells = [f"{v[i]['first']:.3g} / {v[i]['second']:.3g} = {v[i]['ratio']:.2f}" for v in variants.values()]
         print(f"| {n} | " + " | ".join(cells) + " |")
+    sims = {name: [sim_seconds(name, n, args.steps, disturbed[f"crazyflow {name}"][i]["steps_per_s"])
+                   for i, n in enumerate(args.num_envs)] for name in CRAZYFLOW}
+    if sims:
+        print("\n| vehicle | worlds | simulated s per wall s: ours (env step) | crazyflow's Sim | ours / Sim |"
+              "\n|---|---:|---:|---:|---:|")
+        for name, side in sims.items():
+            for r in side:
+                print(f"| {name} | {r['worlds']} | {r['ours']:.3g} | {r['sim']:.3g} | {r['ours'] / r['sim']:.2f} |")
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as f:
-        json.dump({"machine": machine(), "results": rows, "disturbed": disturbed, "variants": variants}, f, indent=2)
+        json.dump({"machine": machine(), "results": rows, "disturbed": disturbed, "variants": variants,
+                   "crazyflow_sim": sims}, f, indent=2)
     png = os.path.splitext(args.out)[0] + ".png"
     plot(rows, png)
     print(f"wrote {args.out} and {png}")
+
+
+def sim_seconds(name: str, worlds: int, steps: int, ours_steps_per_s: float) -> dict:
+    """Simulated seconds per wall second of crazyflow's Sim stepping `worlds` copies of drone
+    `name` for `steps` of our 50 ms steps (hover setpoints, best of 3), beside ours from our steps/s."""
+    from crazyflow import Sim
+
+    sim = Sim(n_worlds=worlds, drone=name, dynamics="so_rpy_rotor_drag", control="state",
+              freq=vehicles.DYNAMICS_HZ, state_freq=vehicles.STATE_HZ)
+    command = jnp.zeros((worlds, 1, 16)).at[..., 2].set(1.0).at[..., 12].set(1.0)  # hold 1 m, level
+    per_step = round(0.05 * vehicles.DYNAMICS_HZ)
+
+    def run():
+        for _ in range(steps):
+            sim.state_control(command)
+            sim.step(per_step)
+        return sim.data.states.pos
+
+    best, _ = best_time(run)
+    return {"worlds": worlds, "ours": ours_steps_per_s * 0.05, "sim": worlds * steps * 0.05 / best}
 
 
 def variant_ratio(num_envs: int, steps: int, pairs: int, first: dict, second: dict) -> dict:

@@ -116,14 +116,19 @@ def test_tracking_and_landing_episodes_share_one_compiled_rollout():
 
 
 # The same env but for what a controller must not read: the wind, the vehicle, its delay.
-OTHER_WORLD = UAVLanding(ENV.params.replace(wind_speed=(0.0, 5.0), gust_intensity=0.4, gust_length=3.0, drag_coeff=0.9,
-                                            plant="attitude", tilt_max_deg=20.0, attitude_tau=0.3, command_delay=2))
+WIND = dict(wind_speed=(0.0, 5.0), gust_intensity=0.4, gust_length=3.0, drag_coeff=0.9, command_delay=2)
+OTHER_WORLDS = {"attitude": dict(WIND, plant="attitude", tilt_max_deg=20.0, attitude_tau=0.3),
+                "hb_x500": dict(WIND, plant="hb_x500", setpoint_leash=0.3)}
 
 
+@pytest.mark.parametrize("world", list(OTHER_WORLDS))
 @pytest.mark.parametrize("name", ["pid", "pid-kf", "hybrid", "hybrid, disturbance estimate"])
-def test_commands_do_not_depend_on_the_wind_or_the_vehicle(name, readings):
-    """A controller built for a windy env with another vehicle gives bit-identical commands on the
-    same readings (its filter models the point mass; the disturbance it estimates from readings)."""
+def test_commands_do_not_depend_on_the_wind_or_the_vehicle(name, world, readings):
+    """A controller built for a windy env with another vehicle (ours, or crazyflow's when the extra
+    is installed) gives bit-identical commands on the same readings (its filter models the point
+    mass; the disturbance it estimates from readings)."""
+    if OTHER_WORLDS[world]["plant"] != "attitude":
+        pytest.importorskip("crazyflow")
     actor = lambda x: jnp.tanh(x[:2] - 0.3 * x[3:5])  # noqa: E731  (any fixed function of the input)
     kalman = KalmanConfig(disturbance_std=0.3) if "disturbance" in name else KalmanConfig()
     make = {"pid": pid_controller, "pid-kf": lambda env: pid_kf_controller(env, kalman)}.get(
@@ -135,5 +140,5 @@ def test_commands_do_not_depend_on_the_wind_or_the_vehicle(name, readings):
         return jax.jit(lambda: jax.lax.scan(controller.act, controller.init(readings[0], ep), readings[1:])[1])()
 
     base = np.asarray(commands(ENV))
-    np.testing.assert_array_equal(np.asarray(commands(OTHER_WORLD)), base)
+    np.testing.assert_array_equal(np.asarray(commands(UAVLanding(ENV.params.replace(**OTHER_WORLDS[world])))), base)
     assert np.isfinite(base).all() and np.ptp(base, axis=0).max() > 0

@@ -10,6 +10,7 @@ from uavland_jax.control.hybrid import INPUT_SCALE, HybridStrategy
 from uavland_jax.env.dynamics import GRAVITY
 from uavland_jax.env.params import EnvParams
 from uavland_jax.env.uav_landing import SimState
+from uavland_jax.env.vehicles import thrust_axis
 
 TRUE_STATE_SIZE = 8  # relative position and height, UAV velocity, platform velocity
 
@@ -17,14 +18,15 @@ TRUE_STATE_SIZE = 8  # relative position and height, UAV velocity, platform velo
 def critic_input_size(policy: HybridStrategy, sees_state: bool) -> int:
     """The critic's input: the actor's, after the true state when it sees that."""
     p = policy.params
-    state_size = TRUE_STATE_SIZE + (2 if p.windy else 0) + (2 if p.plant == "attitude" else 0)
+    state_size = TRUE_STATE_SIZE + (2 if p.windy else 0) + (2 if p.plant == "attitude" or p.crazyflow else 0)
     return policy.actor_input_size + (state_size if sees_state else 0)
 
 
 def critic_state_input(sim: SimState, params: EnvParams) -> jax.Array:
     """The true relative state; in a windy env also the air's horizontal velocity (steady wind
     plus gusts), which decides where the UAV drifts, and on the attitude plant its tilt as
-    g tan(tilt) per axis (m/s^2: about the acceleration it gives)."""
+    g tan(tilt) per axis (m/s^2: about the acceleration it gives), on a crazyflow drone g times its
+    thrust axis's horizontal components (the same near hover)."""
     rel = sim.plat_pos[:2] - sim.uav_pos[:2]
     height = sim.uav_pos[2:3] - sim.plat_pos[2:3]
     state = [rel, height, sim.uav_vel, sim.plat_vel[:2]]
@@ -32,4 +34,6 @@ def critic_state_input(sim: SimState, params: EnvParams) -> jax.Array:
         state.append(sim.episode.wind + sim.gust)
     if params.plant == "attitude":
         state.append(GRAVITY * jnp.tan(sim.tilt))
+    if params.crazyflow:
+        state.append(GRAVITY * thrust_axis(sim.body))
     return jnp.concatenate(state) / INPUT_SCALE

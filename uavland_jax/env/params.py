@@ -11,8 +11,9 @@ import dataclasses
 from typing import Sequence
 
 from uavland_jax.checks import require
+from uavland_jax.env.vehicles import DRONES
 
-PLANTS = ("point_mass", "attitude")
+PLANTS = ("point_mass", "attitude") + DRONES  # the last: crazyflow's identified drones (vehicles.py)
 MODES = ("landing", "tracking")  # an episode's task, EpisodeParams.mode indexes this tuple
 LANDING, TRACKING = 0, 1
 
@@ -49,10 +50,14 @@ class EnvParams:
     # above, the model every controller here assumes) or "attitude", a less ideal vehicle for
     # model-mismatch tests: the velocity loop's acceleration is made by tilting the thrust, the
     # tilt follows its command with attitude_tau, bounded by tilt_max_deg, thrust by thrust_max_g.
+    # Or one of crazyflow's identified drones (vehicles.py; the crazyflow extra), flown by its
+    # Mellinger controller: "hb_x500" (Holybro X500, 2.3 kg) or a Crazyflie ("cf2x_L250", ...).
     plant: str = "point_mass"
     attitude_tau: float = 0.15  # s, tilt time constant of the attitude loop
     tilt_max_deg: float = 30.0  # degrees, bound on the commanded tilt
     thrust_max_g: float = 2.0  # thrust-to-weight ratio, bound on the thrust
+    setpoint_leash: float = 0.1  # m, a crazyflow drone's position setpoint stays this close (vehicles.py)
+    crash_tilt_deg: float = 80.0  # degrees, a crazyflow drone tilted further has lost control: a crash
     command_delay: int = 0  # steps between a velocity command and the plant acting on it (link + motors)
     init_offset_max: float = 4.0  # m, initial horizontal UAV-platform offset, uniform in a disc
 
@@ -121,6 +126,15 @@ class EnvParams:
         lo, hi = self.uav_vz_paper
         require(lo < 0 < hi, f"uav_vz_paper must bracket 0 (climb < 0 < descend), got {self.uav_vz_paper}")
         require(self.plant in PLANTS, f"plant must be one of {PLANTS}, got {self.plant!r}")
+        if self.crazyflow:
+            from uavland_jax.env.vehicles import STATE_HZ, require_available
+
+            require_available(self.plant)
+            require(abs(self.dt * STATE_HZ - round(self.dt * STATE_HZ)) < 1e-9 and self.dt * STATE_HZ >= 1,
+                    f"dt must be a multiple of 1/{STATE_HZ} s on a crazyflow vehicle, got {self.dt}")
+        require(0 <= self.setpoint_leash < float("inf"),
+                f"setpoint_leash must be finite and >= 0, got {self.setpoint_leash}")
+        require(0 < self.crash_tilt_deg <= 180, f"crash_tilt_deg must be in (0, 180], got {self.crash_tilt_deg}")
         require(self.attitude_tau > 0, f"attitude_tau must be positive, got {self.attitude_tau}")
         require(0 < self.tilt_max_deg < 90, f"tilt_max_deg must be in (0, 90), got {self.tilt_max_deg}")
         require(self.thrust_max_g > 1, f"thrust_max_g must exceed 1 (the UAV must hover), got {self.thrust_max_g}")
@@ -169,6 +183,11 @@ class EnvParams:
     @property
     def half_arena(self) -> tuple[float, float]:
         return (self.arena_size[0] / 2, self.arena_size[1] / 2)
+
+    @property
+    def crazyflow(self) -> bool:
+        """Whether the plant is one of crazyflow's drones (vehicles.py)."""
+        return self.plant in DRONES
 
     @property
     def windy(self) -> bool:

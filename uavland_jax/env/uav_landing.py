@@ -13,8 +13,8 @@ every value as the sensors give it: with noise, latency and held steps. Action: 
 limits. With action_dims=2 the vertical speed comes from Table 2 applied to the observation.
 In a tracking episode the altitude is held (vz = 0) whatever the action. Reward, termination
 and every metric use the true state. Wind (a per-episode steady wind with gusts) and the vehicle
-(the point mass, or the attitude plant, and a command delay) are EnvParams options
-(dynamics.py); the observation does not carry them.
+(the point mass, the attitude plant, or one of crazyflow's identified drones, and a command
+delay) are EnvParams options (dynamics.py, vehicles.py); the observation does not carry them.
 """
 
 from __future__ import annotations
@@ -26,8 +26,16 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from uavland_jax.env import random
-from uavland_jax.env.dynamics import attitude_step, gust_law, gust_step, platform_step, uav_step, wind_push
+from uavland_jax.env import random, vehicles
+from uavland_jax.env.dynamics import (
+    attitude_step,
+    gust_law,
+    gust_step,
+    platform_step,
+    uav_step,
+    velocity_limits,
+    wind_push,
+)
 from uavland_jax.env.groups import slot_trajectories, vmap_by_group
 from uavland_jax.env.landing_rules import landing_vz
 from uavland_jax.env.params import LANDING, MODES, TRACKING, EnvParams
@@ -78,6 +86,7 @@ class SimState:
     gust: jax.Array  # (2,) m/s, the gusts' horizontal air velocity (0 without wind)
     tilt: jax.Array  # (2,) rad, the attitude plant's tilt vector (0 for the point mass)
     commands: jax.Array  # (max(command_delay, 1), 3) m/s, commands not yet applied (unused without delay)
+    body: vehicles.Body | None = None  # a crazyflow drone's attitude, rates, thrust, controller (else None)
 
 
 class UAVLanding(Env):
@@ -96,6 +105,7 @@ class UAVLanding(Env):
         self._mix_window = jnp.array(p.window_len, jnp.int32)
         self._mix_mode = jnp.array([MODES.index(m) for m in p.mode], jnp.int32)
         self._mix_wind = jnp.array(p.wind_speed, jnp.float32)
+        self.vehicle = vehicles.load(p.plant) if p.crazyflow else None
 
     # Brax Env interface.
     @property
@@ -128,9 +138,14 @@ class UAVLanding(Env):
         if p.windy:  # the air's velocity over this step is the wind plus the gusts at its start
             push = wind_push(ep.wind, gust, p)
             gust = gust_step(gust, ep.gust_std, ep.gust_tau, random.normal(u[_GUSTS:]), p)
-        tilt = sim.tilt
+        tilt, body = sim.tilt, sim.body
         if p.plant == "attitude":
             uav_pos, uav_vel, tilt = attitude_step(sim.uav_pos, sim.uav_vel, tilt, command, p, push)
+        elif p.crazyflow:  # the air's velocity is what the wind's push is made of (vehicles.py)
+            air = jnp.concatenate([ep.wind + sim.gust, jnp.zeros(1, jnp.float32)]) if p.windy else None
+            uav_pos, uav_vel, body = vehicles.vehicle_step(sim.uav_pos, sim.uav_vel, body,
+                                                           jnp.clip(command, *velocity_limits(p)), self.vehicle,
+                                                           p.dt, p.setpoint_leash, air)
         else:
             uav_pos, uav_vel = uav_step(sim.uav_pos, sim.uav_vel, command, p, push)
 
@@ -147,11 +162,14 @@ class UAVLanding(Env):
 
         sim = sim.replace(
             uav_pos=uav_pos, uav_vel=uav_vel, plat_pos=plat_pos, plat_vel=plat_vel,
-            traj_aux=traj_aux, step=step, queue=queue, gust=gust, tilt=tilt, commands=commands,
+            traj_aux=traj_aux, step=step, queue=queue, gust=gust, tilt=tilt, commands=commands, body=body,
         )
         dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
         success = landed(height, dist, p) & (ep.mode == LANDING)
         crash = crashed(height, dist, p)
+        if p.crazyflow:  # a drone tilted past the limit, or whose state left the numbers, has lost control
+            lost = (vehicles.tilt(body) > jnp.deg2rad(p.crash_tilt_deg)) | ~jnp.isfinite(uav_pos).all()
+            crash = (crash | lost) & ~success
         # A trajectory that produced a non-finite platform ends its episode, as a failure of its own kind.
         invalid = ~(jnp.isfinite(plat_pos).all() & jnp.isfinite(plat_vel).all())
         terminated = success | crash | invalid
@@ -206,6 +224,7 @@ class UAVLanding(Env):
             # The gusts start from their stationary law (drawn only in a windy env, like the step's).
             gust=episode.gust_std * random.normal(u[n + 2 :]) if p.windy else jnp.zeros(2, jnp.float32),
             tilt=jnp.zeros(2, jnp.float32), commands=jnp.zeros((max(p.command_delay, 1), 3), jnp.float32),
+            body=vehicles.initial_body(uav_pos, self.vehicle) if p.crazyflow else None,
         )
         dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
         zero = jnp.zeros((), jnp.float32)

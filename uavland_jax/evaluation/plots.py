@@ -121,26 +121,45 @@ def comparison_bars(results: dict, out: Path) -> None:
 def disturbance_curves(results: dict, out: Path) -> None:
     """Landing success against the steady wind speed (one panel per sigma) and on each vehicle
     (one panel per sigma), a line per (controller, trajectory), 99.7 % intervals as error bars."""
-    fig, axes = plt.subplots(2, len(results["disturbances_meta"]["sigmas"]), figsize=(12, 8), squeeze=False)
+    sigmas = results["disturbances_meta"]["sigmas"]
+    fig, axes = plt.subplots(2, len(sigmas), figsize=(12, 8), squeeze=False)
     for row, (section, xlabel) in enumerate([("landing_wind", "steady wind (m/s), with gusts"),
                                              ("landing_plant", "vehicle")]):
-        by_line = lines(results, section)
-        controllers = list(dict.fromkeys(controller for controller, _ in by_line))
-        for col, sigma in enumerate(results["disturbances_meta"]["sigmas"]):
-            ax = axes[row][col]
-            for (controller, trajectory), line in by_line.items():
-                i = controllers.index(controller)  # a colour a controller, fainter for each next trajectory
-                j = [t for c, t in by_line if c == controller].index(trajectory)
-                line = [c for c in line if c.sigma == sigma]
-                xs = [float(c.column) for c in line] if row == 0 else list(range(len(line)))
-                rate = [c.summary["success_rate"] for c in line]
-                err = rate_errors([c.summary for c in line])
-                ax.errorbar(xs, rate, yerr=err, color=f"C{i}", marker="o", ms=3, capsize=2, lw=1,
-                            alpha=0.5 + 0.5 / (j + 1), label=controller if j == 0 else None)
-                if row == 1:
-                    ax.set_xticks(range(len(line)), [c.column for c in line])
-            ax.set(xlabel=xlabel, ylabel="landing success (%)", ylim=(0, 101), title=f"sigma {sigma:g}")
+        for col, sigma in enumerate(sigmas):
+            _success_lines(axes[row][col], lines(results, section), sigma, numeric=row == 0)
+            axes[row][col].set(xlabel=xlabel, title=f"sigma {sigma:g}")
     axes[0][0].legend(fontsize=8)
     fig.subplots_adjust(hspace=0.35)  # room for the lower panels' titles under the upper x labels
     fig.suptitle("Landing under wind and on another vehicle (one line per trajectory), window on")
     _save(fig, out / "disturbances.png")
+
+
+def vehicle_curves(results: dict, out: Path) -> None:
+    """Landing success on each vehicle, window on (upper panels) and off (lower), one panel per sigma."""
+    sigmas = results["vehicles_meta"]["sigmas"]
+    fig, axes = plt.subplots(2, len(sigmas), figsize=(12, 8), squeeze=False)
+    for row, (section, window) in enumerate([("vehicles", "window on"), ("vehicles_no_window", "no window")]):
+        for col, sigma in enumerate(sigmas):
+            _success_lines(axes[row][col], lines(results, section), sigma, numeric=False)
+            axes[row][col].set(xlabel="vehicle", title=f"sigma {sigma:g}, {window}")
+    axes[0][0].legend(fontsize=8)
+    fig.subplots_adjust(hspace=0.35)
+    fig.suptitle("Landing on each vehicle, no retraining (one line per trajectory)")
+    _save(fig, out / "vehicles.png")
+
+
+def _success_lines(ax, by_line: dict, sigma: float, numeric: bool) -> None:
+    """Success rate at `sigma` along the columns (numbers, or categories when not `numeric`), a line per
+    (controller, trajectory): a colour a controller, fainter for each next trajectory."""
+    controllers = list(dict.fromkeys(controller for controller, _ in by_line))
+    for (controller, trajectory), line in by_line.items():
+        i = controllers.index(controller)
+        j = [t for c, t in by_line if c == controller].index(trajectory)
+        line = [c for c in line if c.sigma == sigma]
+        xs = [float(c.column) for c in line] if numeric else list(range(len(line)))
+        rate = [c.summary["success_rate"] for c in line]
+        ax.errorbar(xs, rate, yerr=rate_errors([c.summary for c in line]), color=f"C{i}", marker="o", ms=3,
+                    capsize=2, lw=1, alpha=0.5 + 0.5 / (j + 1), label=controller if j == 0 else None)
+        if not numeric:
+            ax.set_xticks(range(len(line)), [c.column for c in line])
+    ax.set(ylabel="landing success (%)", ylim=(0, 101))

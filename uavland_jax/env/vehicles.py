@@ -1,0 +1,164 @@
+"""crazyflow's flight-identified quadrotors as plants of the env (the `crazyflow` extra).
+
+A vehicle is crazyflow's `so_rpy_rotor_drag` model (second-order roll, pitch and yaw response to
+the commanded attitude, first-order thrust lag, linear body drag, identified from flight data) of
+one of its drones, flown by crazyflow's Mellinger state controller (the Crazyflie firmware's), both
+called as pure functions inside our jitted step: no crazyflow `Sim` object. Rates as crazyflow's
+Sim defaults: the state controller at 100 Hz, the dynamics at 500 Hz, explicit Euler (the
+quaternion through its rotation vector), the collective thrust clipped to the motors' range.
+
+Our 20 Hz velocity command is the controller's velocity setpoint. Its position setpoint is the
+command integrated at the controller's rate and kept within `setpoint_leash` of the vehicle: the
+position and integral terms then act as a bounded integral of the velocity error, which removes
+the steady offset that drag and the thrust model's mismatch leave (a held setpoint, the leash 0,
+gives 1.73 m/s for 2 m/s on hb_x500 and sinks 0.2 m/s in hover) without the windup that a free
+integrated setpoint gives (3.09 m/s peak for a 2 m/s step). docs/vehicles.md has the figures.
+
+Wind: the vehicle's own identified drag acts on its air-relative velocity, so the wind adds the
+force -R D R^T w (D the body drag matrix, R body to world, w the air's velocity).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import functools
+import io
+import os
+import sys
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from uavland_jax.checks import require
+
+DRONES = ("hb_x500", "cf2x_L250", "cf2x_P250", "cf2x_T350", "cf21B_500")  # crazyflow's, with so_rpy_rotor_drag
+STATE_HZ, DYNAMICS_HZ = 100, 500
+EXTRA = "pip install 'uavland_jax[crazyflow]'"
+
+
+@struct.dataclass
+class Body:
+    """What a crazyflow vehicle carries beside position and velocity (our frame)."""
+
+    quat: jax.Array  # (4,) xyzw, body to world
+    ang_vel: jax.Array  # (3,) rad/s, body frame
+    thrust: jax.Array  # (4,) N, the thrust state (crazyflow's rotor_vel slot; its first entry is used)
+    pos_err_i: jax.Array  # (3,) m s, the Mellinger controller's integral of the position error
+    setpoint: jax.Array  # (3,) m, the position setpoint (module docstring)
+
+
+@dataclasses.dataclass(frozen=True)
+class Vehicle:
+    """One drone's identified dynamics and controller parameters, as float32 arrays."""
+
+    name: str
+    dynamics: dict  # keyword parameters of crazyflow's so_rpy_rotor_drag.dynamics
+    control: dict  # keyword parameters of crazyflow's mellinger.state2attitude
+    thrust_range: tuple[float, float]  # N, collective
+    hover_thrust: float  # N, the thrust state that holds the vehicle still
+
+    @property
+    def mass(self) -> float:
+        return float(self.dynamics["mass"])
+
+
+def available() -> bool:
+    """Whether the crazyflow extra is installed."""
+    import importlib.util
+
+    return importlib.util.find_spec("crazyflow") is not None
+
+
+def require_available(name: str) -> None:
+    require(available(), f"vehicle {name!r} needs crazyflow, which is not installed: {EXTRA}")
+    require("scipy" not in sys.modules or os.environ.get("SCIPY_ARRAY_API") == "1",
+            f"vehicle {name!r} needs SciPy's array API: set SCIPY_ARRAY_API=1 before Python starts "
+            "(or import uavland_jax before anything imports SciPy)")
+
+
+@functools.cache
+def _crazyflow():
+    """crazyflow's functions (imported once, quietly: mujoco's optional backends print on import)."""
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        import crazyflow  # noqa: F401  (sets SCIPY_ARRAY_API before SciPy loads, where it can)
+        from crazyflow.control.core import load_fn_params as control_params
+        from crazyflow.control.mellinger import state2attitude
+        from crazyflow.dynamics.core import load_fn_params as dynamics_params
+        from crazyflow.dynamics.core import load_params
+        from crazyflow.dynamics.so_rpy_rotor_drag import dynamics
+    return dynamics, state2attitude, dynamics_params, control_params, load_params
+
+
+@functools.cache
+def load(name: str) -> Vehicle:
+    """Drone `name` of DRONES (ValueError when crazyflow is missing)."""
+    require(name in DRONES, f"unknown vehicle {name!r}; crazyflow's: {', '.join(DRONES)}")
+    require_available(name)
+    dynamics, state2attitude, dynamics_params, control_params, load_params = _crazyflow()
+    f32 = lambda params: {k: jnp.asarray(v, jnp.float32) for k, v in params.items()}  # noqa: E731
+    every = load_params("so_rpy_rotor_drag", name)
+    low, high = 4 * float(every["thrust_min"]), 4 * float(every["thrust_max"])
+    hover = float(every["mass"]) * 9.81 / float(every["cmd_f_coef"])
+    return Vehicle(name, f32(dynamics_params(dynamics, name)), f32(control_params(state2attitude, name)),
+                   (low, high), hover)
+
+
+def initial_body(pos: jax.Array, vehicle: Vehicle) -> Body:
+    """Level, still, at hover thrust, its setpoint where it is."""
+    return Body(quat=jnp.array([0.0, 0.0, 0.0, 1.0], jnp.float32), ang_vel=jnp.zeros(3, jnp.float32),
+                thrust=jnp.full(4, vehicle.hover_thrust, jnp.float32), pos_err_i=jnp.zeros(3, jnp.float32),
+                setpoint=jnp.asarray(pos, jnp.float32))
+
+
+def vehicle_step(pos, vel, body: Body, command, vehicle: Vehicle, dt: float, leash: float, air=None):
+    """`dt` s of the vehicle flying velocity `command` (m/s, (3,)); `air` (m/s, (3,)) the air's
+    velocity, None for still air. Returns (pos, vel, body); the ground is z = 0 (a vehicle that
+    reaches it stops there, as in crazyflow's Sim)."""
+    dynamics, state2attitude, *_ = _crazyflow()
+    from jax.scipy.spatial.transform import Rotation
+
+    low, high = vehicle.thrust_range
+    h = 1.0 / DYNAMICS_HZ
+    target = jnp.concatenate([jnp.zeros(3), jnp.array([0.0, 0.0, 0.0, 1.0]), jnp.zeros(3)])  # acc, yaw 0, rates
+
+    def control(_, carry):
+        pos, vel, body = carry
+        setpoint = pos + jnp.clip(body.setpoint + command / STATE_HZ - pos, -leash, leash)
+        cmd = jnp.concatenate([setpoint, command, target]).astype(jnp.float32)
+        rpyt, pos_err_i = state2attitude(pos, body.quat, vel, cmd, body.pos_err_i, STATE_HZ, **vehicle.control)
+        rpyt = rpyt.at[3].set(jnp.clip(rpyt[3], low, high))
+
+        def physics(_, state):
+            pos, quat, vel, ang_vel, thrust = state
+            force = None
+            if air is not None:  # the identified drag on the air-relative velocity (module docstring)
+                rot = Rotation.from_quat(quat).as_matrix()
+                force = -rot @ (vehicle.dynamics["drag_matrix"] @ (rot.T @ air))
+            d_pos, _, d_vel, d_ang_vel, d_thrust = dynamics(pos, quat, vel, ang_vel, rpyt, thrust, force,
+                                                            **vehicle.dynamics)
+            quat = (Rotation.from_quat(quat) * Rotation.from_rotvec(ang_vel * h)).as_quat()
+            return pos + d_pos * h, quat, vel + d_vel * h, ang_vel + d_ang_vel * h, thrust + d_thrust * h
+
+        state = (pos, body.quat, vel, body.ang_vel, body.thrust)
+        pos, quat, vel, ang_vel, thrust = jax.lax.fori_loop(0, DYNAMICS_HZ // STATE_HZ, physics, state)
+        down = pos[2] < 0.0
+        pos, vel = pos.at[2].set(jnp.maximum(pos[2], 0.0)), jnp.where(down, 0.0, vel)
+        return pos, vel, Body(quat, ang_vel, thrust, pos_err_i, setpoint)
+
+    steps = round(dt * STATE_HZ)
+    return jax.lax.fori_loop(0, steps, control, (pos, vel, body))
+
+
+def tilt(body: Body) -> jax.Array:
+    """The angle between the body's z axis and the vertical (rad)."""
+    q = body.quat
+    cos = 1.0 - 2.0 * (q[0] ** 2 + q[1] ** 2)  # R[2, 2] of a unit quaternion
+    return jnp.arccos(jnp.clip(cos, -1.0, 1.0))
+
+
+def thrust_axis(body: Body) -> jax.Array:
+    """The body z axis's horizontal components (2,): where the thrust leans."""
+    x, y, z, w = body.quat
+    return jnp.stack([2.0 * (x * z + w * y), 2.0 * (y * z - w * x)])

@@ -1,0 +1,81 @@
+"""Landing on each vehicle (eval.py --vehicles): the point mass every controller here assumes, the
+attitude plant with a command delay, and crazyflow's identified drones (the crazyflow extra), all
+flown without retraining, at sigma 0 and 2, with the intermittent window and without.
+
+The vehicles' episodes are the same episodes (starts, platform motion, noise, window): only the
+vehicle differs, so a column's change is the vehicle's. results.json:
+vehicles[controller][trajectory][sigma][vehicle] (window on) and vehicles_no_window, each a
+landing_summary.
+"""
+
+from __future__ import annotations
+
+from uavland_jax.env import EnvParams
+from uavland_jax.env.vehicles import require_available
+from uavland_jax.evaluation.cells import Cell, add, cells
+from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary
+from uavland_jax.evaluation.report import SUCCESS, Table, _outcomes
+
+SIGMAS = (0.0, 2.0)
+PLANTS = {  # vehicle label -> EnvParams fields: our own plants
+    "point mass": dict(plant="point_mass", command_delay=0),
+    "attitude, 1-step delay": dict(plant="attitude", command_delay=1),
+}
+VEHICLES = PLANTS | {name: dict(plant=name, command_delay=0) for name in ("hb_x500", "cf2x_L250")}
+SECTIONS = ("vehicles", "vehicles_no_window")
+
+
+def evaluate_vehicles(controllers: dict, env_params: EnvParams, episodes: int, seed: int, trajectories,
+                      window_len: int) -> dict:
+    """Both sections for `controllers` (name -> make(env) -> Controller), every vehicle of VEHICLES."""
+    for fields in VEHICLES.values():
+        if fields["plant"] not in ("point_mass", "attitude"):
+            require_available(fields["plant"])
+    results = {section: {} for section in SECTIONS}
+    results["vehicles_meta"] = dict(sigmas=list(SIGMAS), window_len=window_len,
+                                    vehicles={label: vehicle_fields(env_params.replace(**fields))
+                                              for label, fields in VEHICLES.items()})
+    for label, fields in VEHICLES.items():
+        vehicle = Evaluator(controllers, episodes, seed, trajectories, env_params.replace(**fields))
+        for name in controllers:
+            for sigma in SIGMAS:
+                for section, window in (("vehicles", window_len), ("vehicles_no_window", 0)):
+                    store(results, section, vehicle, name, Condition("landing", sigma, window), label)
+    return results
+
+
+def store(results: dict, section: str, evaluator: Evaluator, name: str, condition: Condition, column: str) -> None:
+    """One condition's landing, per trajectory, as cells of `section` in column `column`."""
+    metrics, _ = evaluator.run(name, condition)
+    for trajectory, m in evaluator.per_trajectory(metrics).items():
+        add(results, Cell(section, name, trajectory, condition.sigma, column, landing_summary(m)))
+
+
+def vehicle_fields(p: EnvParams) -> dict:
+    """The EnvParams fields that define `p`'s vehicle."""
+    if p.crazyflow:
+        fields = ("plant", "command_delay", "setpoint_leash", "crash_tilt_deg")
+    else:
+        fields = ("plant", "tau", "accel_max", "command_delay")
+        fields += ("attitude_tau", "tilt_max_deg", "thrust_max_g") if p.plant == "attitude" else ()
+    return {f: getattr(p, f) for f in fields}
+
+
+def vehicle_tables(results: dict) -> list[Table]:
+    meta = results["vehicles_meta"]
+    window = {"vehicles": f"window on (L = {meta['window_len']})", "vehicles_no_window": "no window"}
+    return [columns_table(results, section, list(meta["vehicles"]),
+                          f"Beyond the paper: landing on each vehicle, no retraining, {window[section]}: "
+                          f"{SUCCESS} / crashes / timeouts")
+            for section in SECTIONS]
+
+
+def columns_table(results: dict, name: str, columns: list, title: str) -> Table:
+    """One row per (trajectory, controller, sigma), one column per `columns` (a wind speed or a vehicle)."""
+    rows, episodes = {}, {}
+    for cell in cells(results, name):
+        key = (cell.controller, cell.trajectory, cell.sigma)
+        rows.setdefault(key, [cell.trajectory, cell.controller, f"{cell.sigma:g}"]).append(_outcomes(cell.summary))
+        episodes.setdefault(key, cell.summary["episodes"])
+    rows = [row + [episodes[key]] for key, row in rows.items()]
+    return Table(name, title, ["trajectory", "controller", "sigma"] + columns + ["episodes"], rows)
