@@ -3,6 +3,7 @@
     python benchmarks/export_parity.py                          # pretrained/ddpg, 1000 episodes a cell
     python benchmarks/export_parity.py --policy-file DIR --episodes 200
     python benchmarks/export_parity.py --quick                  # 25 episodes a cell (CI)
+    python benchmarks/export_parity.py --plant hb_x500          # flown on crazyflow's X500 (the crazyflow extra)
 
 Landing with the intermittent window (L = 50) at sigma 0 and 2 on the four trajectories, the
 same seeded episodes for every controller:
@@ -37,6 +38,7 @@ from uavland_jax.control.base import HostController  # noqa: E402
 from uavland_jax.deploy import c_source, numpy_controller, onnx_actor  # noqa: E402
 from uavland_jax.deploy.export import exported_policy  # noqa: E402
 from uavland_jax.deploy.parity import command_gaps, record_jax, replay  # noqa: E402
+from uavland_jax.env.params import PLANTS  # noqa: E402
 from uavland_jax.evaluation.protocols import Condition, Evaluator  # noqa: E402
 from uavland_jax.evaluation.suite import DEFAULT_WINDOW  # noqa: E402
 from uavland_jax.files import write_atomically  # noqa: E402
@@ -74,6 +76,7 @@ def main(argv=None) -> int:
     parser.add_argument("--policy-file", type=Path, default=Path("pretrained/ddpg"))
     parser.add_argument("--episodes", type=int, default=1000, help="episodes per trajectory and condition")
     parser.add_argument("--quick", action="store_true", help="25 episodes a cell")
+    parser.add_argument("--plant", default="point_mass", choices=PLANTS, help="the vehicle every controller flies")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/export_parity.json"))
     args = parser.parse_args(argv)
     episodes = 25 if args.quick else args.episodes
@@ -81,7 +84,8 @@ def main(argv=None) -> int:
 
     try:
         saved, controller = exported_policy(args.policy_file), numpy_controller.load(args.policy_file)
-    except numpy_controller.FormatError as error:
+        env_params = saved.env_params.replace(plant=args.plant)
+    except (numpy_controller.FormatError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     with tempfile.TemporaryDirectory() as tmp:
@@ -91,8 +95,8 @@ def main(argv=None) -> int:
         model.write_bytes(onnx_actor.actor_onnx(controller))
         hosts = {"numpy": HostController(controller.init, controller.step), "c": lib.host_controller()}
         evaluator = Evaluator({"jax": saved.controller, **{k: (lambda env, h=h: h) for k, h in hosts.items()}},
-                              episodes)
-        results = dict(machine=machine(), policy_file=str(args.policy_file), episodes=episodes,
+                              episodes, env_params=env_params)
+        results = dict(machine=machine(), policy_file=str(args.policy_file), plant=args.plant, episodes=episodes,
                        window_len=DEFAULT_WINDOW, open_loop={}, closed_loop={})
         inputs = []
         for sigma in SIGMAS:
@@ -131,7 +135,8 @@ def main(argv=None) -> int:
 
 
 def markdown(r: dict) -> str:
-    lines = [f"Exported controller {r['policy_file']}, {r['episodes']} episodes a cell, landing with the window "
+    lines = [f"Exported controller {r['policy_file']} on {r['plant']}, {r['episodes']} episodes a cell, landing with "
+             "the window "
              f"(L = {r['window_len']}); {r['machine']['cpu']}", "",
              "Open loop (the JAX episodes' readings replayed): command gap, m/s", "",
              "| sigma | controller | steps | max | 99.99th pct | within 1e-4 |", "|---:|---|---:|---:|---:|---:|"]

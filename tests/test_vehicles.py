@@ -116,13 +116,35 @@ def test_wind_pushes_a_crazyflow_vehicle_downwind():
 
 
 @needs_crazyflow
-def test_one_vehicle_batch_compiles_once_and_vmaps():
-    env = UAVLanding(EnvParams(plant="cf2x_L250"))
-    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(0), 4))
+def test_randomised_vehicles_stay_inside_their_ranges_in_one_compiled_batch():
+    """One batch mixes 64 drawn vehicles in one compiled step."""
+    env = UAVLanding(EnvParams(plant="hb_x500", vehicle_spread=0.2))
+    keys = jax.random.split(jax.random.key(4), 64)
+    states = jax.jit(jax.vmap(env.reset))(keys)
+    factors = np.asarray(states.pipeline_state.episode.vehicle)
+    assert factors.shape == (64, len(vehicles.SPREAD)) and (factors >= 0.8).all() and (factors <= 1.2).all()
+    assert (factors.std(0) > 0.05).all()  # each factor drawn per episode
+    nominal = jax.jit(jax.vmap(UAVLanding(EnvParams(plant="hb_x500")).reset))(keys)
+    assert nominal.pipeline_state.episode.vehicle is None  # the other draws untouched by the vehicle's
+    np.testing.assert_array_equal(nominal.pipeline_state.uav_pos, states.pipeline_state.uav_pos)
     step = jax.jit(jax.vmap(env.step))
     for _ in range(3):
-        states = step(states, jnp.zeros((4, 2)))
+        states = step(states, jnp.zeros((64, 2)))
     assert step._cache_size() == 1 and np.isfinite(np.asarray(states.pipeline_state.uav_pos)).all()
+
+
+@needs_crazyflow
+def test_a_heavier_vehicle_sinks_where_the_nominal_one_holds():
+    """Its controller assumes the nominal mass: in 0.5 s of hover 20 % more mass sinks it about three
+    times as far as the nominal one's settling sag (measured 0.16 m against 0.04 m), 20 % less lifts it."""
+    vehicle = vehicles.load("hb_x500")
+    start = jnp.array([0.0, 0.0, 5.0])
+    step = jax.jit(lambda body, factors: vehicles.vehicle_step(start, jnp.zeros(3), body, jnp.zeros(3), vehicle,
+                                                               0.5, 0.1, None, factors))
+    sag = {mass: 5.0 - float(step(vehicles.initial_body(start, vehicle), factors)[0][2])
+           for mass, factors in ((1.0, None), (1.2, jnp.array([1.2, 1.0, 1.0, 1.0])),
+                                 (0.8, jnp.array([0.8, 1.0, 1.0, 1.0])))}
+    assert 0 < sag[1.0] < 0.08 and sag[1.2] > 2 * sag[1.0] and sag[0.8] < 0
 
 
 def test_bad_vehicle_settings_get_one_line():
@@ -130,9 +152,13 @@ def test_bad_vehicle_settings_get_one_line():
         EnvParams(plant="dji_m210")
     with pytest.raises(ValueError, match="setpoint_leash"):
         EnvParams(setpoint_leash=-1.0)
+    with pytest.raises(ValueError, match="vehicle_spread randomises a crazyflow drone"):
+        EnvParams(vehicle_spread=0.2)
     if vehicles.available():
         with pytest.raises(ValueError, match="multiple of 1/100 s"):
             EnvParams(plant="hb_x500", dt=0.055)
+        with pytest.raises(ValueError, match="dynamics_hz must be a positive multiple of 100"):
+            EnvParams(plant="hb_x500", dynamics_hz=250)
     else:
         with pytest.raises(ValueError, match=r"needs crazyflow.*uavland_jax\[crazyflow\]"):
             EnvParams(plant="hb_x500")

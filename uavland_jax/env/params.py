@@ -57,7 +57,11 @@ class EnvParams:
     tilt_max_deg: float = 30.0  # degrees, bound on the commanded tilt
     thrust_max_g: float = 2.0  # thrust-to-weight ratio, bound on the thrust
     setpoint_leash: float = 0.1  # m, a crazyflow drone's position setpoint stays this close (vehicles.py)
+    dynamics_hz: int = 500  # a crazyflow drone's dynamics rate, a multiple of its controller's 100 Hz
     crash_tilt_deg: float = 80.0  # degrees, a crazyflow drone tilted further has lost control: a crash
+    # +- fraction: each episode scales a crazyflow drone's mass, thrust limit, attitude response rate
+    # and drag by its own U(1 - s, 1 + s) draw; its controller keeps the nominal values (vehicles.py)
+    vehicle_spread: float = 0.0
     command_delay: int = 0  # steps between a velocity command and the plant acting on it (link + motors)
     init_offset_max: float = 4.0  # m, initial horizontal UAV-platform offset, uniform in a disc
 
@@ -132,9 +136,14 @@ class EnvParams:
             require_available(self.plant)
             require(abs(self.dt * STATE_HZ - round(self.dt * STATE_HZ)) < 1e-9 and self.dt * STATE_HZ >= 1,
                     f"dt must be a multiple of 1/{STATE_HZ} s on a crazyflow vehicle, got {self.dt}")
+            require(self.dynamics_hz >= STATE_HZ and self.dynamics_hz % STATE_HZ == 0,
+                    f"dynamics_hz must be a positive multiple of {STATE_HZ}, got {self.dynamics_hz}")
         require(0 <= self.setpoint_leash < float("inf"),
                 f"setpoint_leash must be finite and >= 0, got {self.setpoint_leash}")
         require(0 < self.crash_tilt_deg <= 180, f"crash_tilt_deg must be in (0, 180], got {self.crash_tilt_deg}")
+        require(0 <= self.vehicle_spread < 1, f"vehicle_spread must be in [0, 1), got {self.vehicle_spread}")
+        require(self.vehicle_spread == 0 or self.crazyflow,
+                f"vehicle_spread randomises a crazyflow drone; plant {self.plant!r} is not one")
         require(self.attitude_tau > 0, f"attitude_tau must be positive, got {self.attitude_tau}")
         require(0 < self.tilt_max_deg < 90, f"tilt_max_deg must be in (0, 90), got {self.tilt_max_deg}")
         require(self.thrust_max_g > 1, f"thrust_max_g must exceed 1 (the UAV must hover), got {self.thrust_max_g}")

@@ -47,6 +47,7 @@ with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional GPU backend
     from brax.envs.base import Env, State
 
 _RESET_COUNTER = 0xFFFFFFFF  # step counters never reach it, so reset draws are their own stream
+_VEHICLE_COUNTER = 0xFFFFFFFE  # a randomised vehicle's draws: a stream of their own, the others unchanged
 # A step's draws: observation noise, the trajectory's, dropout, then the gusts' (drawn only in a
 # windy env; a draw's value does not depend on how many follow it).
 _DROPOUT = OBS_SIZE + STEP_RANDOMS
@@ -68,6 +69,7 @@ class EpisodeParams:
     wind: jax.Array  # (2,) float32, m/s, the steady wind's horizontal velocity
     gust_std: jax.Array  # float32, m/s, the gusts' std per horizontal axis
     gust_tau: jax.Array  # float32, s, their correlation time
+    vehicle: jax.Array | None = None  # (4,) a crazyflow drone's vehicles.SPREAD multipliers; None: nominal
 
 
 @struct.dataclass
@@ -145,7 +147,7 @@ class UAVLanding(Env):
             air = jnp.concatenate([ep.wind + sim.gust, jnp.zeros(1, jnp.float32)]) if p.windy else None
             uav_pos, uav_vel, body = vehicles.vehicle_step(sim.uav_pos, sim.uav_vel, body,
                                                            jnp.clip(command, *velocity_limits(p)), self.vehicle,
-                                                           p.dt, p.setpoint_leash, air)
+                                                           p.dt, p.setpoint_leash, air, ep.vehicle, p.dynamics_hz)
         else:
             uav_pos, uav_vel = uav_step(sim.uav_pos, sim.uav_vel, command, p, push)
 
@@ -203,6 +205,9 @@ class UAVLanding(Env):
         n = _RESET_RANDOMS
         u = _reset_uniforms(seed)
         episode = self._sample_episode(u) if episode is None else _as_episode(episode)
+        if p.vehicle_spread > 0 and episode.vehicle is None:
+            draws = random.uniforms(seed, _VEHICLE_COUNTER, len(vehicles.SPREAD))
+            episode = episode.replace(vehicle=vehicles.spread_factors(draws, p.vehicle_spread))
         half = jnp.asarray(p.half_arena, jnp.float32)
         plat_p2, plat_v2, traj_aux = self._trajectory_init(u, episode.trajectory) if start is None else start
         plat_p2, plat_v2 = jnp.clip(plat_p2, -half, half), jnp.clip(plat_v2, -p.platform_v_max, p.platform_v_max)
@@ -341,4 +346,5 @@ def _as_episode(episode: EpisodeParams) -> EpisodeParams:
         jnp.asarray(episode.window_len, jnp.int32), jnp.asarray(episode.window_start, jnp.int32),
         jnp.asarray(episode.mode, jnp.int32), jnp.asarray(episode.wind, jnp.float32),
         jnp.asarray(episode.gust_std, jnp.float32), jnp.asarray(episode.gust_tau, jnp.float32),
+        None if episode.vehicle is None else jnp.asarray(episode.vehicle, jnp.float32),
     )

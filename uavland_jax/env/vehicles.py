@@ -14,6 +14,11 @@ the steady offset that drag and the thrust model's mismatch leave (a held setpoi
 gives 1.73 m/s for 2 m/s on hb_x500 and sinks 0.2 m/s in hover) without the windup that a free
 integrated setpoint gives (3.09 m/s peak for a 2 m/s step). docs/vehicles.md has the figures.
 
+Randomisation (EnvParams.vehicle_spread = s): each episode scales the drone's mass, thrust limit,
+attitude response rate (the second-order model's natural frequency) and drag by its own draw from
+U(1 - s, 1 + s) (EpisodeParams.vehicle, traced: one batch mixes them); its controller keeps the
+nominal values, as firmware tuned for the nominal vehicle would.
+
 Wind: the vehicle's own identified drag acts on its air-relative velocity, so the wind adds the
 force -R D R^T w (D the body drag matrix, R body to world, w the air's velocity).
 """
@@ -34,8 +39,9 @@ from flax import struct
 from uavland_jax.checks import require
 
 DRONES = ("hb_x500", "cf2x_L250", "cf2x_P250", "cf2x_T350", "cf21B_500")  # crazyflow's, with so_rpy_rotor_drag
-STATE_HZ, DYNAMICS_HZ = 100, 500
+STATE_HZ, DYNAMICS_HZ = 100, 500  # crazyflow Sim's default rates: the state controller's, the dynamics'
 EXTRA = "pip install 'uavland_jax[crazyflow]'"
+SPREAD = ("mass", "thrust limit", "attitude rate", "drag")  # what EpisodeParams.vehicle scales, in order
 
 
 @struct.dataclass
@@ -112,15 +118,37 @@ def initial_body(pos: jax.Array, vehicle: Vehicle) -> Body:
                 setpoint=jnp.asarray(pos, jnp.float32))
 
 
-def vehicle_step(pos, vel, body: Body, command, vehicle: Vehicle, dt: float, leash: float, air=None):
-    """`dt` s of the vehicle flying velocity `command` (m/s, (3,)); `air` (m/s, (3,)) the air's
-    velocity, None for still air. Returns (pos, vel, body); the ground is z = 0 (a vehicle that
-    reaches it stops there, as in crazyflow's Sim)."""
+def spread_factors(u: jax.Array, spread: float) -> jax.Array:
+    """The SPREAD multipliers (4,) from U(0, 1) draws `u` (4,): uniform in [1 - spread, 1 + spread]."""
+    return 1.0 + spread * (2.0 * u - 1.0)
+
+
+def _scaled(vehicle: Vehicle, factors):
+    """(dynamics parameters, highest collective thrust) of `vehicle` scaled by `factors` (SPREAD)."""
+    params, high = dict(vehicle.dynamics), vehicle.thrust_range[1]
+    if factors is None:
+        return params, high
+    mass, thrust, rate, drag = factors
+    params["mass"] = params["mass"] * mass
+    params["rpy_coef"] = params["rpy_coef"] * rate**2
+    params["cmd_rpy_coef"] = params["cmd_rpy_coef"] * rate**2
+    params["rpy_rates_coef"] = params["rpy_rates_coef"] * rate
+    params["drag_matrix"] = params["drag_matrix"] * drag
+    return params, high * thrust
+
+
+def vehicle_step(pos, vel, body: Body, command, vehicle: Vehicle, dt: float, leash: float, air=None, factors=None,
+                 rate: int = DYNAMICS_HZ):
+    """`dt` s of the vehicle flying velocity `command` (m/s, (3,)), its dynamics integrated at
+    `rate` Hz (a multiple of STATE_HZ); `air` (m/s, (3,)) the air's velocity, None for still air;
+    `factors` (4,) the episode's SPREAD multipliers, None for the nominal vehicle. Returns (pos,
+    vel, body); the ground is z = 0 (a vehicle that reaches it stops there, as in crazyflow's Sim)."""
     dynamics, state2attitude, *_ = _crazyflow()
     from jax.scipy.spatial.transform import Rotation
 
-    low, high = vehicle.thrust_range
-    h = 1.0 / DYNAMICS_HZ
+    params, high = _scaled(vehicle, factors)
+    low = vehicle.thrust_range[0]
+    h = 1.0 / rate
     target = jnp.concatenate([jnp.zeros(3), jnp.array([0.0, 0.0, 0.0, 1.0]), jnp.zeros(3)])  # acc, yaw 0, rates
 
     def control(_, carry):
@@ -135,14 +163,13 @@ def vehicle_step(pos, vel, body: Body, command, vehicle: Vehicle, dt: float, lea
             force = None
             if air is not None:  # the identified drag on the air-relative velocity (module docstring)
                 rot = Rotation.from_quat(quat).as_matrix()
-                force = -rot @ (vehicle.dynamics["drag_matrix"] @ (rot.T @ air))
-            d_pos, _, d_vel, d_ang_vel, d_thrust = dynamics(pos, quat, vel, ang_vel, rpyt, thrust, force,
-                                                            **vehicle.dynamics)
+                force = -rot @ (params["drag_matrix"] @ (rot.T @ air))
+            d_pos, _, d_vel, d_ang_vel, d_thrust = dynamics(pos, quat, vel, ang_vel, rpyt, thrust, force, **params)
             quat = (Rotation.from_quat(quat) * Rotation.from_rotvec(ang_vel * h)).as_quat()
             return pos + d_pos * h, quat, vel + d_vel * h, ang_vel + d_ang_vel * h, thrust + d_thrust * h
 
         state = (pos, body.quat, vel, body.ang_vel, body.thrust)
-        pos, quat, vel, ang_vel, thrust = jax.lax.fori_loop(0, DYNAMICS_HZ // STATE_HZ, physics, state)
+        pos, quat, vel, ang_vel, thrust = jax.lax.fori_loop(0, rate // STATE_HZ, physics, state)
         down = pos[2] < 0.0
         pos, vel = pos.at[2].set(jnp.maximum(pos[2], 0.0)), jnp.where(down, 0.0, vel)
         return pos, vel, Body(quat, ang_vel, thrust, pos_err_i, setpoint)

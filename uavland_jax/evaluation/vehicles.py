@@ -54,7 +54,7 @@ def store(results: dict, section: str, evaluator: Evaluator, name: str, conditio
 def vehicle_fields(p: EnvParams) -> dict:
     """The EnvParams fields that define `p`'s vehicle."""
     if p.crazyflow:
-        fields = ("plant", "command_delay", "setpoint_leash", "crash_tilt_deg")
+        fields = ("plant", "command_delay", "dynamics_hz", "setpoint_leash", "crash_tilt_deg", "vehicle_spread")
     else:
         fields = ("plant", "tau", "accel_max", "command_delay")
         fields += ("attitude_tau", "tilt_max_deg", "thrust_max_g") if p.plant == "attitude" else ()

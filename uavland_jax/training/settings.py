@@ -54,9 +54,12 @@ class EnvMix:
     gust_intensity: float = EnvParams.gust_intensity
     """gusts' std per horizontal axis over the steady wind speed"""
     plant: Literal[PLANTS] = "point_mass"
-    """the vehicle: point_mass (first-order velocity lag) or attitude (tilt loop, tilt and thrust bounds)"""
+    """the vehicle: point_mass (first-order velocity lag), attitude (tilt loop, tilt and thrust bounds), or one of
+    crazyflow's identified drones under its Mellinger controller (hb_x500, cf2x_L250, ...: the crazyflow extra)"""
     command_delay: int = 0
     """steps between a velocity command and the vehicle acting on it"""
+    vehicle_spread: float = 0.0
+    """a crazyflow drone's mass, thrust limit, attitude rate and drag each scaled per episode by U(1 - s, 1 + s)"""
 
     def __post_init__(self):  # files by absolute path, so eval.py and --resume find them from any folder
         object.__setattr__(self, "trajectory_module", tuple(map(trajectory_module_name, self.trajectory_module)))
@@ -69,7 +72,8 @@ class EnvMix:
         trajectory = PAPER_TRAJECTORIES if self.trajectory == "all" else (self.trajectory,)
         return EnvParams(mode=self.task, action_dims=action_dims, trajectory=trajectory,
                          noise_std=self.noise_std, window_len=self.window_len, wind_speed=self.wind_speed,
-                         gust_intensity=self.gust_intensity, plant=self.plant, command_delay=self.command_delay)
+                         gust_intensity=self.gust_intensity, plant=self.plant, command_delay=self.command_delay,
+                         vehicle_spread=self.vehicle_spread)
 
 
 @dataclasses.dataclass(frozen=True)
