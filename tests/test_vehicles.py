@@ -172,3 +172,26 @@ def test_every_evaluated_vehicle_is_a_plant_the_env_knows():
         from crazyflow.dynamics.core import supported_drones
 
         assert set(vehicles.DRONES) == {str(d) for d in supported_drones("so_rpy_rotor_drag")}
+
+
+@needs_crazyflow
+@pytest.mark.slow
+def test_the_vehicles_section_has_a_cell_for_every_vehicle_sigma_and_window(tmp_path):
+    """eval.py --vehicles' library half: both sections, every vehicle a column, its table and figure;
+    a run trained on a randomised drone still evaluates every vehicle nominal."""
+    from uavland_jax.control import pid_controller
+    from uavland_jax.evaluation import plots
+    from uavland_jax.evaluation.vehicles import SECTIONS, evaluate_vehicles, vehicle_tables
+
+    trained_on = EnvParams(plant="hb_x500", vehicle_spread=0.2)
+    results = evaluate_vehicles({"pid": pid_controller}, trained_on, 2, 0, ("linear",), 50)
+    for section in SECTIONS:
+        for sigma in ("0.0", "2.0"):
+            cells = results[section]["pid"]["linear"][sigma]
+            assert list(cells) == list(VEHICLES) and all(c["episodes"] == 2 for c in cells.values())
+    assert all(v["vehicle_spread"] == 0.0 for v in results["vehicles_meta"]["vehicles"].values()
+               if "vehicle_spread" in v)
+    tables = vehicle_tables(results)
+    assert [t.name for t in tables] == list(SECTIONS) and all(len(t.rows) == 2 for t in tables)
+    plots.vehicle_curves(results, tmp_path)
+    assert (tmp_path / "vehicles.png").stat().st_size > 0

@@ -11,25 +11,26 @@ landing_summary.
 from __future__ import annotations
 
 from uavland_jax.env import EnvParams
-from uavland_jax.env.vehicles import require_available
+from uavland_jax.env.vehicles import DRONES, require_available
 from uavland_jax.evaluation.cells import Cell, add, cells
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary
 from uavland_jax.evaluation.report import SUCCESS, Table, _outcomes
 
 SIGMAS = (0.0, 2.0)
 PLANTS = {  # vehicle label -> EnvParams fields: our own plants
-    "point mass": dict(plant="point_mass", command_delay=0),
-    "attitude, 1-step delay": dict(plant="attitude", command_delay=1),
+    "point mass": dict(plant="point_mass", command_delay=0, vehicle_spread=0.0),
+    "attitude, 1-step delay": dict(plant="attitude", command_delay=1, vehicle_spread=0.0),
 }
-VEHICLES = PLANTS | {name: dict(plant=name, command_delay=0) for name in ("hb_x500", "cf2x_L250")}
+# crazyflow's nominal drones (the extra)
+VEHICLES = PLANTS | {name: dict(plant=name, command_delay=0, vehicle_spread=0.0) for name in ("hb_x500", "cf2x_L250")}
 SECTIONS = ("vehicles", "vehicles_no_window")
 
 
 def evaluate_vehicles(controllers: dict, env_params: EnvParams, episodes: int, seed: int, trajectories,
                       window_len: int) -> dict:
     """Both sections for `controllers` (name -> make(env) -> Controller), every vehicle of VEHICLES."""
-    for fields in VEHICLES.values():
-        if fields["plant"] not in ("point_mass", "attitude"):
+    for fields in VEHICLES.values():  # before any work
+        if fields["plant"] in DRONES:
             require_available(fields["plant"])
     results = {section: {} for section in SECTIONS}
     results["vehicles_meta"] = dict(sigmas=list(SIGMAS), window_len=window_len,
