@@ -77,6 +77,7 @@ def test_user_trajectory_through_the_registry(key):
         register_trajectory("zigzag_test", init, step)
 
 
+@pytest.mark.slow  # 10-14 s on 2 cores
 def test_mixed_batch_draws_every_trajectory(key):
     env = UAVLanding(trajectory=BUILT_IN, noise_std=(0.0, 1.0, 4.0))
     ep = jax.vmap(env.reset)(jax.random.split(key, 2000)).pipeline_state.episode

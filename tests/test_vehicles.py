@@ -116,6 +116,7 @@ def test_wind_pushes_a_crazyflow_vehicle_downwind():
 
 
 @needs_crazyflow
+@pytest.mark.slow  # about 10 s on 2 cores (two compiled batches)
 def test_randomised_vehicles_stay_inside_their_ranges_in_one_compiled_batch():
     """One batch mixes 64 drawn vehicles in one compiled step."""
     env = UAVLanding(EnvParams(plant="hb_x500", vehicle_spread=0.2))
