@@ -60,6 +60,8 @@ class EnvMix:
     """steps between a velocity command and the vehicle acting on it"""
     vehicle_spread: float = 0.0
     """a crazyflow drone's mass, thrust limit, attitude rate and drag each scaled per episode by U(1 - s, 1 + s)"""
+    dynamics_hz: int = EnvParams.dynamics_hz
+    """a crazyflow drone's dynamics rate (Hz, a multiple of 100): 200 lands within 2 points of 500 at 2.2x the speed"""
 
     def __post_init__(self):  # files by absolute path, so eval.py and --resume find them from any folder
         object.__setattr__(self, "trajectory_module", tuple(map(trajectory_module_name, self.trajectory_module)))
@@ -73,7 +75,7 @@ class EnvMix:
         return EnvParams(mode=self.task, action_dims=action_dims, trajectory=trajectory,
                          noise_std=self.noise_std, window_len=self.window_len, wind_speed=self.wind_speed,
                          gust_intensity=self.gust_intensity, plant=self.plant, command_delay=self.command_delay,
-                         vehicle_spread=self.vehicle_spread)
+                         vehicle_spread=self.vehicle_spread, dynamics_hz=self.dynamics_hz)
 
 
 @dataclasses.dataclass(frozen=True)
