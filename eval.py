@@ -32,7 +32,6 @@ from uavland_jax.deploy.c_source import CompileError
 from uavland_jax.deploy.export import RUNTIMES, exported_policy, host_controller
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams
 from uavland_jax.env.trajectories import load_trajectory_module
-from uavland_jax.env.vehicles import require_available
 from uavland_jax.evaluation import plots
 from uavland_jax.evaluation.animation import animate_episode
 from uavland_jax.evaluation.cells import POLICY
@@ -41,7 +40,7 @@ from uavland_jax.evaluation.disturbances import disturbance_tables, evaluate_dis
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.evaluation.report import all_tables, write_results
 from uavland_jax.evaluation.suite import EvalSpec, evaluate, write_figures
-from uavland_jax.evaluation.vehicles import evaluate_vehicles, vehicle_tables
+from uavland_jax.evaluation.vehicles import evaluate_vehicles, require_vehicles, vehicle_tables
 from uavland_jax.parallel import make_mesh
 from uavland_jax.training.checkpoint import CheckpointError
 from uavland_jax.training.load import load_policy
@@ -229,7 +228,7 @@ def main(argv=None) -> int:
         runs += [exported_policy(path) for path in args.policy_file]  # (a run's trajectory modules are now imported)
         args.spec.validate()
         if args.vehicles:
-            require_available("hb_x500")
+            require_vehicles()
         require_memory(args.spec.rollout_bytes(EnvParams().max_steps),
                        f"one condition's rollout (--episodes {args.spec.episodes} x {len(args.spec.trajectories)} "
                        "trajectories)")

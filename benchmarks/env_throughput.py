@@ -148,10 +148,7 @@ def main() -> None:
 def sim_seconds(name: str, worlds: int, steps: int, ours_steps_per_s: float) -> dict:
     """Simulated seconds per wall second of crazyflow's Sim stepping `worlds` copies of drone
     `name` for `steps` of our 50 ms steps (hover setpoints, best of 3), beside ours from our steps/s."""
-    from crazyflow import Sim
-
-    sim = Sim(n_worlds=worlds, drone=name, dynamics="so_rpy_rotor_drag", control="state",
-              freq=vehicles.DYNAMICS_HZ, state_freq=vehicles.STATE_HZ)
+    sim = vehicles.crazyflow_sim(name, worlds)
     command = jnp.zeros((worlds, 1, 16)).at[..., 2].set(1.0).at[..., 12].set(1.0)  # hold 1 m, level
     per_step = round(0.05 * vehicles.DYNAMICS_HZ)
 

@@ -7,7 +7,7 @@ flown at each dynamics rate, their results and speed side by side.
 Landing with the window (L = 50) at sigma 0 and 2 on the four trajectories, the same seeded
 episodes at every rate (EnvParams.dynamics_hz; the controller stays at 100 Hz). Prints each cell's
 landings and crashes per rate, the largest difference from 500 Hz in points, and the env's steps
-per second at each rate (4096 envs, best of 3).
+per second at each rate (env_throughput.py's measure: its env, 4096 envs, best of 3).
 """
 
 from __future__ import annotations
@@ -16,14 +16,11 @@ import argparse
 import sys
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from env_throughput import best_time  # noqa: E402
+from env_throughput import measure  # noqa: E402
 
-from uavland_jax import UAVLanding  # noqa: E402
 from uavland_jax.control import pid_kf_controller  # noqa: E402
 from uavland_jax.deploy.export import exported_policy  # noqa: E402
 from uavland_jax.deploy.numpy_controller import FormatError  # noqa: E402
@@ -32,19 +29,6 @@ from uavland_jax.evaluation.protocols import Condition, Evaluator  # noqa: E402
 from uavland_jax.evaluation.suite import DEFAULT_WINDOW  # noqa: E402
 
 SIGMAS = (0.0, 2.0)
-
-
-def steps_per_s(env_params, num_envs: int = 4096, steps: int = 50) -> float:
-    env = UAVLanding(env_params)
-    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(0), num_envs))
-
-    @jax.jit
-    def run(states):
-        return jax.lax.scan(lambda s, _: (jax.vmap(env.step)(s, jnp.zeros((num_envs, 2))), None), states,
-                            None, length=steps)[0].pipeline_state.uav_pos
-
-    best, _ = best_time(lambda: run(states))
-    return num_envs * steps / best
 
 
 def main() -> int:
@@ -82,7 +66,8 @@ def main() -> int:
         gap = max(abs(c[rate][0] - c[reference][0]) for c in cells.values())
         print(f"\n{rate} Hz: largest landing difference from {reference} Hz {gap:.1f} points")
     for rate in args.rates:
-        print(f"{rate} Hz: {steps_per_s(base.replace(dynamics_hz=rate)):.3g} env steps/s (4096 envs)")
+        speed = measure(4096, 50, plant=args.plant, dynamics_hz=rate)["steps_per_s"]
+        print(f"{rate} Hz: {speed:.3g} env steps/s (4096 envs, env_throughput.py's env)")
     return 0
 
 

@@ -48,12 +48,9 @@ def test_the_point_mass_is_the_same_without_the_extra():
 def _sim_agreement(name: str, leash: float = 0.1, seconds: float = 2.0):
     """Worst position difference (m) between our step and crazyflow's Sim flying the same commands
     from the same state, the Sim's setpoint made by the same rule from the Sim's own state."""
-    from crazyflow import Sim
-
     vehicle = vehicles.load(name)
     start = np.array([0.0, 0.0, 2.0], np.float32)
-    sim = Sim(drone=name, dynamics="so_rpy_rotor_drag", control="state", freq=vehicles.DYNAMICS_HZ,
-              state_freq=vehicles.STATE_HZ)
+    sim = vehicles.crazyflow_sim(name)
     sim.data = sim.data.replace(states=sim.data.states.replace(
         pos=jnp.asarray(start)[None, None], rotor_vel=jnp.full((1, 1, 4), vehicle.hover_thrust)))
     step = jax.jit(lambda pos, vel, body, c: vehicles.vehicle_step(pos, vel, body, c, vehicle, 0.05, leash))
@@ -196,3 +193,10 @@ def test_the_vehicles_section_has_a_cell_for_every_vehicle_sigma_and_window(tmp_
     assert [t.name for t in tables] == list(SECTIONS) and all(len(t.rows) == 2 for t in tables)
     plots.vehicle_curves(results, tmp_path)
     assert (tmp_path / "vehicles.png").stat().st_size > 0
+
+
+def test_a_crazyflow_vehicle_without_the_extra_is_one_error_line(monkeypatch):
+    monkeypatch.setattr(vehicles, "available", lambda: False)
+    with pytest.raises(ValueError, match=r"^vehicle 'hb_x500' needs crazyflow, which is not installed: "
+                                         r"pip install 'uavland_jax\[crazyflow\]'$"):
+        EnvParams(plant="hb_x500")

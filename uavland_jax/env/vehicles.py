@@ -65,10 +65,6 @@ class Vehicle:
     thrust_range: tuple[float, float]  # N, collective
     hover_thrust: float  # N, the thrust state that holds the vehicle still
 
-    @property
-    def mass(self) -> float:
-        return float(self.dynamics["mass"])
-
 
 def available() -> bool:
     """Whether the crazyflow extra is installed."""
@@ -189,3 +185,11 @@ def thrust_axis(body: Body) -> jax.Array:
     """The body z axis's horizontal components (2,): where the thrust leans."""
     x, y, z, w = body.quat
     return jnp.stack([2.0 * (x * z + w * y), 2.0 * (y * z - w * x)])
+
+
+def crazyflow_sim(name: str, worlds: int = 1):
+    """crazyflow's own `Sim` of drone `name` with this module's model and rates (to check against)."""
+    from crazyflow import Sim
+
+    return Sim(n_worlds=worlds, drone=name, dynamics="so_rpy_rotor_drag", control="state", freq=DYNAMICS_HZ,
+               state_freq=STATE_HZ)

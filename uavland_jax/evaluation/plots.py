@@ -121,31 +121,32 @@ def comparison_bars(results: dict, out: Path) -> None:
 def disturbance_curves(results: dict, out: Path) -> None:
     """Landing success against the steady wind speed (one panel per sigma) and on each vehicle
     (one panel per sigma), a line per (controller, trajectory), 99.7 % intervals as error bars."""
-    sigmas = results["disturbances_meta"]["sigmas"]
-    fig, axes = plt.subplots(2, len(sigmas), figsize=(12, 8), squeeze=False)
-    for row, (section, xlabel) in enumerate([("landing_wind", "steady wind (m/s), with gusts"),
-                                             ("landing_plant", "vehicle")]):
-        for col, sigma in enumerate(sigmas):
-            _success_lines(axes[row][col], lines(results, section), sigma, numeric=row == 0)
-            axes[row][col].set(xlabel=xlabel, title=f"sigma {sigma:g}")
-    axes[0][0].legend(fontsize=8)
-    fig.subplots_adjust(hspace=0.35)  # room for the lower panels' titles under the upper x labels
-    fig.suptitle("Landing under wind and on another vehicle (one line per trajectory), window on")
-    _save(fig, out / "disturbances.png")
+    _success_grid(results, results["disturbances_meta"]["sigmas"],
+                  [("landing_wind", "steady wind (m/s), with gusts", "", True),
+                   ("landing_plant", "vehicle", "", False)],
+                  "Landing under wind and on another vehicle (one line per trajectory), window on",
+                  out / "disturbances.png")
 
 
 def vehicle_curves(results: dict, out: Path) -> None:
     """Landing success on each vehicle, window on (upper panels) and off (lower), one panel per sigma."""
-    sigmas = results["vehicles_meta"]["sigmas"]
-    fig, axes = plt.subplots(2, len(sigmas), figsize=(12, 8), squeeze=False)
-    for row, (section, window) in enumerate([("vehicles", "window on"), ("vehicles_no_window", "no window")]):
+    _success_grid(results, results["vehicles_meta"]["sigmas"],
+                  [("vehicles", "vehicle", ", window on", False),
+                   ("vehicles_no_window", "vehicle", ", no window", False)],
+                  "Landing on each vehicle, no retraining (one line per trajectory)", out / "vehicles.png")
+
+
+def _success_grid(results: dict, sigmas: list, rows: list, title: str, path: Path) -> None:
+    """One row of panels per (section, x label, panel title's tail, numeric columns), one panel per sigma."""
+    fig, axes = plt.subplots(len(rows), len(sigmas), figsize=(12, 8), squeeze=False)
+    for row, (section, xlabel, tail, numeric) in enumerate(rows):
         for col, sigma in enumerate(sigmas):
-            _success_lines(axes[row][col], lines(results, section), sigma, numeric=False)
-            axes[row][col].set(xlabel="vehicle", title=f"sigma {sigma:g}, {window}")
+            _success_lines(axes[row][col], lines(results, section), sigma, numeric)
+            axes[row][col].set(xlabel=xlabel, title=f"sigma {sigma:g}{tail}")
     axes[0][0].legend(fontsize=8)
-    fig.subplots_adjust(hspace=0.35)
-    fig.suptitle("Landing on each vehicle, no retraining (one line per trajectory)")
-    _save(fig, out / "vehicles.png")
+    fig.subplots_adjust(hspace=0.35)  # room for the lower panels' titles under the upper x labels
+    fig.suptitle(title)
+    _save(fig, path)
 
 
 def _success_lines(ax, by_line: dict, sigma: float, numeric: bool) -> None:

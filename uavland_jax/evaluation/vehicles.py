@@ -29,9 +29,7 @@ SECTIONS = ("vehicles", "vehicles_no_window")
 def evaluate_vehicles(controllers: dict, env_params: EnvParams, episodes: int, seed: int, trajectories,
                       window_len: int) -> dict:
     """Both sections for `controllers` (name -> make(env) -> Controller), every vehicle of VEHICLES."""
-    for fields in VEHICLES.values():  # before any work
-        if fields["plant"] in DRONES:
-            require_available(fields["plant"])
+    require_vehicles()
     results = {section: {} for section in SECTIONS}
     results["vehicles_meta"] = dict(sigmas=list(SIGMAS), window_len=window_len,
                                     vehicles={label: vehicle_fields(env_params.replace(**fields))
@@ -43,6 +41,13 @@ def evaluate_vehicles(controllers: dict, env_params: EnvParams, episodes: int, s
                 for section, window in (("vehicles", window_len), ("vehicles_no_window", 0)):
                     store(results, section, vehicle, name, Condition("landing", sigma, window), label)
     return results
+
+
+def require_vehicles() -> None:
+    """ValueError (one line) unless every vehicle of VEHICLES can fly here: before any work."""
+    for fields in VEHICLES.values():
+        if fields["plant"] in DRONES:
+            require_available(fields["plant"])
 
 
 def store(results: dict, section: str, evaluator: Evaluator, name: str, condition: Condition, column: str) -> None:

@@ -61,7 +61,7 @@ class EnvMix:
     vehicle_spread: float = 0.0
     """a crazyflow drone's mass, thrust limit, attitude rate and drag each scaled per episode by U(1 - s, 1 + s)"""
     dynamics_hz: int = EnvParams.dynamics_hz
-    """a crazyflow drone's dynamics rate (Hz, a multiple of 100): 200 lands within 2 points of 500 at 2.2x the speed"""
+    """a crazyflow drone's dynamics rate (Hz, a multiple of 100): 200 lands within 2 points of 500 at 2.5x the speed"""
 
     def __post_init__(self):  # files by absolute path, so eval.py and --resume find them from any folder
         object.__setattr__(self, "trajectory_module", tuple(map(trajectory_module_name, self.trajectory_module)))
