@@ -20,7 +20,7 @@ from uavland_jax.env import UAVLanding
 from uavland_jax.training import checkpoint, loop, resume
 from uavland_jax.training.lock import RunFolderLocked, RunLock
 from uavland_jax.training.log import RunLog, Silent, progress_bar
-from uavland_jax.training.settings import TrainArgs, abstract_state, build, jsonable, run_meta
+from uavland_jax.training.settings import TrainArgs, abstract_state, build, check_brax, jsonable, run_meta
 
 
 def parse_args(argv=None) -> TrainArgs:
@@ -69,8 +69,8 @@ def run(args: TrainArgs) -> int:
     try:
         require(args.family != "brax" or not distributed.multi_process(),
                 f"--algo {args.algo} runs Brax's own loop, in one process")
-        if args.family == "brax":  # checked here; loop.fit_brax builds the env from the same mix
-            args.validate(), args.env.params()
+        if args.family == "brax":
+            check_brax(args)
             trainer = eval_env = None
         else:
             trainer, eval_env = build(args)  # checks the settings, once

@@ -1,7 +1,7 @@
 """Where the env step's time goes: the full step against versions with parts taken away.
 
     python benchmarks/compute_floor.py --num-envs 4096 --steps 1000
-    python benchmarks/compute_floor.py --quick      # 300 steps (CI)
+    python benchmarks/compute_floor.py --quick      # 300 steps (a quick look)
 
 - full: the four-trajectory mix, noise sigma 2, 10 % dropout, window L = 50 (as throughput.py);
 - no randomness: the same reset and step with every counter-based draw replaced by the constant
@@ -58,7 +58,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--num-envs", type=int, default=4096)
     parser.add_argument("--steps", type=int, default=1000)
-    parser.add_argument("--quick", action="store_true", help="300 steps (CI)")
+    parser.add_argument("--quick", action="store_true", help="300 steps (a quick look)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/compute_floor.json"))
     args = parser.parse_args()
     if args.quick:

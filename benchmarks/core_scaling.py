@@ -2,7 +2,7 @@
 and run on all of them, with the parallel efficiency (speed-up / cores).
 
     python benchmarks/core_scaling.py            # env throughput, DDPG updates/s, time to 90 %
-    python benchmarks/core_scaling.py --quick    # env throughput and updates/s only (CI)
+    python benchmarks/core_scaling.py --quick    # env throughput and updates/s only (a quick look)
 
 Each measurement runs in a fresh process pinned with `taskset` to one core and to all of them;
 XLA sizes its CPU thread pool from the cores the process may run on, so the pin is all it takes.

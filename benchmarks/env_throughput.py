@@ -1,14 +1,14 @@
 """Env steps per second of the jitted JAX env under `lax.scan`, random actions.
 
     python benchmarks/env_throughput.py --num-envs 4096 --steps 1000
-    python benchmarks/env_throughput.py --quick     # 256 and 4096 envs, 200 steps (CI)
+    python benchmarks/env_throughput.py --quick     # 256 and 4096 envs, 200 steps (a quick look)
 
 Noise (sigma 2), dropout (10 %), an intermittent window (L = 50) and the four-trajectory mix are
 on. Actions are drawn in bulk before timing (uniform in [-1, 1]) and streamed through the scan.
 Each size is also measured, in the same run, with steady wind and gusts on, and with the wind and
 the attitude plant with a one-step command delay (`DISTURBED`), each with its ratio to the calm env;
-and what the task and the mix cost (`VARIANTS`): landing mode (Table 2 inside the step, as a Brax
-agent steps it) against tracking mode, and the four-trajectory mix, plain and with the envs grouped by
+and what the task and the mix cost (`VARIANTS`): the landing task (Table 2 inside the step, as a Brax
+agent steps it) against the tracking task, and the four-trajectory mix, plain and with the envs grouped by
 trajectory (each env computes its own trajectory only: `env.vstep`), against random2 alone, each
 pair measured in turn, `--pairs` times, the median ratio printed.
 With the crazyflow extra, crazyflow's hb_x500 and cf2x_L250 (env/vehicles.py) are measured beside
@@ -55,10 +55,10 @@ CRAZYFLOW = ("hb_x500", "cf2x_L250") if vehicles.available() else ()
 DISTURBED |= {f"crazyflow {name}": dict(plant=name) for name in CRAZYFLOW}
 
 # Each pair's ratio is the first's steps/s over the second's, measured one after the other.
-VARIANTS = {"landing / tracking (mix)": (dict(mode=("landing",)), dict(mode=("tracking",))),
-            "mix / random2 (landing)": (dict(mode=("landing",)), dict(mode=("landing",), trajectory="random2")),
-            "mix grouped by trajectory / random2 (landing)": (dict(mode=("landing",), grouped=True),
-                                                             dict(mode=("landing",), trajectory="random2"))}
+VARIANTS = {"landing / tracking (mix)": (dict(task=("landing",)), dict(task=("tracking",))),
+            "mix / random2 (landing)": (dict(task=("landing",)), dict(task=("landing",), trajectory="random2")),
+            "mix grouped by trajectory / random2 (landing)": (dict(task=("landing",), grouped=True),
+                                                             dict(task=("landing",), trajectory="random2"))}
 
 
 def measure(num_envs: int, steps: int, repeats: int = 3, grouped: bool = False, **env_kwargs) -> dict:
@@ -104,7 +104,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--num-envs", type=int, nargs="+", default=[4096])
     parser.add_argument("--steps", type=int, default=1000)
-    parser.add_argument("--quick", action="store_true", help="256 and 4096 envs, 200 steps (CI)")
+    parser.add_argument("--quick", action="store_true", help="256 and 4096 envs, 200 steps (a quick look)")
     parser.add_argument("--pairs", type=int, default=3, help="times each pair of VARIANTS is measured in turn")
     parser.add_argument("--out", default="benchmarks/results/env_throughput.json")
     args = parser.parse_args()

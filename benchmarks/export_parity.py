@@ -2,7 +2,7 @@
 
     python benchmarks/export_parity.py                          # pretrained/ddpg, 1000 episodes a cell
     python benchmarks/export_parity.py --policy-file DIR --episodes 200
-    python benchmarks/export_parity.py --quick                  # 25 episodes a cell (CI)
+    python benchmarks/export_parity.py --quick                  # 25 episodes a cell (a quick look)
     python benchmarks/export_parity.py --plant hb_x500          # flown on crazyflow's X500 (the crazyflow extra)
 
 Landing with the intermittent window (L = 50) at sigma 0 and 2 on the four trajectories, the
@@ -63,7 +63,7 @@ def c_cost_ns(lib: c_source.CLibrary, recorded: dict) -> float:
     readings = recorded["reading"]
     best = float("inf")
     for _ in range(3):
-        states = lib.init(readings[0], recorded["modes"])
+        states = lib.init(readings[0], recorded["tasks"])
         start = time.perf_counter()
         for reading in readings:
             lib.step(states, reading)

@@ -1,7 +1,7 @@
 """Env steps per second through the Gymnasium API (uavland_jax.gym) against the raw jitted env.
 
     python benchmarks/gym_throughput.py            # 256 and 4096 envs, 500 steps
-    python benchmarks/gym_throughput.py --quick    # 200 steps (CI)
+    python benchmarks/gym_throughput.py --quick    # 200 steps (a quick look)
 
 The benchmarks' env (the four-trajectory mix, sigma 2, 10 % dropout, window 50, random actions
 drawn beforehand). Gymnasium: `gymnasium.make_vec("UAVLanding-v0", num_envs=N)` stepped in a

@@ -28,7 +28,7 @@ def main() -> None:
         parser.error("--episodes and --taus must be positive")
     print("| trajectory | derivative filter (s) | mean abs ax (m/s^2) | RMSE x (m) |\n|---|---:|---:|---:|")
     for trajectory in PAPER_TRAJECTORIES:
-        env = UAVLanding(mode="tracking", trajectory=trajectory)
+        env = UAVLanding(task="tracking", trajectory=trajectory)
         for tau in args.taus:
             controller = pid_controller(env, derivative_tau=tau)
             records = jax.jit(lambda k: rollout(env, controller, k, args.episodes, 600, None, record_everything))(

@@ -4,7 +4,7 @@ style of a Gymnasium env; also the JAX env with the PID and with the DDPG hybrid
 filter + actor) in the loop.
 
     python benchmarks/throughput.py            # 1, 16, 256, 4096, 16384 envs
-    python benchmarks/throughput.py --quick    # a smaller sweep for CI, under a minute
+    python benchmarks/throughput.py --quick    # a smaller sweep, under a minute
 
 Noise (sigma 2), 10 % dropout, an intermittent window (L = 50) and the four-trajectory mix are
 on; actions are uniform in [-1, 1], drawn before timing. Every size runs every implementation
@@ -26,11 +26,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from env_throughput import BENCH_ENV, best_time, machine, measure  # noqa: E402
-from numpy_env import GymStyleEnv, NumpyEnvs  # noqa: E402
 
 from uavland_jax import UAVLanding  # noqa: E402
 from uavland_jax.agents.registry import make_agent  # noqa: E402
 from uavland_jax.control import hybrid_controller, pid_controller  # noqa: E402
+from uavland_jax.env.numpy_reference import GymStyleEnv, NumpyEnvs  # noqa: E402
 from uavland_jax.rollout import rollout  # noqa: E402
 
 
@@ -84,7 +84,7 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, nargs="+", default=[1, 16, 256, 4096, 16384])
     parser.add_argument("--steps", type=int, default=500, help="scan length of the JAX measurements")
     parser.add_argument("--seconds", type=float, default=2.0, help="least time per NumPy / Python measurement")
-    parser.add_argument("--quick", action="store_true", help="1, 256 and 4096 envs, short runs (CI)")
+    parser.add_argument("--quick", action="store_true", help="1, 256 and 4096 envs, short runs (a quick look)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/throughput.json"))
     args = parser.parse_args()
     if args.quick:

@@ -48,7 +48,7 @@ def main() -> int:
         parser.exit(1, f"error: {error}\n")
     env, p = evaluator.env, evaluator.env.params
     key, episodes = evaluator.episodes_of(Condition("landing", args.sigma, 0))
-    n = episodes.mode.shape[0]
+    n = episodes.task.shape[0]
     rows = jax.jit(lambda k: rollout(env, saved.controller(env), k, n, p.max_steps, episodes, record))(key)
     rows = {k: np.asarray(v) for k, v in rows.items()}
     alive = np.asarray(alive_mask(jnp.asarray(rows["done"]))) > 0

@@ -17,8 +17,10 @@ from uavland_jax.training.log import RunLog
 from uavland_jax.training.loop import FINISHED
 
 # One cache for the whole run: the process that starts the xdist workers makes it and they inherit
-# its name, so a program one worker compiled is read by the other; that process removes it at the end.
-if "UAVLAND_JAX_TEST_XLA_CACHE" not in os.environ:
+# its name, so a program one worker compiled is read by the other; that process removes it at the
+# end. A cache named beforehand (.ci/run's, shared by its two runs of pytest) is its namer's to remove.
+_OWN_CACHE = "UAVLAND_JAX_TEST_XLA_CACHE" not in os.environ
+if _OWN_CACHE:
     os.environ["UAVLAND_JAX_TEST_XLA_CACHE"] = tempfile.mkdtemp(prefix="uavland_jax_xla_cache_")
 _CACHE = Path(os.environ["UAVLAND_JAX_TEST_XLA_CACHE"])
 jax.config.update("jax_compilation_cache_dir", str(_CACHE))
@@ -31,7 +33,7 @@ TINY = ["--num-envs", "8", "--steps-per-epoch", "10", "--total-steps", "320", "-
 
 
 def pytest_sessionfinish(session):
-    if not hasattr(session.config, "workerinput"):  # not an xdist worker: the process that made the cache
+    if _OWN_CACHE and not hasattr(session.config, "workerinput"):  # not a worker: the process that made it
         shutil.rmtree(_CACHE, ignore_errors=True)
 
 

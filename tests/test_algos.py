@@ -2,14 +2,12 @@
 delay, the filtered PID, and eval.py --compare. Each learner is also trained briefly."""
 
 import dataclasses
-import json
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from scripts import eval_script
 from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import registry
 from uavland_jax.agents.critic_state import critic_input_size
@@ -192,24 +190,6 @@ def test_filtered_pid_lands_far_more_often_under_noise():
     rate = {name: float(np.mean(evaluator.run(name, Condition("landing", 2.0))[0]["landed"] > 0))
             for name in ("pid", "pid-kf")}
     assert rate["pid-kf"] > rate["pid"] + 0.4, rate
-
-
-@pytest.mark.slow
-def test_compare_table_and_files(tiny_run, tmp_path, capsys):
-    assert eval_script.main(["--compare", str(tiny_run), "--episodes", "4", "--out", str(tmp_path / "out")]) == 0
-    out = capsys.readouterr().out
-    assert "Fig. 10" in out and "| pid-kf | ours |" in out and "| DQN-single | paper (MORSE) | 85 |" in out
-    results = json.loads((tmp_path / "out" / "comparison.json").read_text())
-    assert set(results["fig10"]) == {"ddpg", "pid", "pid-kf"}
-    assert results["landing"]["ddpg"]["random2"]["2.0"]["episodes"] == 4
-    assert results["training_seconds"]["ddpg"] > 0
-    assert (tmp_path / "out" / "comparison.png").stat().st_size > 0
-
-
-def test_compare_refuses_mixed_flags(tiny_run, capsys):
-    with pytest.raises(SystemExit) as exit_:
-        eval_script.main(["--compare", str(tiny_run), "--controller", "pid"])
-    assert exit_.value.code == 2 and capsys.readouterr().err.count("\n") == 1
 
 
 COARSE = (-6.0, -3.0, -1.0, 0.0, 1.0, 3.0, 6.0)  # m/s, the absolute set before tuning

@@ -3,7 +3,6 @@
 import pytest
 from PIL import Image
 
-from scripts import eval_script
 from uavland_jax.control import pid_controller, pid_kf_controller
 from uavland_jax.evaluation import animation
 from uavland_jax.evaluation.protocols import Condition, Evaluator
@@ -35,11 +34,3 @@ def test_held_readings_are_the_repeated_ones():
     held = animation.held_readings(obs)
     assert held.tolist() == [False, True, False, True, True, False]
     assert animation.runs(held) == [(1, 2), (3, 5)]
-
-
-def test_animate_needs_an_out_folder_and_at_most_the_episodes(capsys):
-    for argv in (["--controller", "pid", "--animate", "1"],
-                 ["--controller", "pid", "--animate", "5", "--episodes", "2", "--out", "x"]):
-        with pytest.raises(SystemExit) as exit_:
-            eval_script.main(argv)
-        assert exit_.value.code == 2 and capsys.readouterr().err.startswith("error: --animate")

@@ -1,5 +1,7 @@
-"""The benchmark's bookkeeping (the figures themselves are printed, not asserted)."""
+"""The benchmarks' bookkeeping, and that every one still starts (their figures are measured by
+hand and printed, not asserted: docs/benchmarks.md)."""
 
+import runpy
 import sys
 from pathlib import Path
 
@@ -9,6 +11,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from train_speed import summarize  # noqa: E402
 
 pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
+
+BENCHMARKS = sorted((Path(__file__).resolve().parents[1] / "benchmarks").glob("*.py"))
+
+
+@pytest.mark.parametrize("path", BENCHMARKS, ids=lambda p: p.stem)
+def test_every_benchmark_imports_and_parses_its_flags(path, capsys, monkeypatch):
+    monkeypatch.setattr(sys, "argv", [str(path), "--help"])
+    with pytest.raises(SystemExit) as exit_:
+        runpy.run_path(str(path), run_name="__main__")
+    assert exit_.value.code == 0 and capsys.readouterr().out.startswith("usage:")
 
 
 def test_time_to_target_and_startup_estimate():

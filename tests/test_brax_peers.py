@@ -1,13 +1,11 @@
 """Brax's own agents run on our env, with per-trajectory landing from Brax's evaluator."""
 
-import json
 
 import jax
 import numpy as np
 import pytest
 from brax.envs.wrappers.training import EpisodeWrapper, EvalWrapper, VmapWrapper, wrap
 
-from scripts import eval_script, train_script
 from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import brax_peers
 from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
@@ -82,25 +80,6 @@ def test_landing_by_trajectory():
     metrics = {"eval/episode_landed_a": 0.25, "eval/episode_ended_a": 0.5,
                "eval/episode_landed_b": 0.0, "eval/episode_ended_b": 0.5}
     assert brax_peers.landing_by_trajectory(metrics, ("a", "b")) == {"a": 0.5, "b": 0.0}
-
-
-@pytest.mark.slow
-def test_train_py_runs_brax_sac_and_eval_py_reads_its_policy(tmp_path, capsys):
-    """train.py --algo brax-sac-kf runs Brax's SAC on our env through the filtered perception, logs
-    per-trajectory landing and saves a policy that eval.py loads like any run and evaluates beside
-    the PID (the raw rows differ only in the env's action size and the observation's)."""
-    run = tmp_path / "sac"
-    argv = ["--algo", "brax-sac-kf", "--total-steps", "4096", "--num-envs", "16", "--noise-std", "0",
-            "--window-len", "0", "--run-dir", str(run)]
-    with pytest.MonkeyPatch.context() as patch:  # a small replay for a short test run
-        patch.setitem(brax_peers.SAC_SETTINGS, "min_replay_size", 256)
-        assert train_script.main(argv) == 0
-    records = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
-    assert records[0]["env_steps"] == 0 and records[-1]["env_steps"] >= 4096
-    assert all(0.0 <= r[f"eval/landing_{t}"] <= 100.0 for r in records for t in TRAJECTORIES)
-    argv = ["--checkpoint", str(run), "--episodes", "2", "--trajectories", "linear", "--sigmas", "0"]
-    assert eval_script.main(argv) == 0
-    assert "| linear | policy |" in capsys.readouterr().out
 
 
 def test_progress_stops_at_the_target_or_the_budget():

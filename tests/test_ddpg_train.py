@@ -12,7 +12,7 @@ from uavland_jax.agents.registry import make_agent
 
 
 def small_trainer(replay=ReplayConfig(buffer_size=4096, warmup=256, batch_size=64, updates_per_step=2), **config):
-    env = UAVLanding(mode="landing", action_dims=3, trajectory="linear")
+    env = UAVLanding(task="landing", action_dims=3, trajectory="linear")
     agent = make_agent("ddpg", env.params, DDPGConfig(explore_decay_steps=10_000, **config))
     return OffPolicyTrainer(env, agent, num_envs=16, steps_per_epoch=10, replay=replay)
 

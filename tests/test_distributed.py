@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from conftest import TINY
-from scripts import train_script
 from uavland_jax import distributed
 from uavland_jax.training.checkpoint import latest_step, newest_intact, steps
 from uavland_jax.training.load import load_training
@@ -146,17 +145,3 @@ def test_process_settings_from_flags_and_environment(monkeypatch):
     monkeypatch.setenv("JAX_PROCESS_ID", "x")
     with pytest.raises(ValueError, match="JAX_PROCESS_ID must be an integer"):
         distributed.settings(None, None, None)
-
-
-@pytest.mark.parametrize("flags, message", [
-    (["--num-processes", "2", "--process-id", "0"], "needs --coordinator HOST:PORT"),
-    (["--num-processes", "2", "--process-id", "2", "--coordinator", "localhost:1"], "--process-id must be in [0, 2)"),
-    (["--process-id", "1"], "--process-id 1 needs --num-processes above it"),
-    (["--num-processes", "0"], "--num-processes must be positive"),
-])
-def test_bad_process_flags_are_one_line(flags, message, tmp_path, capsys):
-    with pytest.raises(SystemExit) as exit_:
-        train_script.main(TINY + ["--run-dir", str(tmp_path / "run")] + flags)
-    err = capsys.readouterr().err.strip().splitlines()
-    assert exit_.value.code == 2 and len(err) == 1 and message in err[0], err
-

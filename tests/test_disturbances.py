@@ -57,7 +57,7 @@ def test_steady_wind_with_zero_command_drifts_to_the_documented_terminal_velocit
     """dynamics.py: with command c the velocity settles at c + drag_coeff * w / lag_gain."""
     env = UAVLanding(action_dims=3, plant=plant, wind_speed=4.0, gust_intensity=0.0)
     wind = jnp.array([3.0, -2.0])  # 3.6 m/s
-    states = hover(env, episode(mode=TRACKING, wind=wind), 200)
+    states = hover(env, episode(task=TRACKING, wind=wind), 200)
     terminal = env.params.drag_coeff * np.asarray(wind) / float(lag_gain(env.params))
     np.testing.assert_allclose(np.asarray(states.pipeline_state.uav_vel[-1, :2]), terminal, atol=1e-4)
     assert np.abs(np.asarray(states.pipeline_state.uav_vel[:, 2])).max() < 1e-5  # no vertical wind
@@ -68,7 +68,7 @@ def test_gusts_have_their_std_and_correlation_time():
     correlation time (the lag where the autocorrelation falls to 1/e) within 10 % of
     gust_length / speed (a short length here, so that 4000 steps hold many correlation times)."""
     speed, length = 5.0, 5.0
-    env = UAVLanding(action_dims=3, mode="tracking", wind_speed=speed, gust_length=length, max_steps=10_000)
+    env = UAVLanding(action_dims=3, task="tracking", wind_speed=speed, gust_length=length, max_steps=10_000)
     n, steps = 64, 4000
 
     def roll(keys):
@@ -94,7 +94,7 @@ def test_attitude_plant_step_response_follows_its_time_constant_and_tilt_limit()
     discretised, and the horizontal acceleration is g tan(tilt) while the altitude is held."""
     env = UAVLanding(action_dims=3, plant="attitude")
     p = env.params
-    states = hover(env, episode(mode=TRACKING), 12, action=(1.0, 0.0, 0.0))
+    states = hover(env, episode(task=TRACKING), 12, action=(1.0, 0.0, 0.0))
     tilt = np.asarray(states.pipeline_state.tilt)
     n = np.arange(1, 13)
     expected = np.deg2rad(p.tilt_max_deg) * (1 - np.exp(-n * p.dt / p.attitude_tau))
@@ -109,7 +109,7 @@ def test_attitude_plant_step_response_follows_its_time_constant_and_tilt_limit()
 def test_attitude_plant_bounds_the_thrust():
     """A full-power climb with a full tilt asks for more thrust than thrust_max_g gives."""
     env = UAVLanding(action_dims=3, plant="attitude", thrust_max_g=1.2)
-    states = hover(env, episode(mode=0), 10, action=(1.0, 0.0, 1.0))
+    states = hover(env, episode(task=0), 10, action=(1.0, 0.0, 1.0))
     tilt = np.asarray(states.pipeline_state.tilt[:, 0])
     accel = np.diff(np.concatenate([np.zeros((1, 3)), np.asarray(states.pipeline_state.uav_vel)]), axis=0) / 0.05
     thrust = np.sqrt(accel[:, 0] ** 2 + (accel[:, 2] + GRAVITY) ** 2)
@@ -119,8 +119,8 @@ def test_attitude_plant_bounds_the_thrust():
 
 def test_command_delay_shifts_the_response():
     params = dict(action_dims=3, trajectory="linear")
-    now = hover(UAVLanding(**params), episode(mode=TRACKING), 20, action=(0.5, -0.2, 0.0))
-    late = hover(UAVLanding(**params, command_delay=3), episode(mode=TRACKING), 20, action=(0.5, -0.2, 0.0))
+    now = hover(UAVLanding(**params), episode(task=TRACKING), 20, action=(0.5, -0.2, 0.0))
+    late = hover(UAVLanding(**params, command_delay=3), episode(task=TRACKING), 20, action=(0.5, -0.2, 0.0))
     np.testing.assert_array_equal(np.asarray(late.pipeline_state.uav_vel[:3]), 0.0)
     np.testing.assert_allclose(np.asarray(late.pipeline_state.uav_vel[3:]),
                                np.asarray(now.pipeline_state.uav_vel[:-3]), atol=1e-6)
@@ -132,8 +132,8 @@ def test_filter_estimates_the_winds_push_from_the_readings_alone(sigma):
     drag_coeff * w; the filter is never told the wind."""
     env = UAVLanding(action_dims=3, wind_speed=4.0, gust_intensity=0.0)
     wind = jnp.array([-2.0, 3.0])
-    obs = hover(env, episode(mode=TRACKING, noise_std=sigma, wind=wind), 400, key=jax.random.key(8)).obs
-    first = env.reset_with(jax.random.key(8), episode(mode=TRACKING, noise_std=sigma, wind=wind)).obs
+    obs = hover(env, episode(task=TRACKING, noise_std=sigma, wind=wind), 400, key=jax.random.key(8)).obs
+    first = env.reset_with(jax.random.key(8), episode(task=TRACKING, noise_std=sigma, wind=wind)).obs
 
     def estimates(config):
         def body(belief, o):

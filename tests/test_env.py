@@ -81,26 +81,26 @@ def test_crash_off_the_platform_terminates(key):
 
 
 def test_time_limit_is_truncation_not_termination(key):
-    env = UAVLanding(mode="tracking", max_steps=30)
+    env = UAVLanding(task="tracking", max_steps=30)
     steps = run(env, env.reset(key), jnp.zeros((30, 2)))
     assert np.all(np.asarray(steps.done)[:-1] == 0) and float(steps.done[-1]) == 1.0
     assert float(steps.info["truncation"][-1]) == 1.0
 
 
 def test_tracking_mode_holds_altitude(key):
-    env = UAVLanding(mode="tracking", action_dims=3)
+    env = UAVLanding(task="tracking", action_dims=3)
     steps = run(env, env.reset(key), jnp.full((200, 3), -1.0))
     np.testing.assert_array_equal(steps.pipeline_state.uav_pos[:, 2], 5.0)
 
 
 def test_rules_read_the_observation_not_the_truth(key):
-    """With a huge noise the 2-D mode's vertical command follows the noisy height."""
+    """With a huge noise the 2-D action's vertical command follows the noisy height."""
     env = UAVLanding(noise_std=4.0)
     clean = UAVLanding()
     state = env.reset(key)
-    mode = state.pipeline_state.episode.mode
-    noisy_vz = env.action_to_velocity(jnp.zeros(2), state.obs, mode)[2]
-    assert float(noisy_vz) != float(clean.action_to_velocity(jnp.zeros(2), truth(state.pipeline_state), mode)[2])
+    task = state.pipeline_state.episode.task
+    noisy_vz = env.action_to_velocity(jnp.zeros(2), state.obs, task)[2]
+    assert float(noisy_vz) != float(clean.action_to_velocity(jnp.zeros(2), truth(state.pipeline_state), task)[2])
 
 
 def test_brax_training_wrappers_run_the_env():
@@ -120,7 +120,7 @@ def test_brax_training_wrappers_run_the_env():
         (dict(window_len=700, max_steps=600), "window_len"),
         (dict(dt=0.0), "dt must be positive"),
         (dict(dt=-0.05), "dt must be positive"),
-        (dict(mode="hover"), "mode"),
+        (dict(task="hover"), "task"),
         (dict(action_dims=4), "action_dims"),
         (dict(dropout_prob=1.0), "dropout_prob"),
         (dict(latency_steps=-1), "latency_steps"),

@@ -47,7 +47,7 @@ def test_grouped_rollout_flies_the_same_episodes_bit_for_bit(action_dims):
 
 
 def test_a_grouped_training_batch_keeps_the_mix_and_every_other_draw():
-    env = UAVLanding(EnvParams(action_dims=3, mode=("landing", "tracking"), wind_speed=(0.0, 4.0), **MIX))
+    env = UAVLanding(EnvParams(action_dims=3, task=("landing", "tracking"), wind_speed=(0.0, 4.0), **MIX))
     n = 400
     groups = even_groups(n, 4)
     seeds = jax.random.bits(jax.random.key(0), (n,), jnp.uint32)
@@ -56,7 +56,7 @@ def test_a_grouped_training_batch_keeps_the_mix_and_every_other_draw():
     shares = np.bincount(np.asarray(grouped.pipeline_state.episode.trajectory), minlength=4) / n
     np.testing.assert_array_equal(shares, [0.25] * 4)  # the mix's uniform draw, held by the slots
     a, b = plain.pipeline_state.episode, grouped.pipeline_state.episode
-    for field in ("noise_std", "window_len", "window_start", "mode", "wind", "gust_std", "gust_tau"):
+    for field in ("noise_std", "window_len", "window_start", "task", "wind", "gust_std", "gust_tau"):
         np.testing.assert_array_equal(getattr(b, field), getattr(a, field), err_msg=field)
     # Where the mix's own draw picked the slot's trajectory, the whole episode is the same.
     same = np.asarray(a.trajectory) == np.asarray(b.trajectory)

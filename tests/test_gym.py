@@ -33,7 +33,7 @@ def test_make_runs_1000_steps_with_the_spaces_it_declares():
             ends += 1
             obs, info = env.reset()
     assert ends >= 1  # 1000 steps hold more than one 600-step episode
-    noiseless = gymnasium.make(ENV_ID, trajectory=("linear", "random2"), mode="tracking", dropout_prob=0.1,
+    noiseless = gymnasium.make(ENV_ID, trajectory=("linear", "random2"), task="tracking", dropout_prob=0.1,
                                latency_steps=2, action_dims=3)
     obs, _ = noiseless.reset(seed=3)
     assert noiseless.action_space.shape == (3,)

@@ -16,7 +16,7 @@ from uavland_jax.rollout import rollout
 
 def constant_velocity_track(sigma, steps=400, seed=0):
     """UAV hovering (zero command), platform at constant velocity: true and observed states."""
-    env = UAVLanding(mode="tracking", trajectory="linear", action_dims=3)
+    env = UAVLanding(task="tracking", trajectory="linear", action_dims=3)
     state = env.reset_with(jax.random.key(seed), episode(0, sigma))
     zero = env.velocity_to_action(jnp.zeros(3))
 
@@ -69,7 +69,7 @@ def test_held_observations_are_not_fused_twice():
 def test_hybrid_without_filter_matches_the_env_rules():
     """The 'none' perception reads the raw observation: with the same actor it flies exactly the
     vz that the env's own Table 2 (action_dims=2) flies."""
-    kwargs = dict(mode="landing", trajectory="random1", noise_std=1.0)
+    kwargs = dict(task="landing", trajectory="random1", noise_std=1.0)
     env3, env2 = UAVLanding(action_dims=3, **kwargs), UAVLanding(action_dims=2, **kwargs)
     policy = HybridStrategy(env3.params, filter="none")
     actor = lambda x: jnp.tanh(x[..., 6:8] - x[..., 0:2])  # noqa: E731  any fixed function of the input
@@ -87,7 +87,7 @@ def test_hybrid_without_filter_matches_the_env_rules():
 
 
 def test_vertical_priority_leaves_the_descent_its_acceleration():
-    env = UAVLanding(mode="landing", action_dims=3)
+    env = UAVLanding(task="landing", action_dims=3)
     known_height = KalmanConfig(known_start=False)  # take the height from the observation below
     policy = HybridStrategy(env.params, kalman=known_height)
     p = env.params

@@ -1,7 +1,5 @@
-"""The NumPy and Gymnasium-style references of benchmarks/ compute the JAX env's dynamics."""
-
-import sys
-from pathlib import Path
+"""The NumPy and Gymnasium-style references (env/numpy_reference.py, benchmarks/throughput.py's
+baseline) compute the JAX env's dynamics."""
 
 import jax
 import jax.numpy as jnp
@@ -10,9 +8,7 @@ import pytest
 
 from uavland_jax import UAVLanding
 from uavland_jax.env import PAPER_TRAJECTORIES
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-from numpy_env import GymStyleEnv, NumpyEnvs  # noqa: E402
+from uavland_jax.env.numpy_reference import GymStyleEnv, NumpyEnvs
 
 
 @pytest.mark.slow

@@ -20,7 +20,7 @@ OPEN_FIELD = dict(arena_size=(2000.0, 2000.0), spawn_margin=100.0)  # no wall wi
 
 @pytest.mark.slow
 def test_pid_follows_a_3mps_straight_line_within_the_landing_radius():
-    env = UAVLanding(mode="tracking", trajectory="linear", linear_speed=(3.0, 3.0), **OPEN_FIELD)
+    env = UAVLanding(task="tracking", trajectory="linear", linear_speed=(3.0, 3.0), **OPEN_FIELD)
     records = rollout(env, pid_controller(env), jax.random.key(0), 64, 600, straight_line(64), record_everything)
     dist = np.asarray(records["dist"])
     assert dist[200:].max() < env.params.land_dist  # after 10 s, always inside 0.8 m
@@ -28,7 +28,7 @@ def test_pid_follows_a_3mps_straight_line_within_the_landing_radius():
 
 def test_literal_reading_lags_by_v_over_ki():
     """Documents why we add feed-forward: the literal law trails at v / kI = 3 / 3.5 m."""
-    env = UAVLanding(mode="tracking", trajectory="linear", linear_speed=(3.0, 3.0), **OPEN_FIELD)
+    env = UAVLanding(task="tracking", trajectory="linear", linear_speed=(3.0, 3.0), **OPEN_FIELD)
     controller = pid_controller(env, feedforward=False)
     records = rollout(env, controller, jax.random.key(0), 16, 600, straight_line(16))
     lag = np.asarray(records["dist"])[300:]  # steady state
@@ -60,7 +60,14 @@ def test_pid_actions_are_finite_under_noise_and_dropout(action_dims):
 @pytest.mark.slow
 def test_default_derivative_filter_does_not_ring():
     """At sigma 0 on a linear platform the UAV's acceleration stays small (no Nyquist ringing)."""
-    env = UAVLanding(mode="tracking", trajectory="linear", linear_speed=(3.0, 3.0), **OPEN_FIELD)
+    env = UAVLanding(task="tracking", trajectory="linear", linear_speed=(3.0, 3.0), **OPEN_FIELD)
     records = rollout(env, pid_controller(env), jax.random.key(0), 16, 600, straight_line(16), record_everything)
     accel = np.abs(np.diff(np.asarray(records["uav_vel"])[300:, :, :2], axis=0)) / env.params.dt
     assert accel.mean() < 0.5
+
+
+def test_the_pids_row_for_other_trajectories_is_chosen_and_checked():
+    linear, other = gains_table(("linear", "figure8")), gains_table(("linear", "figure8"), "random1")
+    assert float(linear.kp[1]) == float(linear.kp[0]) == 5.0 and float(other.kp[1]) == 2.5
+    with pytest.raises(ValueError, match="Table A1"):
+        gains_table(("figure8",), "figure8")

@@ -15,14 +15,14 @@ from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.agents import brax_peers, registry
 from uavland_jax.control import KalmanConfig, pid_controller, pid_kf_controller
 from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
-from uavland_jax.env.params import LANDING, MODES, TRACKING
+from uavland_jax.env.params import LANDING, TASKS, TRACKING
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.rollout import rollout
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from noise_estimate import estimates  # noqa: E402  (the benchmark's run, on fewer episodes)
 
-ENV = UAVLanding(EnvParams(action_dims=3, trajectory=("linear", "random2"), mode=MODES))
+ENV = UAVLanding(EnvParams(action_dims=3, trajectory=("linear", "random2"), task=TASKS))
 
 
 def learner_controllers():
@@ -91,11 +91,11 @@ def test_noise_estimate_stays_small_at_sigma_zero():
 
 
 def test_landing_windows_start_while_the_uav_flies():
-    p = EnvParams(trajectory="linear", window_len=50, mode=MODES)
+    p = EnvParams(trajectory="linear", window_len=50, task=TASKS)
     env = UAVLanding(p)
     u = jax.random.uniform(jax.random.key(2), (4096, 7))
     eps = jax.vmap(env.sample_episode)(u)
-    landing, tracking = np.asarray(eps.mode) == LANDING, np.asarray(eps.mode) == TRACKING
+    landing, tracking = np.asarray(eps.task) == LANDING, np.asarray(eps.task) == TRACKING
     start = np.asarray(eps.window_start)
     assert 0.4 < landing.mean() < 0.6  # the task is drawn per episode
     assert start[landing].min() == 1 and start[landing].max() == p.landing_window_latest

@@ -101,7 +101,7 @@ def test_wind_pushes_a_crazyflow_vehicle_downwind():
     on the air-relative velocity), and still air leaves it where it was."""
     moved = {}
     for speed in (0.0, 4.0):
-        env = UAVLanding(EnvParams(plant="hb_x500", mode="tracking", wind_speed=speed, gust_intensity=0.0))
+        env = UAVLanding(EnvParams(plant="hb_x500", task="tracking", wind_speed=speed, gust_intensity=0.0))
         state = env.reset(jax.random.key(1))
         wind = state.pipeline_state.episode.wind
         start = state.pipeline_state.uav_pos

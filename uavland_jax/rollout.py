@@ -80,7 +80,7 @@ class HostRollout:
     def __call__(self, key: jax.Array, num_envs: int, num_steps: int, episodes: EpisodeParams):
         """Records stacked as (num_steps + 1, num_envs, ...), as `rollout` returns them."""
         states, first = self._reset(env_keys(key, num_envs), episodes)
-        carry = self.controller.init(np.asarray(states.obs), np.asarray(episodes.mode))
+        carry = self.controller.init(np.asarray(states.obs), np.asarray(episodes.task))
         rows = [first]
         for _ in range(num_steps):
             carry, command = self.controller.act(carry, np.asarray(states.obs))

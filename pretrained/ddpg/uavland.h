@@ -37,14 +37,14 @@ typedef struct {
     float noise_sum;     /* the online estimate of the sensor noise: sum of samples (m^2) ... */
     float noise_count;   /* ... and their count */
     float command[3];    /* the last command (m/s) */
-    int mode;            /* UAVLAND_LANDING or UAVLAND_TRACKING */
+    int task;            /* UAVLAND_LANDING or UAVLAND_TRACKING */
     int started;         /* a step has been taken since init */
 } uavland_state;
 
 /* Starts a landing from the first reading. */
 void uavland_init(uavland_state *s, const float first_reading[UAVLAND_READING_SIZE]);
-/* Starts the task `mode` (UAVLAND_LANDING or UAVLAND_TRACKING) from the first reading. */
-void uavland_init_task(uavland_state *s, const float first_reading[UAVLAND_READING_SIZE], int mode);
+/* Starts `task` (UAVLAND_LANDING or UAVLAND_TRACKING) from the first reading. */
+void uavland_init_task(uavland_state *s, const float first_reading[UAVLAND_READING_SIZE], int task);
 /* One control step: the velocity command (m/s) to fly for the next dt. */
 void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], float command_out[3]);
 /* The actor network alone: its input (what the perception gives it) to its action in [-1, 1]. */

@@ -106,7 +106,7 @@ class FilteredPerception(Wrapper):
 
     def step(self, state, action):
         p = state.pipeline_state
-        command = self.policy.command(action, p.belief, p.sim.episode.mode)
+        command = self.policy.command(action, p.belief, p.sim.episode.task)
         stepped = self.env.step(state.replace(pipeline_state=p.sim, obs=p.reading), self.velocity_to_action(command))
         return self._perceived(stepped, self.policy.perceive(p.belief, command, stepped.obs))
 

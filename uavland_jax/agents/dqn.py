@@ -154,7 +154,7 @@ def make_agent(config: DQNConfig, env_params: EnvParams, kalman: KalmanConfig = 
         params = {name: net.init(k, jnp.zeros(policy.actor_input_size)) for (name, net), k in zip(nets.items(), keys)}
         return DQNState(q_params=params, target_q_params=params, opt_state=opt.init(params))
 
-    def explore(state: DQNState, actor_in, belief, mode, env_steps, key):
+    def explore(state: DQNState, actor_in, belief, task, env_steps, key):
         key_coin, key_pick = jax.random.split(key)
         greedy = greedy_indices(state.q_params, actor_in)
         sizes = jnp.array(list(actions.sizes.values()) + [1] * (2 - len(nets)))
@@ -163,7 +163,7 @@ def make_agent(config: DQNConfig, env_params: EnvParams, kalman: KalmanConfig = 
         explore = jax.random.uniform(key_coin, greedy.shape) < epsilon
         indices = jnp.where(explore, jnp.minimum(random_pick, sizes - 1), greedy)
         action = jax.vmap(actions.action)(indices, actor_in)
-        return jax.vmap(policy.command)(action, belief, mode), indices.astype(jnp.float32)
+        return jax.vmap(policy.command)(action, belief, task), indices.astype(jnp.float32)
 
     def reward(stepped):
         """(Eq. 3, landing reward) and their discounts (a crash ends both; a landing the second)."""

@@ -38,7 +38,7 @@ class Agent(NamedTuple):
 
     policy: HybridStrategy  # how readings become the actor's input and actions become commands
     init: Callable  # (two PRNG keys) -> learner state
-    explore: Callable  # (state, actor inputs, beliefs, modes, env_steps, key) -> (commands, stored actions)
+    explore: Callable  # (state, actor inputs, beliefs, tasks, env_steps, key) -> (commands, stored actions)
     greedy: Callable  # (policy params, one actor input) -> the action the policy flies, no exploration
     policy_params: Callable  # state -> the parameters `greedy` takes (kept by keep-best, evaluated)
     reward: Callable  # stepped env states -> (rewards, discounts) the agent learns from
@@ -167,7 +167,7 @@ class OffPolicyTrainer:
         env_state, belief = r.env_state, r.belief
         actor_in = self._actor_inputs(belief)
         critic_in = self._critic_inputs(env_state, actor_in)
-        command, action = self.agent.explore(ts.agent, actor_in, belief, env_state.pipeline_state.episode.mode,
+        command, action = self.agent.explore(ts.agent, actor_in, belief, env_state.pipeline_state.episode.task,
                                              r.env_steps, key)
         stepped = self.env.vstep(env_state, jax.vmap(self.env.velocity_to_action)(command), self.groups)
         next_belief = jax.vmap(self.policy.perceive)(belief, command, stepped.obs)

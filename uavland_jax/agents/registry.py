@@ -5,7 +5,7 @@ a line here; its flags (`--ddpg.*`, `--dqn.*`) and checkpoints follow."""
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
+from typing import Mapping, NamedTuple
 
 from uavland_jax.agents import dqn
 from uavland_jax.agents.ddpg import agent as ddpg
@@ -75,13 +75,27 @@ def default_config(algo: str):
     return dataclasses.replace(FAMILIES[family].config(), **ALGOS[algo].preset)
 
 
+def run_config(algo: str, configs: Mapping[str, object]):
+    """`algo`'s config from a run's config of every family by name (TrainArgs.family_configs): its
+    own family's (None for Brax's); ValueError if another family's was changed, since its flags do
+    not apply to `algo`."""
+    own = family_of(algo)
+    for name, family in FAMILIES.items():
+        if name != own and configs[name] != family.config():
+            raise ValueError(f"--{name}.* flags do not apply to --algo {algo}")
+    return configs.get(own)
+
+
 def make_agent(algo: str, env_params: EnvParams, config=None, kalman: KalmanConfig = KalmanConfig(),
                total_steps: int | None = None) -> Agent:
-    """The algorithm's agent; `config` defaults to `default_config(algo)`, and an exploration decay
-    left at None spans `total_steps`."""
+    """The algorithm's agent. `config`: its family's config (default: `default_config(algo)`), or a
+    run's config of every family (checked by `run_config`); an exploration decay left at None spans
+    `total_steps`."""
     family = FAMILIES.get(family_of(algo))
     if family is None:
         raise ValueError(f"{algo} trains in Brax's own loop, not as an off-policy agent")
+    if isinstance(config, Mapping):
+        config = run_config(algo, config)
     config = default_config(algo) if config is None else config
     if getattr(config, family.decay_field) is None and total_steps is not None:
         config = dataclasses.replace(config, **{family.decay_field: max(int(total_steps), 1)})

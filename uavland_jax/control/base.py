@@ -5,7 +5,7 @@ A controller is two pure functions over one env (vmapped by the caller):
     act(carry, obs) -> (carry, action)   # action in [-1, 1], the env's action_size
 It sees only the observations and the per-episode protocol, which is two fields of the
 episode: `trajectory`, for the PID's row of Table A1 (Appendix A tunes one gain set per
-trajectory), and `mode`, the task it is flown for (track at 5 m, or land). It never reads the
+trajectory), and `task`, what it is flown for (track at 5 m, or land). It never reads the
 true state, nor any other field of the episode (noise level, window): what it needs of them it
 estimates from its readings (control/kalman.py estimates sigma).
 """
@@ -28,7 +28,7 @@ class Controller(NamedTuple):
 
 class HostController(NamedTuple):
     """A controller that runs outside JAX (an exported one: NumPy, or C through ctypes), on NumPy
-    batches: init(readings (n, 12), modes (n,)) -> carry; act(carry, readings) -> (carry, velocity
+    batches: init(readings (n, 12), tasks (n,)) -> carry; act(carry, readings) -> (carry, velocity
     commands (n, 3), m/s). It reads the task of the episode's protocol, nothing else."""
 
     init: Callable

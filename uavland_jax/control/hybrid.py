@@ -81,9 +81,9 @@ class HybridStrategy:
         # from a platform it could not see (docs/modelling.md).
         return jnp.concatenate([m[6:8] - m[0:2], m[2:3] - m[8:9], m[3:6], m[9:11]]) / INPUT_SCALE
 
-    def command(self, action, belief: KalmanState, mode) -> jax.Array:
+    def command(self, action, belief: KalmanState, task) -> jax.Array:
         """Velocity command (m/s, our frame): actor's (vx, vy) in [-1, 1], vz from `vertical`,
-        or 0 in a tracking episode (`mode`: the task, params.MODES's index; altitude held)."""
+        or 0 in a tracking episode (`task`: the task, params.TASKS's index; altitude held)."""
         p = self.params
         action = jnp.clip(jnp.nan_to_num(action), -1.0, 1.0)
         height, dist = observed_height_dist(belief.mean)
@@ -94,7 +94,7 @@ class HybridStrategy:
             vz = jnp.where(dist < p.land_dist, -FIXED_DESCENT, held)
         else:
             vz = landing_vz(height, dist, p)
-        vz = jnp.where(mode == TRACKING, 0.0, vz)
+        vz = jnp.where(task == TRACKING, 0.0, vz)
         vxy = action[:2] * p.uav_vxy_max
         if self.kalman.disturbance_std is not None and self.filter == "kalman":
             vxy = vxy - belief.disturbance / lag_gain(p)  # cancels the estimated push (kalman.py)
@@ -144,13 +144,13 @@ def hybrid_controller(env: UAVLanding, policy: HybridStrategy, actor: Callable) 
         raise ValueError("the hybrid controller needs an env with action_dims=3")
 
     def init(obs, episode):
-        return policy.perceive_first(obs), jnp.zeros(3, jnp.float32), episode.mode, jnp.bool_(False)
+        return policy.perceive_first(obs), jnp.zeros(3, jnp.float32), episode.task, jnp.bool_(False)
 
     def act(carry, obs):
-        belief, last_command, mode, started = carry
+        belief, last_command, task, started = carry
         updated = policy.perceive(belief, last_command, obs)
         belief = jax.tree.map(lambda a, b: jnp.where(started, a, b), updated, belief)
-        command = policy.command(actor(policy.actor_input(belief)), belief, mode)
-        return (belief, command, mode, jnp.bool_(True)), env.velocity_to_action(command)
+        command = policy.command(actor(policy.actor_input(belief)), belief, task)
+        return (belief, command, task, jnp.bool_(True)), env.velocity_to_action(command)
 
     return Controller(init, act)

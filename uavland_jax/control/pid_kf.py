@@ -31,14 +31,14 @@ def pid_kf_controller(env: UAVLanding, kalman: KalmanConfig = KalmanConfig(), de
     def init(obs, episode):
         gains = type(table)(*(g[episode.trajectory] for g in table))
         belief = policy.perceive_first(obs)
-        return gains, pid_init(belief.mean), belief, jnp.zeros(3, jnp.float32), episode.mode, jnp.bool_(False)
+        return gains, pid_init(belief.mean), belief, jnp.zeros(3, jnp.float32), episode.task, jnp.bool_(False)
 
     def act(carry, obs):
-        gains, pid_state, belief, last_command, mode, started = carry
+        gains, pid_state, belief, last_command, task, started = carry
         updated = policy.perceive(belief, last_command, obs)
         belief = jax.tree.map(lambda a, b: jnp.where(started, a, b), updated, belief)
         pid_state, vxy = pid_velocity(pid_state, belief.mean, gains, p.dt, derivative_tau)
-        command = policy.command(vxy / p.uav_vxy_max, belief, mode)
-        return (gains, pid_state, belief, command, mode, jnp.bool_(True)), env.velocity_to_action(command)
+        command = policy.command(vxy / p.uav_vxy_max, belief, task)
+        return (gains, pid_state, belief, command, task, jnp.bool_(True)), env.velocity_to_action(command)
 
     return Controller(init, act)

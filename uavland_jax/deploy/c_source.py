@@ -25,8 +25,8 @@ VERTICALS = ("rules", "fixed", "actor")  # VERTICAL's values in uavland.c
 _BATCH = """#include "uavland.h"
 int uavland_state_bytes(void) { return (int)sizeof(uavland_state); }
 int uavland_actor_outputs(void) { return UAVLAND_ACTOR_OUTPUTS; }
-void uavland_init_many(uavland_state *s, int n, const float *readings, const int *modes) {
-    for (int i = 0; i < n; ++i) uavland_init_task(&s[i], readings + 12 * i, modes[i]);
+void uavland_init_many(uavland_state *s, int n, const float *readings, const int *tasks) {
+    for (int i = 0; i < n; ++i) uavland_init_task(&s[i], readings + 12 * i, tasks[i]);
 }
 void uavland_step_many(uavland_state *s, int n, const float *readings, float *commands) {
     for (int i = 0; i < n; ++i) uavland_step(&s[i], readings + 12 * i, commands + 3 * i);
@@ -136,12 +136,12 @@ class CLibrary:
             getattr(lib, name).restype = None
         self.lib, self.state_bytes, self.actor_outputs = lib, lib.uavland_state_bytes(), lib.uavland_actor_outputs()
 
-    def init(self, readings, modes) -> np.ndarray:
-        """States (one uint8 row each) after the first readings (n, 12) for tasks `modes` (n,)."""
+    def init(self, readings, tasks) -> np.ndarray:
+        """States (one uint8 row each) after the first readings (n, 12) for tasks `tasks` (n,)."""
         readings = np.ascontiguousarray(readings, np.float32)
         n = readings.shape[0]
         states = np.zeros((n, self.state_bytes), np.uint8)
-        self.lib.uavland_init_many(states, n, readings, np.ascontiguousarray(np.broadcast_to(modes, (n,)), np.int32))
+        self.lib.uavland_init_many(states, n, readings, np.ascontiguousarray(np.broadcast_to(tasks, (n,)), np.int32))
         return states
 
     def step(self, states: np.ndarray, readings) -> tuple[np.ndarray, np.ndarray]:

@@ -35,7 +35,7 @@ import numpy as np
 FORMAT = "uavland_jax controller"
 FORMAT_VERSION = 1
 SETTINGS_FILE, WEIGHTS_FILE, DIGEST_FILE = "controller.json", "controller.npz", "digest.json"
-LANDING, TRACKING = 0, 1  # the task, as the env's MODES index it
+LANDING, TRACKING = 0, 1  # the task, as the env's TASKS index it
 F = np.float32
 
 # Eq. 1 indices of the six (position, velocity) filters: UAV x, y, z, then platform x, y, z.
@@ -65,7 +65,7 @@ class State(NamedTuple):
     noise_sum: np.ndarray  # (n,) sum of the noise samples, m^2
     noise_count: np.ndarray  # (n,)
     command: np.ndarray  # (n, 3) the last command, m/s
-    mode: np.ndarray  # (n,) int32 task: LANDING or TRACKING (altitude held)
+    task: np.ndarray  # (n,) int32 task: LANDING or TRACKING (altitude held)
     started: np.ndarray  # (n,) bool: a step has been taken since init
 
 
@@ -233,8 +233,8 @@ class NumpyController:
         var = (sigma[:, None] * self.noise_mask) ** 2 + self.floor_var
         return var[:, POSITION_INDEX], var[:, VELOCITY_INDEX]
 
-    def init(self, first_reading, mode=LANDING) -> State:
-        """The state after the first reading (n, 12), for the task `mode` (scalar or (n,))."""
+    def init(self, first_reading, task=LANDING) -> State:
+        """The state after the first reading (n, 12), for the task `task` (LANDING or TRACKING; scalar or (n,))."""
         obs = np.asarray(first_reading, F).reshape(-1, 12)
         n, k = obs.shape[0], self.kalman
         floor = self.floor_var
@@ -252,7 +252,7 @@ class NumpyController:
         if self.policy["filter"] == "none":
             mean = obs.copy()
         return State(mean, cov, obs.copy(), noise_sum, count, np.zeros((n, 3), F),
-                     np.broadcast_to(np.asarray(mode, np.int32), (n,)).copy(), np.zeros(n, bool))
+                     np.broadcast_to(np.asarray(task, np.int32), (n,)).copy(), np.zeros(n, bool))
 
     def _uav_step(self, pos, vel, command):
         command = np.clip(command, self.low, self.high)
@@ -316,7 +316,7 @@ class NumpyController:
         vz = np.where(dist > self.lost_dist, self._climb_back(height), -vz)
         return np.clip(vz, self.vz_low, self.vz_high)
 
-    def command(self, action, mean, mode):
+    def command(self, action, mean, task):
         """Velocity command (n, 3), m/s, from the actor's action in [-1, 1] and the estimate."""
         action = np.clip(np.nan_to_num(action), F(-1), F(1))
         height = mean[:, 2] - mean[:, 8]
@@ -330,7 +330,7 @@ class NumpyController:
             vz = np.where(dist < self.land_dist, -self.fixed_descent, held)
         else:
             vz = self._landing_vz(height, dist)
-        vz = np.where(mode == TRACKING, F(0), vz).astype(F)
+        vz = np.where(task == TRACKING, F(0), vz).astype(F)
         vxy = action[:, :2] * self.vxy_max
         if self.policy["vertical_priority"]:
             vxy = self._leave_room_for_vz(vxy, vz, mean[:, 3:6])
@@ -353,5 +353,5 @@ class NumpyController:
         pick = lambda new, old: np.where(started.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)  # noqa: E731
         state = state._replace(**{f: pick(getattr(updated, f), getattr(state, f))
                                   for f in ("mean", "cov", "last_obs", "noise_sum", "noise_count")})
-        command = self.command(self.actor(self.actor_input(state.mean)), state.mean, state.mode)
+        command = self.command(self.actor(self.actor_input(state.mean)), state.mean, state.task)
         return state._replace(command=command, started=np.ones_like(started)), command

@@ -18,11 +18,11 @@ from uavland_jax.training.load import SavedPolicy
 def record_jax(saved: SavedPolicy, evaluator: Evaluator, condition: Condition) -> dict[str, np.ndarray]:
     """The exported policy's JAX episodes of `condition`: per step (max_steps, episodes, ...) the
     reading it read, its velocity command (m/s), its actor's input, and whether the episode was
-    still running (up to and including its last step); per episode `modes` and `landed`."""
+    still running (up to and including its last step); per episode `tasks` and `landed`."""
     env = evaluator.env
     controller = saved.controller(env)
     key, episodes = evaluator.episodes_of(condition)
-    n = episodes.mode.shape[0]
+    n = episodes.task.shape[0]
 
     @jax.jit
     def run(key, episodes):
@@ -45,13 +45,13 @@ def record_jax(saved: SavedPolicy, evaluator: Evaluator, condition: Condition) -
     alive = np.asarray(alive_mask(done)[1:] > 0)
     landed = (np.asarray(rows.pop("success")) * alive).max(0) > 0
     rows = {k: np.asarray(v) for k, v in rows.items()}
-    return dict(rows, alive=alive, modes=np.asarray(episodes.mode), landed=landed)
+    return dict(rows, alive=alive, tasks=np.asarray(episodes.task), landed=landed)
 
 
 def replay(controller: HostController, recorded: dict) -> np.ndarray:
     """The commands (max_steps, episodes, 3) `controller` gives for the recorded readings."""
     readings = recorded["reading"]
-    carry = controller.init(readings[0], recorded["modes"])
+    carry = controller.init(readings[0], recorded["tasks"])
     commands = []
     for reading in readings:
         carry, command = controller.act(carry, reading)

@@ -14,7 +14,7 @@ from uavland_jax.checks import require
 from uavland_jax.env.vehicles import DRONES
 
 PLANTS = ("point_mass", "attitude") + DRONES  # the last: crazyflow's identified drones (vehicles.py)
-MODES = ("landing", "tracking")  # an episode's task, EpisodeParams.mode indexes this tuple
+TASKS = ("landing", "tracking")  # an episode's task, EpisodeParams.task indexes this tuple
 LANDING, TRACKING = 0, 1
 
 
@@ -35,7 +35,7 @@ class EnvParams:
     episode draws one value uniformly from the tuple (domain randomisation)."""
 
     # Task. A name or a tuple of names to mix per episode, like the trajectory.
-    mode: str | tuple[str, ...] = "landing"  # "landing" (from 5 m, §4.3) or "tracking" (altitude held, §4.2)
+    task: str | tuple[str, ...] = "landing"  # "landing" (from 5 m, §4.3) or "tracking" (altitude held, §4.2)
     action_dims: int = 2  # 2: agent gives vx, vy and Table 2 gives vz; 3: agent gives all three
     dt: float = 0.05  # s, 20 Hz control (§4.1)
     max_steps: int = 600  # steps per episode before truncation (30 s)
@@ -106,7 +106,7 @@ class EnvParams:
     track_dist: float = 3.0  # m, a tracked step for TSR (Eq. 10)
 
     def __post_init__(self):
-        object.__setattr__(self, "mode", _as_tuple(self.mode))
+        object.__setattr__(self, "task", _as_tuple(self.task))
         object.__setattr__(self, "trajectory", _as_tuple(self.trajectory))
         object.__setattr__(self, "noise_std", tuple(float(s) for s in _as_tuple(self.noise_std)))
         object.__setattr__(self, "window_len", tuple(int(w) for w in _as_tuple(self.window_len)))
@@ -118,9 +118,9 @@ class EnvParams:
     def validate(self) -> None:
         from uavland_jax.env.trajectories import registered_trajectories
 
-        require(len(self.mode) > 0, "mode must name at least one task")
-        for mode in self.mode:
-            require(mode in MODES, f"mode must be one of {MODES}, got {mode!r}")
+        require(len(self.task) > 0, "task must name at least one task")
+        for task in self.task:
+            require(task in TASKS, f"task must be one of {TASKS}, got {task!r}")
         require(self.action_dims in (2, 3), f"action_dims must be 2 or 3, got {self.action_dims}")
         require(self.dt > 0, f"dt must be positive, got {self.dt}")
         require(self.max_steps >= 2, f"max_steps must be at least 2, got {self.max_steps}")

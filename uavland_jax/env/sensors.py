@@ -25,12 +25,12 @@ def in_window(step, window_start, window_len):
     return (step >= window_start) & (step < window_start + window_len)
 
 
-def window_start(u, window_len, mode, params: EnvParams):
+def window_start(u, window_len, task, params: EnvParams):
     """The window's first held observation index from one U(0, 1) draw: uniform in
     [1, max_steps - L] in a tracking episode (§4.2), in [1, min(landing_window_latest,
     max_steps - L)] in a landing episode, so the window hits the descent."""
     slots = params.max_steps - window_len
-    slots = jnp.where(mode == LANDING, jnp.minimum(slots, params.landing_window_latest), slots)
+    slots = jnp.where(task == LANDING, jnp.minimum(slots, params.landing_window_latest), slots)
     return 1 + jnp.minimum((u * slots).astype(jnp.int32), slots - 1)
 
 

@@ -38,7 +38,7 @@ from uavland_jax.env.dynamics import (
 )
 from uavland_jax.env.groups import slot_trajectories, vmap_by_group
 from uavland_jax.env.landing_rules import landing_vz
-from uavland_jax.env.params import LANDING, MODES, TRACKING, EnvParams
+from uavland_jax.env.params import LANDING, TASKS, TRACKING, EnvParams
 from uavland_jax.env.reward import crashed, horizontal_dist, landed, tracking_reward
 from uavland_jax.env.sensors import OBS_SIZE, in_window, noisy_reading, sense, true_observation, window_start
 from uavland_jax.env.trajectories import INIT_RANDOMS, STEP_RANDOMS, get_trajectory
@@ -65,7 +65,7 @@ class EpisodeParams:
     noise_std: jax.Array  # float32, m and m/s
     window_len: jax.Array  # int32, steps of the intermittent window, 0 = none
     window_start: jax.Array  # int32, first held observation index (sensors.window_start)
-    mode: jax.Array  # int32, the task: index into params.MODES (LANDING 0, TRACKING 1)
+    task: jax.Array  # int32, the task: index into params.TASKS (LANDING 0, TRACKING 1)
     wind: jax.Array  # (2,) float32, m/s, the steady wind's horizontal velocity
     gust_std: jax.Array  # float32, m/s, the gusts' std per horizontal axis
     gust_tau: jax.Array  # float32, s, their correlation time
@@ -105,7 +105,7 @@ class UAVLanding(Env):
         self._mix_trajectory = jnp.arange(len(self.trajectory_names), dtype=jnp.int32)
         self._mix_noise = jnp.array(p.noise_std, jnp.float32)
         self._mix_window = jnp.array(p.window_len, jnp.int32)
-        self._mix_mode = jnp.array([MODES.index(m) for m in p.mode], jnp.int32)
+        self._mix_task = jnp.array([TASKS.index(m) for m in p.task], jnp.int32)
         self._mix_wind = jnp.array(p.wind_speed, jnp.float32)
         self.vehicle = vehicles.load(p.plant) if p.crazyflow else None
 
@@ -129,7 +129,7 @@ class UAVLanding(Env):
         """Brax's step; `motion`, the trajectory's step already computed (vstep), skips computing it."""
         p, sim = self.params, state.pipeline_state
         ep = sim.episode
-        command = self.action_to_velocity(action, state.obs, ep.mode)
+        command = self.action_to_velocity(action, state.obs, ep.task)
         commands = sim.commands
         if p.command_delay:
             command, commands = commands[0], jnp.concatenate([commands[1:], command[None]], axis=0)
@@ -167,7 +167,7 @@ class UAVLanding(Env):
             traj_aux=traj_aux, step=step, queue=queue, gust=gust, tilt=tilt, commands=commands, body=body,
         )
         dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
-        success = landed(height, dist, p) & (ep.mode == LANDING)
+        success = landed(height, dist, p) & (ep.task == LANDING)
         crash = crashed(height, dist, p)
         if p.crazyflow:  # a drone tilted past the limit, or whose state left the numbers, has lost control
             lost = (vehicles.tilt(body) > jnp.deg2rad(p.crash_tilt_deg)) | ~jnp.isfinite(uav_pos).all()
@@ -190,11 +190,11 @@ class UAVLanding(Env):
         def pick(values, x):
             return values[jnp.minimum((x * values.shape[0]).astype(jnp.int32), values.shape[0] - 1)]
 
-        window_len, mode = pick(self._mix_window, u[2]), pick(self._mix_mode, u[4])
+        window_len, task = pick(self._mix_window, u[2]), pick(self._mix_task, u[4])
         speed, heading = pick(self._mix_wind, u[5]), 2 * jnp.pi * u[6]
         gust_std, gust_tau = gust_law(speed, self.params)
         return EpisodeParams(pick(self._mix_trajectory, u[0]), pick(self._mix_noise, u[1]), window_len,
-                             window_start(u[3], window_len, mode, self.params), mode,
+                             window_start(u[3], window_len, task, self.params), task,
                              wind=speed * jnp.stack([jnp.cos(heading), jnp.sin(heading)]),
                              gust_std=gust_std, gust_tau=gust_tau)
 
@@ -254,8 +254,8 @@ class UAVLanding(Env):
         start = vmap_by_group(lambda u, trajectory: self._trajectory_init(u, None, trajectory), groups)(u)
         return jax.vmap(self.reset_from_seed)(seeds, episodes, start)
 
-    def action_to_velocity(self, action: jax.Array, obs: jax.Array, mode: jax.Array) -> jax.Array:
-        """[-1, 1] action to a velocity command (m/s, our frame) in an episode of task `mode`.
+    def action_to_velocity(self, action: jax.Array, obs: jax.Array, task: jax.Array) -> jax.Array:
+        """[-1, 1] action to a velocity command (m/s, our frame) in an episode of `task`.
         Non-finite values act as 0 (NaN) or the bound (inf), so they never reach the state."""
         p = self.params
         action = jnp.clip(jnp.nan_to_num(action, nan=0.0, posinf=1.0, neginf=-1.0), -1.0, 1.0)
@@ -265,7 +265,7 @@ class UAVLanding(Env):
             vz = low + (action[2] + 1.0) * 0.5 * (high - low)
         else:
             vz = landing_vz(*observed_height_dist(obs), p)
-        vz = jnp.where(mode == TRACKING, 0.0, vz)  # altitude held (§4.2)
+        vz = jnp.where(task == TRACKING, 0.0, vz)  # altitude held (§4.2)
         return jnp.concatenate([vxy, vz[None]])
 
     def velocity_to_action(self, velocity: jax.Array) -> jax.Array:
@@ -344,7 +344,7 @@ def _as_episode(episode: EpisodeParams) -> EpisodeParams:
     return EpisodeParams(
         jnp.asarray(episode.trajectory, jnp.int32), jnp.asarray(episode.noise_std, jnp.float32),
         jnp.asarray(episode.window_len, jnp.int32), jnp.asarray(episode.window_start, jnp.int32),
-        jnp.asarray(episode.mode, jnp.int32), jnp.asarray(episode.wind, jnp.float32),
+        jnp.asarray(episode.task, jnp.int32), jnp.asarray(episode.wind, jnp.float32),
         jnp.asarray(episode.gust_std, jnp.float32), jnp.asarray(episode.gust_tau, jnp.float32),
         None if episode.vehicle is None else jnp.asarray(episode.vehicle, jnp.float32),
     )

@@ -1,4 +1,4 @@
-"""The paper's evaluation protocols, vectorised: every episode of one condition (mode, sigma,
+"""The paper's evaluation protocols, vectorised: every episode of one condition (task, sigma,
 intermittent window) for all trajectories runs in one jitted rollout, compiled once per
 controller for every condition (the task is a traced per-episode value), and every controller
 sees the same episodes (same seeds, so the same starts, platform motion, noise and windows).
@@ -18,14 +18,14 @@ import numpy as np
 from uavland_jax.control.base import Controller, HostController
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, EpisodeParams, UAVLanding
 from uavland_jax.env.dynamics import gust_law
-from uavland_jax.env.params import LANDING, MODES, TRACKING
+from uavland_jax.env.params import LANDING, TASKS, TRACKING
 from uavland_jax.env.sensors import window_start
 from uavland_jax.evaluation.intervals import mean_interval, wilson_interval
 from uavland_jax.evaluation.metrics import episode_metrics
 from uavland_jax.rollout import HostRollout, env_keys, record_everything, record_metrics, rollout
 
 
-def episode_batch(params: EnvParams, trajectory, noise_std, mode, window_len=0, window_u=0.0, wind_speed=0.0,
+def episode_batch(params: EnvParams, trajectory, noise_std, task, window_len=0, window_u=0.0, wind_speed=0.0,
                   heading_u=0.0) -> EpisodeParams:
     """The per-episode parameters of a batch of evaluation episodes, from per-episode arrays
     (scalars broadcast to `trajectory`'s shape): the one place they are laid out. A window starts
@@ -33,48 +33,48 @@ def episode_batch(params: EnvParams, trajectory, noise_std, mode, window_len=0, 
     `wind_speed` (m/s) blows toward the heading 2 pi `heading_u`, with the env's gusts."""
     trajectory = jnp.asarray(trajectory, jnp.int32)
     as_batch = lambda x, dtype: jnp.broadcast_to(jnp.asarray(x, dtype), trajectory.shape)  # noqa: E731
-    mode, window_len = as_batch(mode, jnp.int32), as_batch(window_len, jnp.int32)
+    task, window_len = as_batch(task, jnp.int32), as_batch(window_len, jnp.int32)
     speed, heading = as_batch(wind_speed, jnp.float32), 2 * jnp.pi * as_batch(heading_u, jnp.float32)
     return EpisodeParams(trajectory=trajectory, noise_std=as_batch(noise_std, jnp.float32), window_len=window_len,
-                         window_start=window_start(as_batch(window_u, jnp.float32), window_len, mode, params),
-                         mode=mode, wind=speed[..., None] * jnp.stack([jnp.cos(heading), jnp.sin(heading)], -1),
+                         window_start=window_start(as_batch(window_u, jnp.float32), window_len, task, params),
+                         task=task, wind=speed[..., None] * jnp.stack([jnp.cos(heading), jnp.sin(heading)], -1),
                          **dict(zip(("gust_std", "gust_tau"), gust_law(speed, params))))
 
 
-def task_grid(env: UAVLanding, controller: Controller, key, sigmas, episodes: int, modes=(LANDING, TRACKING),
+def task_grid(env: UAVLanding, controller: Controller, key, sigmas, episodes: int, tasks=(LANDING, TRACKING),
               mesh=None):
-    """Greedy scores per (task in `modes`, trajectory of `env`, sigma), each over `episodes` fresh
+    """Greedy scores per (task in `tasks`, trajectory of `env`, sigma), each over `episodes` fresh
     episodes, no intermittent window, all in one rollout (jittable; train.py's periodic
     evaluation): the landing success fraction of landing episodes, the tracking success rate
-    (fraction of steps within track_dist) of tracking ones. Shape (modes, trajectories, sigmas)."""
-    num_m, num_t, num_s = len(modes), len(env.trajectory_names), len(sigmas)
-    mode, traj, sig = jnp.meshgrid(jnp.asarray(modes, jnp.int32), jnp.arange(num_t),
+    (fraction of steps within track_dist) of tracking ones. Shape (tasks, trajectories, sigmas)."""
+    num_m, num_t, num_s = len(tasks), len(env.trajectory_names), len(sigmas)
+    task, traj, sig = jnp.meshgrid(jnp.asarray(tasks, jnp.int32), jnp.arange(num_t),
                                    jnp.asarray(sigmas, jnp.float32), indexing="ij")
     n = num_m * num_t * num_s * episodes
     batch = episode_batch(env.params, jnp.repeat(traj.reshape(-1), episodes), jnp.repeat(sig.reshape(-1), episodes),
-                          jnp.repeat(mode.reshape(-1), episodes))
+                          jnp.repeat(task.reshape(-1), episodes))
     mesh = mesh if mesh is not None and n % mesh.size == 0 else None
-    groups = tuple((t, num_s * episodes) for _ in modes for t in range(num_t))  # the batch's trajectory runs
+    groups = tuple((t, num_s * episodes) for _ in tasks for t in range(num_t))  # the batch's trajectory runs
     metrics = episode_metrics(rollout(env, controller, key, n, env.params.max_steps, batch, mesh=mesh, groups=groups))
-    score = jnp.where(batch.mode == TRACKING, metrics["tsr"] / 100.0, metrics["landed"])
+    score = jnp.where(batch.task == TRACKING, metrics["tsr"] / 100.0, metrics["landed"])
     return score.reshape(num_m, num_t, num_s, episodes).mean(-1)
 
 
 def landing_grid(env: UAVLanding, controller: Controller, key, sigmas, episodes: int, mesh=None):
     """Landing success (fraction) per (trajectory of `env`, sigma). Shape (trajectories, sigmas)."""
-    return task_grid(env, controller, key, sigmas, episodes, modes=(LANDING,), mesh=mesh)[0]
+    return task_grid(env, controller, key, sigmas, episodes, tasks=(LANDING,), mesh=mesh)[0]
 
 
 @dataclasses.dataclass(frozen=True)
 class Condition:
-    mode: str  # "tracking" (§4.2, altitude held at 5 m) or "landing" (§4.3)
+    task: str  # "tracking" (§4.2, altitude held at 5 m) or "landing" (§4.3)
     sigma: float  # sensor noise, m and m/s
     window_len: int = 0  # intermittent window L, steps
     wind_speed: float = 0.0  # steady wind, m/s, with the env's gusts (the evaluator's env must be windy)
 
     @property
     def key_index(self) -> int:
-        """The same index, so the same episodes, for every controller, mode and wind speed (the
+        """The same index, so the same episodes, for every controller, task and wind speed (the
         wind's heading and gusts too: only the speed differs between two wind speeds' episodes)."""
         return int(round(self.sigma * 1000)) * 10_000 + self.window_len
 
@@ -93,7 +93,7 @@ class Evaluator:
         self.trajectories = tuple(trajectories)
         # The conditions set every per-episode value; `windy` compiles the wind in (for wind_speed > 0).
         self.env = UAVLanding((env_params or EnvParams()).replace(
-            action_dims=3, trajectory=self.trajectories, mode=MODES, noise_std=0.0, window_len=0,
+            action_dims=3, trajectory=self.trajectories, task=TASKS, noise_std=0.0, window_len=0,
             wind_speed=1.0 if windy else 0.0))
         self._compiled = {}
         self._reported = set()  # trajectories whose clipped motion was reported
@@ -106,7 +106,7 @@ class Evaluator:
         heading = jax.random.uniform(jax.random.fold_in(key, 1), (n,))
         return key_reset, episode_batch(
             self.env.params, jnp.repeat(jnp.arange(len(self.trajectories)), self.episodes), condition.sigma,
-            MODES.index(condition.mode), condition.window_len, jax.random.uniform(key_window, (n,)),
+            TASKS.index(condition.task), condition.window_len, jax.random.uniform(key_window, (n,)),
             condition.wind_speed, heading)
 
     def _run(self, name: str, dump: bool):
@@ -121,14 +121,14 @@ class Evaluator:
                 metrics = jax.jit(episode_metrics)
 
                 def run(key, episodes):
-                    records = host(key, episodes.mode.shape[0], env.params.max_steps, episodes)
+                    records = host(key, episodes.task.shape[0], env.params.max_steps, episodes)
                     return metrics(records), (records if dump else None)
 
                 self._compiled[cache_key] = run
                 return run
 
             def run(key, episodes):
-                n = episodes.mode.shape[0]
+                n = episodes.task.shape[0]
                 mesh = self.mesh if self.mesh is not None and n % self.mesh.size == 0 else None
                 # The conditions' batches are trajectory-major (episodes_of); a subset flown again is not.
                 groups = tuple((t, self.episodes) for t in range(len(self.trajectories)))
@@ -161,7 +161,7 @@ class Evaluator:
         trajectory-major batch), the very episodes `run` flies: their own keys and parameters."""
         key, episodes = self.episodes_of(condition)
         indices = jnp.asarray(indices)
-        keys = env_keys(key, episodes.mode.shape[0])[indices]
+        keys = env_keys(key, episodes.task.shape[0])[indices]
         _, records = self._run(name, dump=True)(keys, jax.tree.map(lambda x: x[indices], episodes))
         return {k: np.asarray(v) for k, v in records.items()}
 
@@ -172,14 +172,14 @@ class Evaluator:
             invalid = int(m["platform_invalid"].sum())
             if invalid:
                 print(f"warning: trajectory {name!r} gave a non-finite platform state in {invalid} of "
-                      f"{self.episodes} episodes ({condition.mode}, sigma {condition.sigma:g}); they ended as "
+                      f"{self.episodes} episodes ({condition.task}, sigma {condition.sigma:g}); they ended as "
                       "failures", file=sys.stderr)
             clipped = float(m["platform_clipped_steps"].sum())
             if clipped and name not in self._reported:
                 self._reported.add(name)
                 print(f"note: trajectory {name!r} asked for motion the env changed (beyond the "
                       f"{self.env.params.platform_v_max:g} m/s bound or the arena) in {clipped:.0f} of "
-                      f"{float(m['steps'].sum()):.0f} steps ({condition.mode}, sigma {condition.sigma:g})",
+                      f"{float(m['steps'].sum()):.0f} steps ({condition.task}, sigma {condition.sigma:g})",
                       file=sys.stderr)
 
     def per_trajectory(self, metrics: dict) -> dict:

@@ -102,7 +102,7 @@ def run_split(evaluator: Evaluator, name: str, condition: Condition, spec: EvalS
     metrics, records = evaluator.run(name, condition, dump=spec.dump is not None)
     if records is not None:
         spec.dump.mkdir(parents=True, exist_ok=True)
-        stem = (f"{name.replace('/', '_').replace(' ', '_').replace(':', '')}_{condition.mode}"
+        stem = (f"{name.replace('/', '_').replace(' ', '_').replace(':', '')}_{condition.task}"
                 f"_sigma{condition.sigma:g}_L{condition.window_len}")
         with replaced(spec.dump / f"{stem}.npz") as tmp:
             np.savez_compressed(tmp, **records, trajectory_names=np.array(evaluator.trajectories))
@@ -115,13 +115,13 @@ def write_figures(controllers: dict, env_params: EnvParams, spec: EvalSpec, resu
     single = Evaluator(controllers, 1, spec.seed, spec.trajectories, env_params)
     tracking, landing = {}, {}
     for name in controllers:
-        for mode, paths in (("tracking", tracking), ("landing", landing)):
-            _, records = single.run(name, Condition(mode, 0.0), dump=True)
+        for task, paths in (("tracking", tracking), ("landing", landing)):
+            _, records = single.run(name, Condition(task, 0.0), dump=True)
             done = records["done"]
             for i, trajectory in enumerate(spec.trajectories):
                 end = int(np.argmax(done[1:, i] > 0)) + 2 if done[1:, i].any() else len(done)
                 uav, plat = records["uav_pos"][:end, i], records["plat_pos"][:end, i]
-                paths.setdefault(name, {})[trajectory] = (uav, plat) if mode == "landing" else (uav[:, :2], plat[:, :2])
+                paths.setdefault(name, {})[trajectory] = (uav, plat) if task == "landing" else (uav[:, :2], plat[:, :2])
     plots.tracking_paths(tracking, out)
     plots.landing_paths(landing, out)
     plots.noise_curves(results, out)

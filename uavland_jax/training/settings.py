@@ -25,8 +25,9 @@ from uavland_jax.parallel import make_mesh
 
 # Checkpoints' layout: 2 = learner / runner / buffer / best (agents/off_policy.py); 3 = the same, with
 # the DQN's relative speeds and the landing reward's settings (older DQN runs would fly other actions);
-# 4 = the same, with the wind, the plant and the filter's disturbance in the env's and the filter's states.
-RUN_FORMAT = 4
+# 4 = the same, with the wind, the plant and the filter's disturbance in the env's and the filter's states;
+# 5 = the same, the episode's task named `task` (it was `mode`).
+RUN_FORMAT = 5
 AlgoName = Literal[tuple(registry.ALGOS)]
 ALGO_HELP = ("; ".join(f"{name}: {algo.about}" for name, algo in registry.ALGOS.items())
              + " (Brax's: a --num-envs other than 256 overrides theirs). The --ddpg.* and --dqn.* defaults shown are"
@@ -72,7 +73,7 @@ class EnvMix:
         for module in self.trajectory_module:
             load_trajectory_module(module)
         trajectory = PAPER_TRAJECTORIES if self.trajectory == "all" else (self.trajectory,)
-        return EnvParams(mode=self.task, action_dims=action_dims, trajectory=trajectory,
+        return EnvParams(task=self.task, action_dims=action_dims, trajectory=trajectory,
                          noise_std=self.noise_std, window_len=self.window_len, wind_speed=self.wind_speed,
                          gust_intensity=self.gust_intensity, plant=self.plant, command_delay=self.command_delay,
                          vehicle_spread=self.vehicle_spread, dynamics_hz=self.dynamics_hz)
@@ -170,11 +171,17 @@ class TrainArgs:
         return registry.family_of(self.algo)
 
     @property
+    def family_configs(self) -> dict:
+        """Every agent family's config as set (registry.run_config picks the algorithm's own)."""
+        return {name: getattr(self, name) for name in registry.FAMILIES}
+
+    @property
     def agent_config(self):
         """The config of the algorithm's family (None for Brax's)."""
         return getattr(self, self.family) if self.family in registry.FAMILIES else None
 
     def validate(self) -> None:
+        """The run's own settings (the env's are EnvParams', the agent's the registry's and its family's)."""
         require(self.num_envs >= 1, f"--num-envs must be positive, got {self.num_envs}")
         require(self.total_steps >= 1, f"--total-steps must be positive, got {self.total_steps}")
         require(self.num_seeds >= 1, f"--num-seeds must be positive, got {self.num_seeds}")
@@ -192,22 +199,28 @@ class TrainArgs:
                 f"--total-steps plus one epoch ({epoch_steps} env steps) must stay below 2^31, got {self.total_steps}")
         require(self.eval_episodes <= 2**20, f"--eval-episodes must be at most 2^20, got {self.eval_episodes}")
         self.kalman.validate()
-        require(self.family != "brax" or (self.num_seeds == 1 and self.time_budget is None),
-                f"--algo {self.algo} runs Brax's own loop: no --num-seeds or --time-budget")
-        unused = TrainArgs.defaults(self.algo)
-        for family in registry.FAMILIES:
-            require(family == self.family or getattr(self, family) == getattr(unused, family),
-                    f"--{family}.* flags do not apply to --algo {self.algo}")
 
 
 def build(args: TrainArgs) -> tuple[OffPolicyTrainer, UAVLanding]:
-    """The trainer and the env its evaluation episodes run in; ValueError on bad settings."""
+    """The trainer and the env its evaluation episodes run in; ValueError on bad settings. Each setting
+    is checked once, where it is used: the run's here, the env's by EnvParams, the agent's by the
+    registry and its family's config."""
     args.validate()
     params = args.env.params()
-    agent = registry.make_agent(args.algo, params, args.agent_config, args.kalman.config(), args.total_steps)
+    agent = registry.make_agent(args.algo, params, args.family_configs, args.kalman.config(), args.total_steps)
     trainer = OffPolicyTrainer(UAVLanding(params), agent, args.num_envs, args.steps_per_epoch, args.replay,
                                make_mesh(args.devices), args.trajectory_groups)
     return trainer, UAVLanding(params)
+
+
+def check_brax(args: TrainArgs) -> None:
+    """A Brax algorithm's settings, checked as `build` checks an off-policy one's (loop.fit_brax then
+    builds its env from the same mix and runs Brax's own loop)."""
+    args.validate()
+    args.env.params()
+    registry.run_config(args.algo, args.family_configs)
+    require(args.num_seeds == 1 and args.time_budget is None,
+            f"--algo {args.algo} runs Brax's own loop: no --num-seeds or --time-budget")
 
 
 def abstract_state(trainer: OffPolicyTrainer, num_seeds: int):

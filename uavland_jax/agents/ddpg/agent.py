@@ -132,7 +132,7 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
                          target_critic_params=critic_params, actor_opt_state=actor_opt.init(actor_params),
                          critic_opt_state=critic_opt.init(critic_params), updates=jnp.zeros((), jnp.int32))
 
-    def explore(state: DDPGState, actor_in, belief, mode, env_steps, key):
+    def explore(state: DDPGState, actor_in, belief, task, env_steps, key):
         """Eq. 6's Gaussian noise on the actor's action; the buffer keeps the action the command flies.
         With a guide, a share of the envs fly Table 2's vz: landings the critic learns
         from before the actor's own descent finds them (an episode that never lands never shows
@@ -140,11 +140,11 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
         action = actor.apply(state.actor_params, actor_in)
         std = decaying(env_steps, c.explore_std_start, c.explore_std_end, c.explore_decay_steps)
         action = jnp.clip(action + std * jax.random.normal(key, action.shape), -1.0, 1.0)
-        command = jax.vmap(policy.command)(action, belief, mode)
+        command = jax.vmap(policy.command)(action, belief, task)
         if c.guide:  # env i is guided while frac(i x golden ratio) < share: the share, spread over the batch
             share = decaying(env_steps, 1.0, 0.0, c.explore_decay_steps)
             guided = jnp.mod(jnp.arange(action.shape[0]) * GOLDEN, 1.0) < share
-            command = jnp.where(guided[:, None], jax.vmap(table2.command)(action, belief, mode), command)
+            command = jnp.where(guided[:, None], jax.vmap(table2.command)(action, belief, task), command)
         return command, jax.vmap(policy.executed_action)(command)
 
     def reward(stepped):

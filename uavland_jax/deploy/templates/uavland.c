@@ -82,7 +82,7 @@ static void measurement_var(const uavland_state *s, float var[12]) {
     }
 }
 
-void uavland_init_task(uavland_state *s, const float first_reading[UAVLAND_READING_SIZE], int mode) {
+void uavland_init_task(uavland_state *s, const float first_reading[UAVLAND_READING_SIZE], int task) {
     float var[12];
     for (int i = 0; i < 12; ++i) s->mean[i] = s->last_obs[i] = first_reading[i];
     s->noise_count = PRIOR_COUNT;
@@ -108,7 +108,7 @@ void uavland_init_task(uavland_state *s, const float first_reading[UAVLAND_READI
         s->cov[j][2] = var[VEL[j]];
     }
     for (int i = 0; i < 3; ++i) s->command[i] = 0.0f;
-    s->mode = mode;
+    s->task = task;
     s->started = 0;
 }
 
@@ -209,7 +209,7 @@ void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], f
     } else {
         vz = landing_vz(height, dist);
     }
-    if (s->mode == UAVLAND_TRACKING) vz = 0.0f;
+    if (s->task == UAVLAND_TRACKING) vz = 0.0f;
     float vx = action[0] * HIGH[0], vy = action[1] * HIGH[1];
     if (VERTICAL_PRIORITY) { /* leave the vertical command its share of the acceleration bound */
         float accel_z = LAG_GAIN * (vz - m[5]);

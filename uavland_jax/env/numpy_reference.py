@@ -1,6 +1,6 @@
-"""The same simulator in NumPy, for the throughput comparison: vectorised over envs as a careful
-NumPy user would write it (`NumpyEnvs`), and one env at a time in the style of a Gymnasium env
-(`GymStyleEnv`, the same functions on batches of one).
+"""The env in NumPy, the baseline that benchmarks/throughput.py times ours against: vectorised over
+envs as a careful NumPy user would write it (`NumpyEnvs`), and one env at a time in the style of a
+Gymnasium env (`GymStyleEnv`, the same functions on batches of one).
 
 It follows uavland_jax.env step for step (same counter-based random numbers, same float32
 arithmetic, Table 2 inside the env as with action_dims=2) so that a test can check that the
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import erfinv
 
-from uavland_jax.env.params import LANDING, MODES, EnvParams
+from uavland_jax.env.params import LANDING, TASKS, EnvParams
 
 F = np.float32
 _GOLDEN = np.uint32(0x9E3779B9)
@@ -50,7 +50,7 @@ class NumpyEnvs:
         self.kinds = np.array([_TRAJECTORY_IDS[name] for name in params.trajectory])
         self.mix_noise = np.array(params.noise_std, F)
         self.mix_window = np.array(params.window_len, np.int32)
-        self.mix_mode = np.array([MODES.index(m) for m in params.mode], np.int32)
+        self.mix_task = np.array([TASKS.index(m) for m in params.task], np.int32)
         self.half = np.array(params.half_arena, F)
         low, high = params.vz_up_limits
         self.v_low = np.array([-params.uav_vxy_max, -params.uav_vxy_max, low], F)
@@ -67,9 +67,9 @@ class NumpyEnvs:
         self.kind = self.kinds[pick(np.arange(len(self.kinds)), u[:, 0])]
         self.noise = pick(self.mix_noise, u[:, 1])
         self.window_len = pick(self.mix_window, u[:, 2])
-        self.mode = pick(self.mix_mode, u[:, 12])
+        self.task = pick(self.mix_task, u[:, 12])
         slots = p.max_steps - self.window_len
-        slots = np.where(self.mode == LANDING, np.minimum(slots, p.landing_window_latest), slots)
+        slots = np.where(self.task == LANDING, np.minimum(slots, p.landing_window_latest), slots)
         self.window_start = 1 + np.minimum((u[:, 3] * slots).astype(np.int32), slots - 1)
         spawn = (F(2) * u[:, 4:6] - F(1)) * (self.half - F(p.spawn_margin))
         pos, vel, self.aux = self._trajectory_init(u[:, 6:10], spawn)
@@ -117,7 +117,7 @@ class NumpyEnvs:
         p = self.p
         action = np.clip(np.nan_to_num(np.asarray(action, F), nan=0.0, posinf=1.0, neginf=-1.0), -1, 1)
         height, dist = self.obs[:, 2] - self.obs[:, 8], _hdist(self.obs[:, 0:3], self.obs[:, 6:9])
-        vz = np.where(self.mode == LANDING, self._landing_vz(height, dist), F(0))
+        vz = np.where(self.task == LANDING, self._landing_vz(height, dist), F(0))
         command = np.concatenate([action[:, :2] * F(p.uav_vxy_max), vz[:, None]], -1)
         self._uav_step(command)
         self.step_index = self.step_index + 1
@@ -130,7 +130,7 @@ class NumpyEnvs:
         self.obs = np.where(hold[:, None], self.obs, reading)
         dist, height = _hdist(self.uav_pos, self.plat_pos), self.uav_pos[:, 2] - self.plat_pos[:, 2]
         landed = (height < F(p.land_height)) & (dist < F(p.land_dist))
-        success = landed & (self.mode == LANDING)
+        success = landed & (self.task == LANDING)
         crash = (height <= 0) & ~landed
         reward = np.where(dist > F(p.lost_dist), F(-10), np.where(dist < F(p.land_dist), F(10), F(-0.1) * dist))
         done = success | crash | (self.step_index >= p.max_steps)

@@ -1,0 +1,154 @@
+"""export.py's command line and the readers of what it writes (eval.py, the NumPy reference): a
+run's controller flies as the run; a bad or damaged export is one line and nothing is written."""
+
+import json
+import shutil
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from exports import PRETRAINED, replay_jax, sealed, synthetic_readings
+
+from scripts import error_lines, eval_script, export_script, run
+from uavland_jax.deploy import export, numpy_controller
+from uavland_jax.training.load import SavedPolicy, load_policy
+
+pytestmark = pytest.mark.integration  # whole runs through the scripts
+
+
+def test_export_py_as_a_user_runs_it_writes_the_shipped_files(tmp_path):
+    done = run("export.py", "--policy-file", str(PRETRAINED), "--out", str(tmp_path / "out"), "--no-onnx")
+    assert done.returncode == 0, done.stderr[-2000:]
+    for name in ("controller.json", "controller.npz", "uavland.c", "uavland.h"):
+        assert (tmp_path / "out" / name).read_bytes() == (PRETRAINED / name).read_bytes(), name
+
+
+def test_export_writes_a_runs_controller_that_flies_as_the_run(tiny_run, tmp_path, capsys):
+    out = tmp_path / "export"
+    assert export_script.main(["--checkpoint", str(tiny_run), "--out", str(out), "--no-onnx"]) == 0
+    assert "flash" in capsys.readouterr().out
+    for name in ("controller.json", "controller.npz", "uavland.h", "uavland.c"):
+        assert (out / name).is_file()
+    from_run, from_file = load_policy(tiny_run), export.exported_policy(out)
+    recorded = synthetic_readings()
+    np.testing.assert_array_equal(replay_jax(from_run, recorded), replay_jax(from_file, recorded))  # the same bits
+    # Writing the C files of an exported controller again gives the same files.
+    again = tmp_path / "again"
+    assert export_script.main(["--policy-file", str(out), "--out", str(again), "--no-onnx"]) == 0
+    for name in ("controller.json", "uavland.c", "uavland.h"):
+        assert (again / name).read_text() == (out / name).read_text()
+
+
+def test_bad_exports_get_one_error_line(tmp_path, capsys, monkeypatch):
+    other = tmp_path / "other"
+    shutil.copytree(PRETRAINED, other)
+    settings = json.loads((other / "controller.json").read_text())
+    (other / "controller.json").write_text(json.dumps(dict(settings, format_version=99)))
+    sealed(other)
+    damaged = tmp_path / "damaged"
+    shutil.copytree(PRETRAINED, damaged)
+    (damaged / "controller.json").write_text(json.dumps({k: v for k, v in settings.items() if k != "kalman"}))
+    sealed(damaged)
+    for main, argv in ((eval_script.main, ["--policy-file", str(other)]),
+                       (eval_script.main, ["--policy-file", str(damaged), "--runtime", "numpy"]),
+                       (export_script.main, ["--policy-file", str(other), "--out", str(tmp_path / "o")]),
+                       (eval_script.main, ["--policy-file", str(tmp_path / "missing")]),
+                       (eval_script.main, ["--controller", "pid", "--runtime", "c"]),
+                       (export_script.main, ["--out", str(tmp_path / "o")])):
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        assert exit_.value.code == 2
+        assert len(error_lines(capsys)) == 1, argv
+    assert not (tmp_path / "o").exists()  # nothing written
+
+    dqn = SavedPolicy("dqn-multi", None, {}, None, None, {})
+    monkeypatch.setattr(export_script, "load_policy", lambda *args: dqn)
+    with pytest.raises(SystemExit):
+        export_script.main(["--checkpoint", str(tmp_path), "--out", str(tmp_path / "o")])
+    (line,) = error_lines(capsys)
+    assert "dqn-multi" in line and "ddpg, ddpg-faithful, ddpg-2d, ddpg-3d, td3" in line
+    assert not (tmp_path / "o").exists()
+
+
+def with_weight(folder: Path, value) -> None:
+    with np.load(folder / "controller.npz") as weights:
+        arrays = dict(weights)
+    arrays["fc2_kernel"][3, 1] = value
+    np.savez(folder / "controller.npz", **arrays)
+
+
+def with_settings(folder: Path, change) -> None:
+    settings = json.loads((folder / "controller.json").read_text())
+    change(settings)
+    (folder / "controller.json").write_text(json.dumps(settings))
+
+
+def truncated(folder: Path) -> None:
+    data = (folder / "controller.npz").read_bytes()
+    (folder / "controller.npz").write_bytes(data[:len(data) // 2])
+
+
+def flipped(folder: Path) -> None:
+    data = bytearray((folder / "controller.json").read_bytes())
+    data[100] ^= 0x01
+    (folder / "controller.json").write_bytes(bytes(data))
+
+
+DAMAGED_EXPORTS = {
+    "nan weight, sealed": (lambda f: with_weight(f, np.nan), True, "weights are not all finite"),
+    "inf weight, sealed": (lambda f: with_weight(f, np.inf), True, "weights are not all finite"),
+    "nan weight": (lambda f: with_weight(f, np.nan), False, "controller.npz is damaged"),
+    "truncated weights, sealed": (truncated, True, "cannot read the actor's weights"),
+    "truncated weights": (truncated, False, "controller.npz is damaged"),
+    "hidden disagrees, sealed": (lambda f: with_settings(f, lambda s: s["actor"].update(hidden=32)), True,
+                                 "do not fit its settings"),
+    "nan setting, sealed": (lambda f: with_settings(f, lambda s: s["env"].update(dt=float("nan"))), True,
+                            "env.dt is not finite"),
+    "flipped byte": (flipped, False, "controller.json is damaged"),
+    "no digest": (lambda f: (f / "digest.json").unlink(), False, "has no digest.json"),
+}
+
+
+@pytest.mark.parametrize("case", DAMAGED_EXPORTS)
+def test_a_damaged_export_is_refused_by_every_reader(case, tmp_path, capsys):
+    """eval.py (JAX and NumPy), export.py and the NumPy reference's load: one line naming the defect,
+    exit 2, the damaged folder as it was, nothing written."""
+    damage, seal, says = DAMAGED_EXPORTS[case]
+    folder = tmp_path / "export"
+    shutil.copytree(PRETRAINED, folder)
+    damage(folder)
+    if seal:
+        sealed(folder)
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    for main, argv in ((eval_script.main, ["--policy-file", str(folder), "--episodes", "2"]),
+                       (eval_script.main, ["--policy-file", str(folder), "--runtime", "numpy", "--episodes", "2"]),
+                       (export_script.main, ["--policy-file", str(folder), "--out", str(tmp_path / "out")])):
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        (line,) = error_lines(capsys)
+        assert exit_.value.code == 2 and says in line, (argv, line)
+    with pytest.raises(numpy_controller.FormatError, match=says):
+        numpy_controller.load(folder)
+    assert not (tmp_path / "out").exists()
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+
+
+def test_export_refuses_a_runs_non_finite_actor_before_writing(tmp_path, capsys, monkeypatch):
+    saved = export.exported_policy(PRETRAINED)
+    params = jax.tree.map(lambda x: x.at[0].set(jnp.nan) if x.ndim == 1 else x, saved.params)
+    monkeypatch.setattr(export_script, "load_policy", lambda *args: saved._replace(params=params))
+    with pytest.raises(SystemExit) as exit_:
+        export_script.main(["--checkpoint", str(tmp_path / "run"), "--out", str(tmp_path / "out")])
+    (line,) = error_lines(capsys)
+    assert exit_.value.code == 2 and "not all finite" in line
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("out", ["", "."])
+def test_export_refuses_the_current_folder(out, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        export_script.main(["--policy-file", str(PRETRAINED), "--out", out])
+    (line,) = error_lines(capsys)
+    assert exit_.value.code == 2 and "--out" in line
