@@ -3,7 +3,7 @@ for our trainer, Brax's SAC and Brax's PPO on the same registered environment; f
 the robust landing targets (sigma 0 / 1 / 2 / 4: 99.5 / 98 / 97 / 95 % on every trajectory).
 
     python benchmarks/train_speed.py            # all three, up to --budget s of training each
-    python benchmarks/train_speed.py --quick    # updates/s, our trainer to 90 % at sigma 0 (a quick look, under a minute)
+    python benchmarks/train_speed.py --quick    # updates/s, our trainer to 90 % at sigma 0 (under a minute)
 
 All three train on the four-trajectory mix in the landing task and are timed to 90 % landing at
 sigma 0. Ours is `python train.py`'s default trainer and training mix (Kalman filter + actor for
@@ -139,7 +139,7 @@ def summarize(run: dict) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="updates/s and our trainer only, 30 s budget (a quick look)")
+    parser.add_argument("--quick", action="store_true", help="updates/s and our trainer only, 30 s budget")
     parser.add_argument("--budget", type=float, default=300.0, help="seconds of training per algorithm at most")
     parser.add_argument("--updates", type=int, default=4000, help="updates timed for the updates/s figure")
     parser.add_argument("--algos", nargs="*", default=["ours", "brax-sac", "brax-ppo"],

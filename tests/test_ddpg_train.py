@@ -5,10 +5,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from conftest import tiny_args
 from uavland_jax import UAVLanding
 from uavland_jax.agents.ddpg import DDPGConfig
 from uavland_jax.agents.off_policy import OffPolicyTrainer, ReplayConfig, Transition
 from uavland_jax.agents.registry import make_agent
+from uavland_jax.training import build, fit
 
 
 def small_trainer(replay=ReplayConfig(buffer_size=4096, warmup=256, batch_size=64, updates_per_step=2), **config):
@@ -79,14 +81,14 @@ def test_same_seed_same_result_and_other_seed_differs():
 
 
 @pytest.mark.slow
-def test_seeds_vmap_into_independent_agents():
-    trainer = small_trainer()
-    keys = jax.random.split(jax.random.PRNGKey(0), 2)
-    state = jax.jit(jax.vmap(trainer.init))(keys)
-    state, stats = jax.jit(jax.vmap(trainer.epoch))(state)
-    kernel = state.agent.actor_params["params"]["fc1"]["kernel"]
+def test_seeds_vmap_into_independent_agents(tmp_path):
+    """--num-seeds 2 through the library's loop: two agents in one vmapped jit, each its own."""
+    args = tiny_args(tmp_path / "run", "--num-seeds", "2")
+    records = []
+    result = fit(*build(args), args, evaluate=False, on_record=lambda record, _: records.append(record))
+    kernel = result.state.agent.actor_params["params"]["fc1"]["kernel"]
     assert kernel.shape[0] == 2 and not np.allclose(kernel[0], kernel[1])
-    assert stats["episodes"].shape == (2,)
+    assert len(records) == 4 and len(result.best) == 2
 
 
 def test_keep_best_remembers_the_best_scoring_actor():

@@ -83,7 +83,7 @@ class HybridStrategy:
 
     def command(self, action, belief: KalmanState, task) -> jax.Array:
         """Velocity command (m/s, our frame): actor's (vx, vy) in [-1, 1], vz from `vertical`,
-        or 0 in a tracking episode (`task`: the task, params.TASKS's index; altitude held)."""
+        or 0 in a tracking episode (`task`: params.TASKS's index; altitude held)."""
         p = self.params
         action = jnp.clip(jnp.nan_to_num(action), -1.0, 1.0)
         height, dist = observed_height_dist(belief.mean)
