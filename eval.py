@@ -224,7 +224,7 @@ def main(argv=None) -> int:
     try:
         for module in args.trajectory_module:
             load_trajectory_module(module)
-        runs = [load_policy(path, args.agent, args.policy) for path in args.compare or args.checkpoint]
+        runs = [load_policy(path, args.agent, which=args.policy) for path in args.compare or args.checkpoint]
         runs += [exported_policy(path) for path in args.policy_file]  # (a run's trajectory modules are now imported)
         args.spec.validate()
         if args.vehicles:

@@ -57,7 +57,7 @@ def main(argv=None) -> int:
     origin = args.policy_file or Path(f"{args.checkpoint} (exported)")  # what error lines name
     try:  # everything is made and checked in memory first: a failure writes nothing
         if args.checkpoint is not None:
-            saved = load_policy(args.checkpoint, args.agent, args.policy)
+            saved = load_policy(args.checkpoint, args.agent, which=args.policy)
             source = dict(checkpoint=str(args.checkpoint), env_steps=saved.meta.get("env_steps"), agent=args.agent,
                           policy=args.policy, best=saved.meta.get("best"), trained_with=saved.meta.get("args"))
             files = export.controller_bytes(*export.controller_files(saved, source))

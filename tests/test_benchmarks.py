@@ -56,3 +56,26 @@ def test_every_registered_algorithm_is_a_comparison_row():
     from uavland_jax.agents.registry import ALGOS
 
     assert set(ROWS) == set(ALGOS)
+
+
+def test_the_seeds_table_takes_the_median_seed_and_names_the_worst():
+    from seeds import markdown, missed_targets, spread
+
+    from uavland_jax.evaluation.cells import Cell, add
+
+    results = {}
+    for name, success, tsr in (("seed 0", 99.0, 96.0), ("seed 1", 94.0, 97.0), ("seed 2", 97.0, 98.0),
+                               ("pid", 90.0, 96.5), ("pid-kf", 91.0, 95.0)):
+        landing = dict(episodes=1000, success_rate=success, crash_rate=100.0 - success, timeout_rate=0.0)
+        for section in ("landing_noise", "landing_intermittent"):
+            add(results, Cell(section, name, "linear", 4.0, None, landing))
+        add(results, Cell("noise", name, "linear", 4.0, None, dict(episodes=1000, tsr=tsr)))
+    table = spread(results, 3)
+    cell = table["landing_noise"]["linear"][4.0]
+    assert cell["median"] == 97.0 and cell["worst"] == 94.0 and cell["median_seed"]["crash_rate"] == 3.0
+    assert "| linear | 97.0 / 3.0 / 0.0 [94.0] |" in markdown(table, "landing_noise")
+    assert "| linear | 97.0 [96.0] (96.5, 95.0) |" in markdown(table, "noise")
+    missed = missed_targets(table)
+    assert "landing, linear, sigma 4: worst seed 94.0 < 95" in missed
+    assert "TSR, linear, sigma 4: worst seed 96.0 < pid 96.5" in missed
+    assert "landing with the window, linear, sigma 4: median seed 97.0 < 95" not in missed

@@ -64,7 +64,7 @@ def test_bad_exports_get_one_error_line(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "o").exists()  # nothing written
 
     dqn = SavedPolicy("dqn-multi", None, {}, None, None, {})
-    monkeypatch.setattr(export_script, "load_policy", lambda *args: dqn)
+    monkeypatch.setattr(export_script, "load_policy", lambda *args, **kwargs: dqn)
     with pytest.raises(SystemExit):
         export_script.main(["--checkpoint", str(tmp_path), "--out", str(tmp_path / "o")])
     (line,) = error_lines(capsys)
@@ -138,7 +138,7 @@ def test_a_damaged_export_is_refused_by_every_reader(case, tmp_path, capsys):
 def test_export_refuses_a_runs_non_finite_actor_before_writing(tmp_path, capsys, monkeypatch):
     saved = export.exported_policy(PRETRAINED)
     params = jax.tree.map(lambda x: x.at[0].set(jnp.nan) if x.ndim == 1 else x, saved.params)
-    monkeypatch.setattr(export_script, "load_policy", lambda *args: saved._replace(params=params))
+    monkeypatch.setattr(export_script, "load_policy", lambda *args, **kwargs: saved._replace(params=params))
     with pytest.raises(SystemExit) as exit_:
         export_script.main(["--checkpoint", str(tmp_path / "run"), "--out", str(tmp_path / "out")])
     (line,) = error_lines(capsys)

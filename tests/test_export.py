@@ -16,7 +16,8 @@ from exports import PRETRAINED, replay_jax, synthetic_readings
 from uavland_jax.agents.ddpg.networks import Actor
 from uavland_jax.deploy import c_source, export, numpy_controller, onnx_actor
 from uavland_jax.deploy.parity import command_gaps, record_jax, replay
-from uavland_jax.evaluation.protocols import Condition, Evaluator
+from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary
+from uavland_jax.evaluation.suite import EvalSpec, run_split
 
 pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
 
@@ -112,3 +113,11 @@ def test_an_export_is_sealed_last_and_verifies(tmp_path):
     written = export.write_controller(tmp_path, {"controller.json": "{}", "controller.npz": b"\x00"})
     assert [p.name for p in written] == ["controller.json", "controller.npz", "digest.json"]
     assert numpy_controller.read_files(tmp_path) == {"controller.json": b"{}", "controller.npz": b"\x00"}
+
+
+def test_the_shipped_policy_lands_on_any_machine_what_its_tables_say():
+    """Evaluation is portable: the shipped policy's cell (1000 episodes, landing on random2 at sigma
+    4) reads, on this processor, what docs/evaluation.md's table measured on an Intel Xeon."""
+    evaluator = Evaluator({"policy": export.exported_policy(PRETRAINED).controller}, 1000)
+    summary = landing_summary(run_split(evaluator, "policy", Condition("landing", 4.0), EvalSpec())["random2"])
+    assert (summary["success_rate"], summary["crash_rate"], summary["timeout_rate"]) == (93.6, 4.5, 1.9), summary

@@ -147,3 +147,8 @@ def test_motion_the_env_changes_is_reported_once(capsys):
         assert metrics["platform_clipped_steps"].sum() > 0
     err = capsys.readouterr().err
     assert err.count("note: trajectory 'random2' asked for motion the env changed") == 1
+
+
+def test_a_policy_name_where_the_agent_goes_is_refused_by_name(tiny_run):
+    with pytest.raises(TypeError, match="agent must be an agent's index, got 'last'"):
+        load.load_policy(tiny_run, "last")

@@ -88,9 +88,11 @@ def load_training(path: Path, **overrides) -> tuple[OffPolicyTrainer, TrainState
     return _open(path, read)
 
 
-def load_policy(path: Path, agent: int = 0, which: str = "best") -> SavedPolicy:
+def load_policy(path: Path, agent: int = 0, *, which: str = "best") -> SavedPolicy:
     """One agent's greedy policy from a run: its best-evaluated parameters or its last ones (a
     Brax run has one agent and its final parameters)."""
+    if not isinstance(agent, int) or isinstance(agent, bool):
+        raise TypeError(f"agent must be an agent's index, got {agent!r}")
     if which not in POLICIES:
         raise ValueError(f"the policy must be one of {POLICIES}, got {which!r}")
     return _open(path, lambda directory, step, meta, args: _policy(directory, step, meta, args, agent, which))
