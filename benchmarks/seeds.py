@@ -21,8 +21,8 @@ from env_throughput import machine  # noqa: E402
 from tune_baselines import train  # noqa: E402
 
 from uavland_jax.control import pid_controller, pid_kf_controller  # noqa: E402
-from uavland_jax.evaluation.cells import cells  # noqa: E402
-from uavland_jax.evaluation.suite import EvalSpec, evaluate  # noqa: E402
+from uavland_jax.evaluation.cells import cells, sigma_key  # noqa: E402
+from uavland_jax.evaluation.suite import DEFAULT_WINDOW, EvalSpec, evaluate  # noqa: E402
 from uavland_jax.files import write_atomically  # noqa: E402
 from uavland_jax.training import CheckpointError, load_policy  # noqa: E402
 
@@ -128,7 +128,7 @@ def main() -> int:
           "median [worst seed] over the seeds\n")
     for title, section in (("Landing: success / crash / timeout (%) of the median seed [the worst seed's success]",
                              "landing_noise"),
-                            ("The same with the window L = 50", "landing_intermittent"),
+                            (f"The same with the window L = {DEFAULT_WINDOW}", "landing_intermittent"),
                             ("Tracking TSR (%): median [worst seed] (the PID, the PID on the filter's estimate)",
                              "noise")):
         print(f"{title}\n\n{markdown(table, section)}\n")
@@ -136,8 +136,9 @@ def main() -> int:
     print(f"\ntraining {seconds['train_s']:.0f} s, evaluation {seconds['evaluate_s']:.0f} s")
     record = dict(machine=machine(), run_dir=str(args.run_dir), num_seeds=args.num_seeds, episodes=args.episodes,
                   seconds=seconds, missed=missed, kept=[saved.meta.get("best") for saved in runs],
-                  spread={section: {t: {str(s): node for s, node in per_sigma.items()} for t, per_sigma in per.items()}
-                          for section, per in table.items()}, results=results)
+                  spread={section: {t: {sigma_key(s): node for s, node in per_sigma.items()}
+                                    for t, per_sigma in per.items()} for section, per in table.items()},
+                  results=results)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_atomically(args.out, json.dumps(record, indent=1, default=str).encode())
     print(f"wrote {args.out}")

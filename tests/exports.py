@@ -37,10 +37,10 @@ def synthetic_readings(n=16, steps=60, seed=0) -> dict:
 
 def replay_jax(saved, recorded) -> np.ndarray:
     """The JAX controller's commands for the recorded readings (its step jitted; no env compiled)."""
-    env = Evaluator({}, 1).env
-    controller = saved.controller(env)
+    evaluator = Evaluator({}, 1)
+    controller = saved.controller(evaluator.env)
     readings, n = recorded["reading"], recorded["tasks"].shape[0]
-    episode = Evaluator({}, 1).episodes_of(Condition("landing", 0.0))[1]
+    episode = evaluator.episodes_of(Condition("landing", 0.0))[1]
     episode = jax.tree.map(lambda x: jnp.broadcast_to(x[:1], (n,) + x.shape[1:]), episode)
     carry = jax.jit(jax.vmap(controller.init))(jnp.asarray(readings[0]), episode)
     act = jax.jit(jax.vmap(controller.act))

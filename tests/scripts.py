@@ -36,18 +36,18 @@ def run(script: str, *argv: str) -> subprocess.CompletedProcess:
                           timeout=600)
 
 
-def error_line(capsys) -> str:
+def error_lines(capsys) -> list[str]:
+    """The `error:` lines of what the script wrote to stderr, which holds no traceback."""
     err = capsys.readouterr().err
     assert "Traceback" not in err, err
-    lines = [line for line in err.strip().splitlines() if line.startswith("error: ")]
-    assert len(lines) == 1, err
-    return lines[0]
-
-
-def error_lines(capsys) -> list[str]:
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
     return [line for line in err.splitlines() if line.startswith("error:")]
+
+
+def error_line(capsys) -> str:
+    """The one `error: ...` line of what the script wrote to stderr."""
+    lines = error_lines(capsys)
+    assert len(lines) == 1 and lines[0].startswith("error: "), lines
+    return lines[0]
 
 
 def exits(code, main, argv):
