@@ -1,5 +1,5 @@
-"""The Kalman filter: it beats the raw sensor on a noisy track, follows it at sigma 0, and does
-not reuse held observations."""
+"""The Kalman filter: it beats the raw sensor on a noisy track, follows it at sigma 0, holds a
+known deck height exactly, and does not reuse held observations."""
 
 import jax
 import jax.numpy as jnp
@@ -61,8 +61,17 @@ def test_held_observations_are_not_fused_twice():
     p = env.params
     kf = kalman_step(kalman_init(first_obs, p), jnp.zeros(3), obs[0], p)
     again = kalman_step(kf, jnp.zeros(3), obs[0], p)  # the sensor held its reading
-    # Held: only the prediction, so every variance grows instead of shrinking.
-    assert (again.cov[:, 0] > kf.cov[:, 0]).all()
+    # Held: only the prediction, so every variance grows instead of shrinking (but the known deck's, 0).
+    assert (again.cov[:5, 0] > kf.cov[:5, 0]).all()
+    assert (again.cov[5] == 0).all()
+
+
+def test_a_known_deck_height_is_held_exactly_through_noisy_readings():
+    """A ground platform's top is a fact, not a state: as one, noisy readings walked it 0.1-0.3 m."""
+    env, (_, first_obs), _, obs = constant_velocity_track(4.0, steps=400)
+    est = filtered(env, first_obs, obs)
+    np.testing.assert_array_equal(est[:, 8], KalmanConfig().platform_top)
+    np.testing.assert_array_equal(est[:, 11], 0.0)
 
 
 @pytest.mark.slow

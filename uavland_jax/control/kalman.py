@@ -50,7 +50,7 @@ class KalmanConfig:
 
     uav_vel_std: float = 0.01  # m/s per step: the UAV model's error (its mean follows uav_step exactly)
     platform_accel_std: float = 10.0  # m/s^2: how hard the platform may change velocity, horizontally
-    platform_z_accel_std: float = 0.01  # m/s^2: the platform stays on the ground
+    platform_z_accel_std: float = 0.01  # m/s^2: the platform stays on the ground (its top not known)
     floor_std: float = 0.01  # m, m/s: keeps sigma = 0 well conditioned (the filter then follows the sensor)
     noise_prior_std: float = 1.0  # m, m/s: the noise estimate before any reading ...
     noise_prior_count: float = 4.0  # ... weighted as this many noise samples (6 come with each reading)
@@ -80,6 +80,12 @@ class KalmanState:
     disturbance_cov: jax.Array  # (2, 3): its covariance with the UAV's x and y (position, velocity) and its variance
 
 
+def platform_z_process_std(config: KalmanConfig) -> float:
+    """m/s^2: a known deck height is not a state to wander (as a small process noise, it drifted
+    by 0.1-0.3 m in long episodes and Table 2 hovered above the deck or sank beside it)."""
+    return 0.0 if config.platform_top is not None else config.platform_z_accel_std
+
+
 def noise_std_estimate(state: KalmanState) -> jax.Array:
     """The filter's current estimate of the sensor's sigma (m, m/s)."""
     return jnp.sqrt(jnp.maximum(state.noise_sum / state.noise_count, 0.0))
@@ -102,8 +108,8 @@ def kalman_init(obs, params: EnvParams, config: KalmanConfig = KalmanConfig()) -
     r_pos, r_vel = _measurement_var(prior, params, config)
     r_vel = r_vel.at[5].set(config.floor_std**2)
     mean = obs.at[11].set(0.0)
-    if config.platform_top is not None:
-        r_pos, mean = r_pos.at[5].set(config.floor_std**2), mean.at[8].set(config.platform_top)
+    if config.platform_top is not None:  # known exactly, and it stays there (platform_z_process_std)
+        r_pos, r_vel, mean = r_pos.at[5].set(0.0), r_vel.at[5].set(0.0), mean.at[8].set(config.platform_top)
     if config.known_start:
         r_pos, mean = r_pos.at[2].set(config.floor_std**2), mean.at[2].set(params.start_altitude)
         r_vel, mean = r_vel.at[0:3].set(config.floor_std**2), mean.at[3:6].set(0.0)
@@ -127,7 +133,7 @@ def kalman_predict(state: KalmanState, command, params: EnvParams, config: Kalma
     # Q = q^2 [[dt^2, dt], [dt, 1]]: velocity noise, integrated semi-implicitly into the position.
     e = jnp.array([jnp.exp(-dt / params.tau)] * 3 + [1.0] * 3, jnp.float32)
     q = jnp.array([config.uav_vel_std] * 3 + [config.platform_accel_std * dt] * 2
-                  + [config.platform_z_accel_std * dt], jnp.float32) ** 2
+                  + [platform_z_process_std(config) * dt], jnp.float32) ** 2
     a, b, d = state.cov[:, 0], state.cov[:, 1], state.cov[:, 2]
     c = dt * e
     cov = jnp.stack([a + 2 * c * b + c * c * d + q * dt * dt, e * b + c * e * d + q * dt, e * e * d + q], axis=-1)

@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 
 FORMAT = "uavland_jax controller"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: a known deck height is held exactly by the filter
 SETTINGS_FILE, WEIGHTS_FILE, DIGEST_FILE = "controller.json", "controller.npz", "digest.json"
 LANDING, TRACKING = 0, 1  # the task, as the env's TASKS index it
 F = np.float32
@@ -204,8 +204,9 @@ class NumpyController:
         self.input_scale, self.fixed_descent = F(c["input_scale"]), F(c["fixed_descent"])
         keep = self.lag_keep  # the share of velocity each filter's model keeps a step (1: the platform's)
         self.keep = np.array([keep, keep, keep, 1.0, 1.0, 1.0], F)
+        platform_z_std = 0.0 if k["platform_top"] is not None else k["platform_z_accel_std"]  # a known deck stays put
         self.q = np.array([k["uav_vel_std"]] * 3 + [k["platform_accel_std"] * env["dt"]] * 2
-                          + [k["platform_z_accel_std"] * env["dt"]], F) ** 2
+                          + [platform_z_std * env["dt"]], F) ** 2
         noisy = self.noise_mask[POSITION_INDEX]
         self.w_pos, self.w_vel = NOISE_POSITIONS * noisy, NOISE_VELOCITIES * noisy
         self.floor_var, self.inflation = F(k["floor_std"] ** 2), F(k["noise_inflation"])
@@ -243,8 +244,8 @@ class NumpyController:
         r_vel[:, 5] = floor
         mean = obs.copy()
         mean[:, 11] = 0.0
-        if k["platform_top"] is not None:
-            r_pos[:, 5], mean[:, 8] = floor, k["platform_top"]
+        if k["platform_top"] is not None:  # known exactly
+            r_pos[:, 5], r_vel[:, 5], mean[:, 8] = 0.0, 0.0, k["platform_top"]
         if k["known_start"]:
             r_pos[:, 2], mean[:, 2] = floor, self.start_altitude
             r_vel[:, 0:3], mean[:, 3:6] = floor, 0.0

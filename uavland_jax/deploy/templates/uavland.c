@@ -90,8 +90,8 @@ void uavland_init_task(uavland_state *s, const float first_reading[UAVLAND_READI
     measurement_var(s, var);
     var[VEL[5]] = FLOOR_VAR; /* the platform, a ground vehicle, does not move vertically */
     if (FILTER_KALMAN) s->mean[11] = 0.0f;
-    if (HAS_PLATFORM_TOP) {
-        var[POS[5]] = FLOOR_VAR;
+    if (HAS_PLATFORM_TOP) { /* known exactly, and it stays there (no process noise in Q) */
+        var[POS[5]] = var[VEL[5]] = 0.0f;
         if (FILTER_KALMAN) s->mean[8] = PLATFORM_TOP;
     }
     if (KNOWN_START) { /* at rest at the start altitude */
