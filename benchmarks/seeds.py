@@ -22,14 +22,16 @@ from tune_baselines import train  # noqa: E402
 
 from uavland_jax.control import pid_controller, pid_kf_controller  # noqa: E402
 from uavland_jax.evaluation.cells import cells, sigma_key  # noqa: E402
-from uavland_jax.evaluation.suite import DEFAULT_WINDOW, EvalSpec, evaluate  # noqa: E402
+from uavland_jax.evaluation.suite import EvalSpec, evaluate  # noqa: E402
+from uavland_jax.evaluation.targets import (  # noqa: E402
+    DEFAULT_WINDOW,
+    LANDING_TARGETS,
+    MEDIAN_WINDOW_TARGET,
+    WINDOW_TARGETS,
+)
 from uavland_jax.files import write_atomically  # noqa: E402
 from uavland_jax.training import CheckpointError, load_policy  # noqa: E402
 
-# The robust targets (lowest trajectory, worst seed): landing without and with the window by sigma (%).
-LANDING_TARGETS = {0.0: 99.5, 1.0: 98.0, 2.0: 97.0, 4.0: 95.0}
-WINDOW_TARGETS = {0.0: 99.0, 2.0: 97.0, 4.0: 93.0}
-MEDIAN_WINDOW_TARGET = (4.0, 95.0)  # the median seed, with the window
 SECTIONS = {"landing_noise": "success_rate", "landing_intermittent": "success_rate", "noise": "tsr"}
 OUTCOMES = ("success_rate", "crash_rate", "timeout_rate")  # a landing cell's, shown for its median seed
 PIDS = {"pid": pid_controller, "pid-kf": pid_kf_controller}  # evaluated beside the seeds
@@ -109,11 +111,12 @@ def main() -> int:
     parser.add_argument("--episodes", type=int, default=1000, help="episodes per cell")
     parser.add_argument("--run-dir", type=Path, default=Path("runs/seeds5"), help="the run (reused when complete)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/seeds.json"))
+    parser.add_argument("--keep", choices=["targets", "mean"], default="targets", help="train.py --keep")
     args = parser.parse_args()
     if args.num_seeds < 1 or args.episodes < 1:
         parser.error("--num-seeds and --episodes must be positive")
     start = time.perf_counter()
-    train("ddpg", ["--num-envs", "256", "--num-seeds", str(args.num_seeds)], args.run_dir)
+    train("ddpg", ["--num-envs", "256", "--num-seeds", str(args.num_seeds), "--keep", args.keep], args.run_dir)
     trained = time.perf_counter()
     try:
         runs = [load_policy(args.run_dir, agent=agent) for agent in range(args.num_seeds)]
@@ -135,7 +138,7 @@ def main() -> int:
     print("robust targets: every one met" if not missed else "robust targets missed:\n  " + "\n  ".join(missed))
     print(f"\ntraining {seconds['train_s']:.0f} s, evaluation {seconds['evaluate_s']:.0f} s")
     record = dict(machine=machine(), run_dir=str(args.run_dir), num_seeds=args.num_seeds, episodes=args.episodes,
-                  seconds=seconds, missed=missed, kept=[saved.meta.get("best") for saved in runs],
+                  seconds=seconds, missed=missed, kept=[saved.meta["best"][agent] for agent, saved in enumerate(runs)],
                   spread={section: {t: {sigma_key(s): node for s, node in per_sigma.items()}
                                     for t, per_sigma in per.items()} for section, per in table.items()},
                   results=results)

@@ -132,4 +132,4 @@ def test_the_shipped_policy_lands_on_any_machine_what_its_tables_say():
     summary = landing_summary(run_split(evaluator, "policy", Condition("landing", 4.0), EvalSpec())["random2"])
     # Rates of 1000 episodes are whole tenths of a percent: rounding only drops the float's last bit.
     rates = tuple(round(summary[k], 1) for k in ("success_rate", "crash_rate", "timeout_rate"))
-    assert rates == (95.9, 0.8, 3.3), summary
+    assert rates == (98.6, 0.9, 0.5), summary

@@ -26,6 +26,19 @@ class Controller(NamedTuple):
     act: Callable
 
 
+class WithParams(NamedTuple):
+    """make(env) -> Controller with its parameters apart, so that one compiled program flies every
+    controller built alike (each agent of a run): build(params, env) -> Controller, where two
+    equal `program` names promise the same build."""
+
+    build: Callable
+    params: object
+    program: str
+
+    def __call__(self, env) -> Controller:
+        return self.build(self.params, env)
+
+
 class HostController(NamedTuple):
     """A controller that runs outside JAX (an exported one: NumPy, or C through ctypes), on NumPy
     batches: init(readings (n, 12), tasks (n,)) -> carry; act(carry, readings) -> (carry, velocity

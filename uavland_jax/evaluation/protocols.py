@@ -1,6 +1,7 @@
 """The paper's evaluation protocols, vectorised: every episode of one condition (task, sigma,
 intermittent window) for all trajectories runs in one jitted rollout, compiled once per
-controller for every condition (the task is a traced per-episode value), and every controller
+controller for every condition (the task is a traced per-episode value; once for all the
+controllers of one WithParams program, such as a run's agents), and every controller
 sees the same episodes (same seeds, so the same starts, platform motion, noise and windows).
 A window starts where the env's rule puts it (sensors.window_start): in a landing episode
 within the first landing_window_latest steps, so it falls while the UAV is in the air."""
@@ -8,6 +9,7 @@ within the first landing_window_latest steps, so it falls while the UAV is in th
 from __future__ import annotations
 
 import dataclasses
+import functools
 import sys
 from typing import Callable
 
@@ -15,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from uavland_jax.control.base import Controller, HostController
+from uavland_jax.control.base import Controller, HostController, WithParams
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, EpisodeParams, UAVLanding
 from uavland_jax.env.dynamics import gust_law
 from uavland_jax.env.params import LANDING, TASKS, TRACKING
@@ -110,10 +112,17 @@ class Evaluator:
             condition.wind_speed, heading)
 
     def _run(self, name: str, dump: bool):
+        """run(key, episodes) for a controller; controllers of one WithParams program share its compilation."""
+        make = self.controllers[name]
+        if isinstance(make, WithParams):
+            cache_key = (make.program, dump)
+            if cache_key not in self._compiled:
+                self._compiled[cache_key] = jax.jit(self._device_run(lambda params: make.build(params, self.env), dump))
+            return functools.partial(self._compiled[cache_key], make.params)
         cache_key = (name, dump)
         if cache_key not in self._compiled:
             env = self.env
-            controller = self.controllers[name](env)
+            controller = make(env)
             record = record_everything if dump else record_metrics
             # run(key or one key per episode, episodes): the batch's size is the episodes'.
             if isinstance(controller, HostController):  # outside JAX: the env jitted, the loop in Python
@@ -127,17 +136,24 @@ class Evaluator:
                 self._compiled[cache_key] = run
                 return run
 
-            def run(key, episodes):
-                n = episodes.task.shape[0]
-                mesh = self.mesh if self.mesh is not None and n % self.mesh.size == 0 else None
-                # The conditions' batches are trajectory-major (episodes_of); a subset flown again is not.
-                groups = tuple((t, self.episodes) for t in range(len(self.trajectories)))
-                groups = groups if n == len(self.trajectories) * self.episodes else None
-                records = rollout(env, controller, key, n, env.params.max_steps, episodes, record, mesh, groups)
-                return episode_metrics(records), (records if dump else None)
-
-            self._compiled[cache_key] = jax.jit(run)
+            run = self._device_run(lambda _: controller, dump)
+            self._compiled[cache_key] = jax.jit(functools.partial(run, None))
         return self._compiled[cache_key]
+
+    def _device_run(self, controller_of: Callable, dump: bool) -> Callable:
+        """run(params, key, episodes) of the controller `controller_of(params)`, in JAX."""
+        env, record = self.env, record_everything if dump else record_metrics
+
+        def run(params, key, episodes):
+            n = episodes.task.shape[0]
+            mesh = self.mesh if self.mesh is not None and n % self.mesh.size == 0 else None
+            # The conditions' batches are trajectory-major (episodes_of); a subset flown again is not.
+            groups = tuple((t, self.episodes) for t in range(len(self.trajectories)))
+            groups = groups if n == len(self.trajectories) * self.episodes else None
+            records = rollout(env, controller_of(params), key, n, env.params.max_steps, episodes, record, mesh, groups)
+            return episode_metrics(records), (records if dump else None)
+
+        return run
 
     def run(self, name: str, condition: Condition, dump: bool = False):
         """Per-episode metrics (numpy, trajectory-major) and, with `dump`, every per-step record.

@@ -14,9 +14,8 @@ from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams
 from uavland_jax.evaluation import plots
 from uavland_jax.evaluation.cells import POLICY, Cell, add, summary
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary, tracking_summary
+from uavland_jax.evaluation.targets import DEFAULT_WINDOW
 from uavland_jax.files import replaced
-
-DEFAULT_WINDOW = 50  # steps (2.5 s) of the intermittent window; the paper does not give its L
 
 
 @dataclasses.dataclass(frozen=True)

@@ -4,6 +4,7 @@ folder, or one checkpoint) in, the policy and what it was trained with out."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
 from pathlib import Path
 from typing import Callable, NamedTuple
@@ -12,6 +13,7 @@ import jax
 
 from uavland_jax.agents import brax_peers
 from uavland_jax.agents.off_policy import OffPolicyTrainer, TrainState
+from uavland_jax.control.base import WithParams
 from uavland_jax.control.hybrid import HybridStrategy
 from uavland_jax.env import EnvParams
 from uavland_jax.training.checkpoint import CheckpointError, load_state, read_meta, verified_step
@@ -112,5 +114,7 @@ def _policy(directory: Path, step: int, meta: dict, args: TrainArgs, agent: int,
     trainer, state = restore_training(directory, step, evaluation)
     params = state.best.params if which == "best" else trainer.policy_params(state)
     params = jax.tree.map(lambda x: x[agent], params)
-    return SavedPolicy(args.algo, lambda env: trainer.controller(params, env), dataclasses.asdict(args.agent_config),
-                       trainer.env.params, directory.parent, meta, params, trainer.policy)
+    # Every agent of a run (and every run of the same settings) is one program with its own weights.
+    controller = WithParams(trainer.controller, params, program=json.dumps(meta["args"], sort_keys=True))
+    return SavedPolicy(args.algo, controller, dataclasses.asdict(args.agent_config), trainer.env.params,
+                       directory.parent, meta, params, trainer.policy)

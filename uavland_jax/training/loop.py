@@ -22,13 +22,9 @@ from uavland_jax import distributed
 from uavland_jax.agents import brax_peers
 from uavland_jax.agents.off_policy import OffPolicyTrainer, TrainState
 from uavland_jax.env import UAVLanding
-from uavland_jax.env.params import LANDING, TRACKING
-from uavland_jax.evaluation.protocols import task_grid
 from uavland_jax.training import checkpoint
+from uavland_jax.training.keep import EVAL_SIGMAS, RULES, MeanRule
 from uavland_jax.training.settings import TrainArgs, run_meta
-
-EVAL_SIGMAS = (0.0, 1.0, 2.0, 4.0)
-GRID_METRICS = {LANDING: "landing", TRACKING: "tsr"}  # what task_grid scores in each task
 
 # Why a fit stopped: the run's planned env steps, its time budget, a callback, or a failure.
 FINISHED, TIME_BUDGET, CALLBACK, NON_FINITE, SAVE_FAILED, COMPLETE = (
@@ -39,8 +35,8 @@ class FitResult(NamedTuple):
     state: TrainState  # every seed's, stacked
     stopped: str  # one of the reasons above
     env_steps: int  # per agent, done in all (a resumed run's included)
-    evaluation: dict  # the last in-training evaluation's record (grid_record), {} if none ran
-    best: list[dict]  # per agent: the kept actor's score and env steps
+    evaluation: dict  # the last in-training evaluation's record (keep.py's cells), {} if none ran
+    best: list[dict]  # per agent: the kept actor's score (and what it means) and env steps
     time_to_95_sigma0_s: float | None  # wall time until 95 % landing at sigma 0 on every trajectory
     wall_s: float  # wall time over every invocation of the run
     checkpoint: object = None  # what the last `save` returned (process 0)
@@ -77,11 +73,9 @@ def fit(trainer: OffPolicyTrainer, eval_env: UAVLanding, args: TrainArgs, state:
         state = jax.jit(jax.vmap(trainer.init))(keys)
     epoch = jax.jit(jax.vmap(trainer.epoch), donate_argnums=0)
     keep_best = jax.jit(jax.vmap(trainer.keep_best))
-    grid = jax.jit(jax.vmap(lambda p, k: task_grid(eval_env, trainer.controller(p, eval_env), k, EVAL_SIGMAS,
-                                                   args.eval_episodes, mesh=trainer.mesh), in_axes=(0, None)))
+    rule = RULES[args.keep](trainer, eval_env, args.eval_episodes) if evaluate else None
     steps_per_epoch, num_epochs = epochs(trainer, args.total_steps)
     done_epochs = int(distributed.to_host(state.runner.env_steps)[0]) // steps_per_epoch
-    names = trainer.env.trajectory_names
     time_to_95 = resumed.get("time_to_95_sigma0_s")
     best = resumed.get("best") or [dict(score=-1.0, env_steps=0) for _ in range(args.num_seeds)]
     last = dict(saved_at=time.perf_counter(), path=None, eval={})
@@ -126,14 +120,15 @@ def fit(trainer: OffPolicyTrainer, eval_env: UAVLanding, args: TrainArgs, state:
                                          and time.perf_counter() - started > args.time_budget)
         final = epoch_index == num_epochs or out_of_time
         if evaluate and (epoch_index % args.eval_every == 0 or final):
-            scores = distributed.to_host(grid(trainer.policy_params(state), jax.random.PRNGKey(epoch_index)))
-            score = scores.mean(axis=(1, 2, 3))  # landing success and TSR, weighed alike
+            scores = rule.evaluate(trainer.policy_params(state), epoch_index)
+            score = rule.score(scores)
             for seed_index in np.flatnonzero(score > distributed.to_host(state.best.score)):
-                best[seed_index] = dict(score=float(score[seed_index]), env_steps=env_steps)
+                best[seed_index] = dict(score=float(score[seed_index]), env_steps=env_steps,
+                                        kept_for=rule.describe(float(score[seed_index])))
             state = keep_best(state, score)
-            last["eval"] = grid_record(scores, names)
+            last["eval"] = rule.record(scores)
             record.update(last["eval"])
-            if time_to_95 is None and (scores[:, LANDING, :, 0] >= 0.95).all():
+            if time_to_95 is None and (rule.sigma0_landing(scores) >= 0.95).all():
                 time_to_95 = record["time_to_95_sigma0_s"] = record["wall_s"]
         stop = distributed.decide(on_record is not None and bool(on_record(record, state)))  # process 0's word
         due = distributed.decide(time.perf_counter() - last["saved_at"] >= args.checkpoint_every_s)
@@ -166,25 +161,12 @@ def kept(checkpoints, stopped: str) -> str:
         "; --resume continues from it" if stopped == SAVE_FAILED else "")
 
 
-def grid_record(scores, trajectory_names) -> dict:
-    """Per-cell landing success and TSR (%), mean over seeds, and the spread when there are several."""
-    record = {}
-    for task, metric in GRID_METRICS.items():
-        for t, name in enumerate(trajectory_names):
-            for s, sigma in enumerate(EVAL_SIGMAS):
-                cell = 100 * scores[:, task, t, s]
-                record[f"eval/{metric}_{name}_sigma{sigma:g}"] = float(cell.mean())
-                if len(cell) > 1:
-                    record[f"eval/{metric}_{name}_sigma{sigma:g}_std"] = float(cell.std(ddof=1))
-    return record
-
-
 def report(result: FitResult, trajectory_names) -> str:
     """What a finished fit shows: the last evaluation's tables, each agent's kept actor and the
     time to 95 % landing at sigma 0."""
     lines = [summary(result.evaluation, trajectory_names, len(result.best))]
-    lines += [f"agent {i}: the checkpoint's policy is its best-evaluated actor, mean landing and TSR "
-              f"{100 * b['score']:.1f} % over the grid at {b['env_steps']} env steps"
+    lines += [f"agent {i}: the checkpoint's policy is its best-evaluated actor, "
+              f"{b.get('kept_for') or MeanRule.describe(b['score'])} at {b['env_steps']} env steps"
               for i, b in enumerate(result.best)]
     if result.time_to_95_sigma0_s is not None:
         lines.append(f"95 % landing at sigma 0 on every trajectory (in-training evaluation) after "

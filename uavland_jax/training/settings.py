@@ -144,7 +144,11 @@ class TrainArgs:
     eval_every: int = 20
     """epochs between landing evaluations"""
     eval_episodes: int = 64
-    """episodes per (task, trajectory, sigma) cell of the in-training evaluation"""
+    """episodes per (task, trajectory, sigma) cell of the in-training evaluation (--keep targets: 4 x as many a
+    landing cell)"""
+    keep: Literal["targets", "mean"] = "targets"
+    """which actor the run keeps: the one that meets the most robust targets by the widest margin on fixed episodes,
+    or the best mean of landing and TSR over fresh ones (the rule before --keep); docs/training.md"""
     checkpoint_every: int = 100
     """epochs between checkpoints (one is always written at the end)"""
     checkpoint_every_s: float = 60.0
@@ -251,6 +255,7 @@ def args_from_meta(meta: dict) -> TrainArgs:
         for name in ("noise_std", "window_len", "task", "wind_speed", "trajectory_module"):
             env[name] = tuple(env.get(name, ()))
         saved["run_dir"] = Path(saved["run_dir"])
+        saved.setdefault("keep", "mean")  # written before --keep: the rule then
         saved.update({name: group(**saved[name]) for name, group in GROUPS.items()})
         saved["replay"] = ReplayConfig(**saved["replay"])
         if saved.pop("faithful", False) and saved["algo"] == "ddpg":  # before --faithful was an algorithm
