@@ -34,25 +34,24 @@ def target_grid(env: UAVLanding, controller: Controller, key, episodes: int, mes
     trajectory of `env`: shape (conditions, trajectories), all in one rollout (jittable). The
     same `key` flies every controller on the same episodes."""
     num_t = len(env.trajectory_names)
-    conditions = [(c[:3], LANDING_EPISODES * episodes) for c in LANDING_CONDITIONS]
-    conditions += [(c, episodes) for c in TRACKING_CONDITIONS]
-    per_episode = [jnp.concatenate([jnp.repeat(jnp.asarray(cond[i], dtype), num_t * count)
-                                    for cond, count in conditions]) for i, dtype in enumerate((jnp.int32, jnp.float32,
-                                                                                               jnp.int32))]
-    task, sigma, window = per_episode
-    trajectory = jnp.concatenate([jnp.repeat(jnp.arange(num_t), count) for _, count in conditions])
+    conditions = [c[:3] for c in LANDING_CONDITIONS] + list(TRACKING_CONDITIONS)
+    counts = [LANDING_EPISODES * episodes] * len(LANDING_CONDITIONS) + [episodes] * len(TRACKING_CONDITIONS)
+    column = lambda i, dtype: jnp.concatenate([jnp.full(num_t * n, c[i], dtype)  # noqa: E731
+                                               for c, n in zip(conditions, counts)])
+    task, sigma, window = column(0, jnp.int32), column(1, jnp.float32), column(2, jnp.int32)
+    trajectory = jnp.concatenate([jnp.repeat(jnp.arange(num_t), n) for n in counts])
     n = trajectory.shape[0]
     key_rollout, key_window = jax.random.split(key)
     batch = episode_batch(env.params, trajectory, sigma, task, window, jax.random.uniform(key_window, (n,)))
     mesh = mesh if mesh is not None and n % mesh.size == 0 else None
-    groups = tuple((t, count) for _, count in conditions for t in range(num_t))
+    groups = tuple((t, n) for n in counts for t in range(num_t))
     metrics = episode_metrics(rollout(env, controller, key_rollout, n, env.params.max_steps, batch, mesh=mesh,
                                       groups=groups))
     score = jnp.where(task == TRACKING, metrics["tsr"] / 100.0, metrics["landed"].astype(jnp.float32))
     cells, start = [], 0
-    for _, count in conditions:
-        cells.append(score[start:start + num_t * count].reshape(num_t, count).mean(-1))
-        start += num_t * count
+    for n in counts:
+        cells.append(score[start:start + num_t * n].reshape(num_t, n).mean(-1))
+        start += num_t * n
     return jnp.stack(cells)
 
 

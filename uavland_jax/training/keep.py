@@ -3,10 +3,10 @@ its score (the best score so far is kept), and the cells it records.
 
 - "mean": the mean of landing success and TSR over a (task, trajectory, sigma) grid, fresh
   episodes at each evaluation, no window;
-- "targets": the robust targets' judgement (evaluation/targets.py): the number of targets met on
-  the worst trajectory, with and without the window and against the PID's tracking, then the
-  widest worst margin; the same episodes at every evaluation, so that two actors are compared
-  on equal terms.
+- "targets": the robust targets' judgement (evaluation/targets.py): how many of the targets
+  (landing by sigma with and without the window, tracking against the PID's, each on every
+  trajectory) it meets, then the widest worst margin; the same episodes at every evaluation, so
+  that two actors are compared on equal terms.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ GRID_METRICS = {LANDING: "landing", TRACKING: "tsr"}  # what task_grid scores in
 
 
 class MeanRule:
-    """Today's default: landing success and TSR weighed alike, fresh episodes each evaluation."""
+    """The rule before --keep: landing success and TSR weighed alike, fresh episodes each evaluation."""
 
     def __init__(self, trainer: OffPolicyTrainer, eval_env: UAVLanding, episodes: int):
         self.names = eval_env.trajectory_names
@@ -61,7 +61,7 @@ class MeanRule:
 
 
 class TargetsRule:
-    """The robust targets' judgement, on one fixed set of episodes (the PID's flown once)."""
+    """The robust targets' judgement on fixed episodes (the PID flies them once, at the first evaluation)."""
 
     KEY = 7  # the grid's episodes (fixed: every evaluation flies the same ones)
 
@@ -69,11 +69,13 @@ class TargetsRule:
         self.names = eval_env.trajectory_names
         key = jax.random.PRNGKey(self.KEY)
         grid = lambda controller: target_grid(eval_env, controller, key, episodes, mesh=trainer.mesh)  # noqa: E731
-        self._pid = distributed.to_host(jax.jit(lambda: grid(pid_controller(eval_env)))())
+        self._pid_grid, self._pid = jax.jit(lambda: grid(pid_controller(eval_env))), None
         self._grid = jax.jit(jax.vmap(lambda p: grid(trainer.controller(p, eval_env))))
 
     def evaluate(self, policy_params, epoch_index: int):
         """Per seed: every condition's cells, shape (seeds, conditions, trajectories)."""
+        if self._pid is None:
+            self._pid = distributed.to_host(self._pid_grid())
         return distributed.to_host(self._grid(policy_params))
 
     def score(self, grids) -> np.ndarray:
