@@ -161,6 +161,13 @@ def test_settings_saved_before_they_were_grouped_still_load():
     assert args_from_meta(meta) == args
 
 
+def test_a_run_saved_before_keep_resumes_with_the_rule_it_kept_by():
+    args = TrainArgs.defaults("ddpg")
+    meta = json.loads(json.dumps(run_meta(args, args.env.params())))
+    del meta["args"]["keep"]  # as the version before --keep wrote it
+    assert args_from_meta(meta) == dataclasses.replace(args, keep="mean")
+
+
 @pytest.mark.slow
 def test_windy_run_on_the_attitude_plant_trains_and_evaluates_under_disturbances(tmp_path, capsys):
     """The wind and vehicle flags reach the run; its critic sees the air's velocity, its filter
