@@ -20,9 +20,10 @@ from uavland_jax.training.load import load_training
 ROOT = Path(__file__).resolve().parents[1]
 # 264 updates in the run; evaluated and saved only where a run stops (the end, a time budget). The
 # time-based checkpoint interval is set far beyond any run's length: the checkpoints the test counts
-# must not depend on how loaded the machine is.
+# must not depend on how loaded the machine is. The mean keep rule: one evaluation program for each
+# process to compile, not the targets rule's two (which actor is kept is not what these tests check).
 FLAGS = TINY + ["--updates-per-step", "8", "--eval-every", "4", "--checkpoint-every", "4",
-                "--checkpoint-every-s", "1e9"]
+                "--checkpoint-every-s", "1e9", "--keep", "mean"]
 
 
 def free_port() -> int:
