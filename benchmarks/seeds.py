@@ -30,7 +30,8 @@ from uavland_jax.evaluation.targets import (  # noqa: E402
     WINDOW_TARGETS,
 )
 from uavland_jax.files import write_atomically  # noqa: E402
-from uavland_jax.training import CheckpointError, load_policy  # noqa: E402
+from uavland_jax.training import CheckpointError, TrainArgs, load_policy  # noqa: E402
+from uavland_jax.training.keep import RULES  # noqa: E402
 
 SECTIONS = {"landing_noise": "success_rate", "landing_intermittent": "success_rate", "noise": "tsr"}
 OUTCOMES = ("success_rate", "crash_rate", "timeout_rate")  # a landing cell's, shown for its median seed
@@ -111,7 +112,7 @@ def main() -> int:
     parser.add_argument("--episodes", type=int, default=1000, help="episodes per cell")
     parser.add_argument("--run-dir", type=Path, default=Path("runs/seeds5"), help="the run (reused when complete)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/seeds.json"))
-    parser.add_argument("--keep", choices=["targets", "mean"], default="targets", help="train.py --keep")
+    parser.add_argument("--keep", choices=list(RULES), default=TrainArgs.keep, help="train.py --keep")
     args = parser.parse_args()
     if args.num_seeds < 1 or args.episodes < 1:
         parser.error("--num-seeds and --episodes must be positive")

@@ -52,14 +52,20 @@ def task_grid(env: UAVLanding, controller: Controller, key, sigmas, episodes: in
     num_m, num_t, num_s = len(tasks), len(env.trajectory_names), len(sigmas)
     task, traj, sig = jnp.meshgrid(jnp.asarray(tasks, jnp.int32), jnp.arange(num_t),
                                    jnp.asarray(sigmas, jnp.float32), indexing="ij")
-    n = num_m * num_t * num_s * episodes
     batch = episode_batch(env.params, jnp.repeat(traj.reshape(-1), episodes), jnp.repeat(sig.reshape(-1), episodes),
                           jnp.repeat(task.reshape(-1), episodes))
-    mesh = mesh if mesh is not None and n % mesh.size == 0 else None
     groups = tuple((t, num_s * episodes) for _ in tasks for t in range(num_t))  # the batch's trajectory runs
-    metrics = episode_metrics(rollout(env, controller, key, n, env.params.max_steps, batch, mesh=mesh, groups=groups))
-    score = jnp.where(batch.task == TRACKING, metrics["tsr"] / 100.0, metrics["landed"])
+    score = episode_scores(env, controller, key, batch, groups, mesh)
     return score.reshape(num_m, num_t, num_s, episodes).mean(-1)
+
+
+def episode_scores(env: UAVLanding, controller: Controller, key, batch: EpisodeParams, groups, mesh=None):
+    """Per episode of `batch`, in one rollout (jittable): 1 or 0 for a landing episode (landed or
+    not), the tracking success rate (fraction of steps within track_dist) for a tracking one."""
+    n = batch.task.shape[0]
+    mesh = mesh if mesh is not None and n % mesh.size == 0 else None
+    metrics = episode_metrics(rollout(env, controller, key, n, env.params.max_steps, batch, mesh=mesh, groups=groups))
+    return jnp.where(batch.task == TRACKING, metrics["tsr"] / 100.0, metrics["landed"])
 
 
 def landing_grid(env: UAVLanding, controller: Controller, key, sigmas, episodes: int, mesh=None):

@@ -10,9 +10,7 @@ import jax.numpy as jnp
 from uavland_jax.control.base import Controller
 from uavland_jax.env import UAVLanding
 from uavland_jax.env.params import LANDING, TRACKING
-from uavland_jax.evaluation.metrics import episode_metrics
-from uavland_jax.evaluation.protocols import episode_batch
-from uavland_jax.rollout import rollout
+from uavland_jax.evaluation.protocols import episode_batch, episode_scores
 
 DEFAULT_WINDOW = 50  # steps (2.5 s) of the intermittent window; the paper does not give its L
 # Landing success (%) every trajectory must reach, by sigma, without and with the window L = DEFAULT_WINDOW.
@@ -40,18 +38,15 @@ def target_grid(env: UAVLanding, controller: Controller, key, episodes: int, mes
                                                for c, n in zip(conditions, counts)])
     task, sigma, window = column(0, jnp.int32), column(1, jnp.float32), column(2, jnp.int32)
     trajectory = jnp.concatenate([jnp.repeat(jnp.arange(num_t), n) for n in counts])
-    n = trajectory.shape[0]
     key_rollout, key_window = jax.random.split(key)
-    batch = episode_batch(env.params, trajectory, sigma, task, window, jax.random.uniform(key_window, (n,)))
-    mesh = mesh if mesh is not None and n % mesh.size == 0 else None
+    batch = episode_batch(env.params, trajectory, sigma, task, window,
+                          jax.random.uniform(key_window, trajectory.shape))
     groups = tuple((t, n) for n in counts for t in range(num_t))
-    metrics = episode_metrics(rollout(env, controller, key_rollout, n, env.params.max_steps, batch, mesh=mesh,
-                                      groups=groups))
-    score = jnp.where(task == TRACKING, metrics["tsr"] / 100.0, metrics["landed"].astype(jnp.float32))
+    score = episode_scores(env, controller, key_rollout, batch, groups, mesh)
     cells, start = [], 0
-    for n in counts:
-        cells.append(score[start:start + num_t * n].reshape(num_t, n).mean(-1))
-        start += num_t * n
+    for count in counts:
+        cells.append(score[start:start + num_t * count].reshape(num_t, count).mean(-1))
+        start += num_t * count
     return jnp.stack(cells)
 
 

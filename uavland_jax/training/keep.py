@@ -100,7 +100,7 @@ class TargetsRule:
         return f"{met} of the {total} robust targets met on the in-training grid"
 
 
-RULES = {"mean": MeanRule, "targets": TargetsRule}
+RULES = {"targets": TargetsRule, "mean": MeanRule}  # train.py --keep, the default first
 
 
 def cells_record(metrics: dict, trajectory_names) -> dict:

@@ -22,6 +22,7 @@ from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, UAVLanding
 from uavland_jax.env.params import PLANTS
 from uavland_jax.env.trajectories import load_trajectory_module, trajectory_module_name
 from uavland_jax.parallel import make_mesh
+from uavland_jax.training.keep import RULES
 
 # Checkpoints' layout: 2 = learner / runner / buffer / best (agents/off_policy.py); 3 = the same, with
 # the DQN's relative speeds and the landing reward's settings (older DQN runs would fly other actions);
@@ -146,7 +147,7 @@ class TrainArgs:
     eval_episodes: int = 64
     """episodes per (task, trajectory, sigma) cell of the in-training evaluation (--keep targets: 4 x as many a
     landing cell)"""
-    keep: Literal["targets", "mean"] = "targets"
+    keep: Literal[tuple(RULES)] = "targets"
     """which actor the run keeps: the one that meets the most robust targets by the widest margin on fixed episodes,
     or the best mean of landing and TSR over fresh ones (the rule before --keep); docs/training.md"""
     checkpoint_every: int = 100
