@@ -59,8 +59,8 @@ def test_the_exported_controllers_fly_the_jax_controllers_episodes():
         landed_jax = recorded["landed"].reshape(4, -1).sum(1)
         for name, host in runtimes.items():
             gaps = command_gaps(replay(host, recorded), recorded, 1e-4)
-            # The actor is steep: the rest of the steps carry that rounding up to 1e-2 m/s or more
-            # (docs/export.md#parity: the float64 twin differs from float32 as much).
+            # A steep actor carries that rounding into its commands (the one shipped before: up to
+            # 4.8 m/s in rare steps; today's: 1.7e-3, 99.9 % of steps within 1e-4; docs/export.md#parity).
             assert gaps["within"] > 0.9, (name, sigma, gaps)
             landed = evaluator.run(name, condition)[0]["landed"].reshape(4, -1).sum(1)
             assert np.abs(landed - landed_jax).max() <= 1, (name, sigma, landed, landed_jax)
