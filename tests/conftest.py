@@ -45,11 +45,11 @@ def key():
 @pytest.hookimpl(tryfirst=True)  # before -m selects by these marks
 def pytest_collection_modifyitems(items):
     """Every test of the tiny run goes to one xdist worker (--dist loadgroup), which trains it once;
-    a test marked neither integration nor slow is a unit test (`-m unit` runs those alone)."""
+    a test marked neither integration, slow nor nightly is a unit test (`-m unit` runs those alone)."""
     for item in items:
         if "tiny_run" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.xdist_group("tiny_run"))
-        if not any(item.get_closest_marker(tier) for tier in ("integration", "slow")):
+        if not any(item.get_closest_marker(tier) for tier in ("integration", "slow", "nightly")):
             item.add_marker(pytest.mark.unit)
 
 

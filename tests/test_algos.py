@@ -144,13 +144,16 @@ LEARNING = [
 ]
 
 
+CI_LEARNING = {"ddpg-3d"}  # the learning test in the slow tier (the cheapest, about 12 s on 2 cores); the rest nightly
+
+
 def test_every_off_policy_algorithm_has_a_learning_test():
     off_policy = {name for name, algo in registry.ALGOS.items() if algo.family in registry.FAMILIES}
     assert off_policy == {algo for algo, *_ in LEARNING}
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("algo, setting, agents, epochs, decay, rise", LEARNING)
+@pytest.mark.parametrize("algo, setting, agents, epochs, decay, rise", [
+    pytest.param(*row, marks=pytest.mark.slow if row[0] in CI_LEARNING else pytest.mark.nightly) for row in LEARNING])
 def test_short_training_improves_landing(algo, setting, agents, epochs, decay, rise):
     """`agents` in one vmapped run of `epochs` x 25 600 env steps of the library's loop
     (training.fit): the best greedy landing at sigma 0 (after every epoch) rises well above the

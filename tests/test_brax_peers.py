@@ -39,7 +39,7 @@ def fixed_actor(x):
     return jax.numpy.tanh(x @ weights)
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_filtered_perception_is_the_hybrid_controller():
     """Brax's agents on our perception (the -kf rows) fly exactly what our hybrid controller flies
     with the same actor: same estimate as input, Table 2 on it, vertical priority; the filter's
@@ -94,7 +94,7 @@ def test_progress_stops_at_the_target_or_the_budget():
         brax_peers.timed_progress(("a",), target=0.9, budget_s=0.0, on_eval=seen.append)(0, metrics(0.0))
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 @pytest.mark.parametrize("algo", ["brax-sac", "brax-sac-kf"])
 def test_brax_sac_learns_an_easy_setting(algo):
     """Brax's SAC with our settings, on raw readings or on the filter's estimate, 200 000 env steps

@@ -94,7 +94,7 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tiny_run, tmp_p
         train_script.main(TINY + ["--run-dir", str(whole)])
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     args = tiny_args(tmp_path / "run")
     trainer, eval_env = build(args)
@@ -111,7 +111,7 @@ def test_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     load_training(tmp_path / "run")  # still readable
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_algo_and_num_seeds_reach_the_checkpoint_and_eval_reads_it(tmp_path, capsys):
     run = tmp_path / "run"
     assert train_script.main(TINY + ["--run-dir", str(run), "--num-seeds", "2", "--algo", "td3"]) == 0
@@ -168,7 +168,7 @@ def test_a_run_saved_before_keep_resumes_with_the_rule_it_kept_by():
     assert args_from_meta(meta) == dataclasses.replace(args, keep="mean")
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_windy_run_on_the_attitude_plant_trains_and_evaluates_under_disturbances(tmp_path, capsys):
     """The wind and vehicle flags reach the run; its critic sees the air's velocity, its filter
     estimates the push; the disturbance tables and figure come out whole; export.py refuses it."""
@@ -281,7 +281,7 @@ def test_unwritable_places_are_found_before_the_work(tmp_path, capsys):
     assert blocker.read_text() == "keep me"
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_train_py_runs_brax_sac_and_eval_py_reads_its_policy(tmp_path, capsys):
     """train.py --algo brax-sac-kf runs Brax's SAC on our env through the filtered perception, logs
     per-trajectory landing and saves a policy that eval.py loads like any run and evaluates beside
@@ -313,7 +313,7 @@ def test_bad_process_flags_are_one_line(flags, message, tmp_path, capsys):
     assert exit_.value.code == 2 and len(err) == 1 and message in err[0], err
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_a_trajectory_module_is_trained_on_recorded_and_found_again(tmp_path, capsys, monkeypatch):
     module = tmp_path / "my_eight.py"
     shutil.copy(EXAMPLE, module)

@@ -80,7 +80,7 @@ def test_same_seed_same_result_and_other_seed_differs():
     assert not np.allclose(jax.tree.leaves(a.agent.actor_params)[0], jax.tree.leaves(c.agent.actor_params)[0])
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_seeds_vmap_into_independent_agents(tmp_path):
     """--num-seeds 2 through the library's loop: two agents in one vmapped jit, each its own."""
     args = tiny_args(tmp_path / "run", "--num-seeds", "2")

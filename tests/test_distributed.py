@@ -60,7 +60,7 @@ def finish(process):
     return process.returncode, out, err
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_two_processes_train_as_one_process_with_two_devices(tmp_path):
     one, two = tmp_path / "one", tmp_path / "two"
     # The two-process run stops after its first epoch (a time budget), then resumes: its state then
@@ -106,7 +106,7 @@ def test_a_process_whose_peers_never_start_stops_in_one_line(tmp_path):
     assert not (tmp_path / "run").exists()
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 @pytest.mark.parametrize("victim", [0, 1])
 def test_a_process_that_loses_its_peer_mid_run_stops_in_one_line(victim, tmp_path):
     """kill -9 of one process of a training run: the other ends within seconds, one error line, exit 1;

@@ -23,7 +23,7 @@ def hover(env, ep, steps, key=jax.random.key(0), action=(0.0, 0.0, 0.0)):
     return jax.jit(lambda k: run(env, env.reset_with(k, ep), actions))(key)
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_wind_zero_is_the_windless_env_bit_for_bit():
     """A windy env's episodes drawn at wind 0 step exactly as the windless env's."""
     calm, windy = UAVLanding(**MIX), UAVLanding(**MIX, wind_speed=(0.0, 4.0))

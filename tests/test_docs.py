@@ -60,7 +60,7 @@ def python_block(doc: Path, heading: str) -> str:
     return section.split("```python\n", 1)[1].split("\n```", 1)[0]
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_the_readmes_train_from_python_block_runs(tmp_path, monkeypatch, capsys):
     """build -> fit -> load_policy -> Evaluator, as the README shows it, in a fresh folder."""
     monkeypatch.chdir(tmp_path)

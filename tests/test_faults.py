@@ -24,7 +24,7 @@ from uavland_jax.training.loop import FINISHED, SAVE_FAILED, run_dir_saver
 pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_a_full_disk_stops_the_fit_and_resume_finishes_it(tiny_run, tmp_path):
     args = tiny_args(tmp_path / "run")
     trainer, eval_env = build(args)

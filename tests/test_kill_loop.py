@@ -1,6 +1,6 @@
 """kill -9 at random moments of a short run with time-based checkpoints, then --resume to the
-end: the final parameters equal an uninterrupted run's. Slow (seven processes start): run with
-`python -m pytest -m slow`; CI runs it after the suite."""
+end: the final parameters equal an uninterrupted run's. Nightly (seven processes start, 2-3
+minutes on 2 cores): `python -m pytest -m nightly`."""
 
 import json
 import os
@@ -34,7 +34,7 @@ def start(args, env):
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_killed_and_resumed_runs_end_where_an_uninterrupted_one_does(tmp_path):
     env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=str(tmp_path / "xla_cache"),
                JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0")

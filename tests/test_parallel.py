@@ -10,7 +10,7 @@ import pytest
 from uavland_jax.parallel import make_mesh, require_divisible
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_two_devices_learn_as_one():
     """Training split over two (host) devices matches one device up to floating point, and
     really is split: the env state lives on both devices and the update all-reduces."""

@@ -33,7 +33,7 @@ ROLLOUT = textwrap.dedent("""
 
 
 @needs_crazyflow
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_the_point_mass_is_the_same_without_the_extra():
     """The env in this process (crazyflow importable, SciPy's array API on) and in one where
     crazyflow cannot be imported, without the flag: the same rollout bit for bit."""
@@ -173,7 +173,7 @@ def test_every_evaluated_vehicle_is_a_plant_the_env_knows():
 
 
 @needs_crazyflow
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_the_vehicles_section_has_a_cell_for_every_vehicle_sigma_and_window(tmp_path):
     """eval.py --vehicles' library half: both sections, every vehicle a column, its table and figure;
     a run trained on a randomised drone still evaluates every vehicle nominal."""
