@@ -43,7 +43,8 @@ from uavland_jax.evaluation.suite import EvalSpec, evaluate, write_figures
 from uavland_jax.evaluation.vehicles import evaluate_vehicles, require_vehicles, vehicle_tables
 from uavland_jax.parallel import make_mesh
 from uavland_jax.training.checkpoint import CheckpointError
-from uavland_jax.training.load import load_policy
+from uavland_jax.training.load import load_agents, load_policy
+from uavland_jax.training.settings import experiment
 
 CLASSICAL = {"pid": pid_controller, "pid-kf": pid_kf_controller}  # Appendix A's PID; the same on the Kalman estimate
 
@@ -62,7 +63,8 @@ class EvalArgs:
     controller: tuple[Literal["pid", "pid-kf"], ...] = ()
     """classical controllers: alone, or beside --checkpoint (default there: pid)"""
     compare: tuple[Path, ...] = ()
-    """train.py runs, with pid and pid-kf: Fig. 10 (line at 3 m/s) and Table 5 at sigma 0 and 2, in one table"""
+    """train.py runs, with pid and pid-kf: Fig. 10 (line at 3 m/s) and Table 5 at sigma 0 and 2, in one table, every
+    agent of each run; runs that differ only in --seed are one row (median and worst seed)"""
     policy_file: tuple[Path, ...] = ()
     """exported controllers (export.py's folders), like --checkpoint: flown by the same JAX code"""
     runtime: tuple[Literal[RUNTIMES], ...] = ()
@@ -72,7 +74,7 @@ class EvalArgs:
     pid_row: Literal[PAPER_TRAJECTORIES] = "linear"
     """Table A1's row of gains the PIDs fly on a trajectory outside Table A1 (it tunes one row per paper trajectory)"""
     agent: int = 0
-    """which of a --num-seeds run's agents to evaluate"""
+    """which of a --num-seeds run's agents to evaluate (--compare: all of them)"""
     policy: Literal["best", "last"] = "best"
     """the checkpoint's best-evaluated policy or its last one"""
     animate: int = 0
@@ -94,16 +96,30 @@ class EvalArgs:
     """devices to split each condition's episodes over (default: all of jax.devices())"""
 
 
-def compare_runs(args: EvalArgs, runs: list, mesh) -> int:
-    """Fig. 10 and Table 5's landing for every --compare run, the PID and the filtered PID."""
-    controllers, seconds = {}, {}
-    for path, saved in zip(args.compare, runs):
-        name = saved.algo if saved.algo not in controllers else f"{saved.algo} ({path})"
-        controllers[name], seconds[name] = saved.controller, training_seconds(saved.run_dir)
-    controllers.update(classical(args))
+def compare_runs(args: EvalArgs, runs: list[list], mesh) -> int:
+    """Fig. 10 and Table 5's landing for every agent of every --compare run, the PID and the filtered
+    PID; the runs of one experiment (the same settings but their seeds) are one row over their seeds."""
+    experiments: dict[str, tuple[list, list]] = {}  # experiment -> (its runs' folders, their agents)
+    for path, agents in zip(args.compare, runs):
+        folders, seeds = experiments.setdefault(experiment(agents[0].meta), ([], []))
+        seed = {k: agents[0].meta["args"][k] for k in ("seed", "num_seeds")}
+        if any(seed == {k: a.meta["args"][k] for k in seed} for a in seeds):
+            fail(f"--compare was given one seed of one experiment twice: {path} repeats {folders[0]}'s settings")
+        folders.append(path)
+        seeds += agents
+    controllers, rows, seconds = {}, {}, {}
+    for folders, agents in experiments.values():
+        name = agents[0].algo if agents[0].algo not in rows else f"{agents[0].algo} ({folders[0]})"
+        rows[name] = [name] if len(agents) == 1 else [f"{name} seed {i}" for i in range(len(agents))]
+        controllers.update(zip(rows[name], (a.controller for a in agents)))
+        times = [training_seconds(a.run_dir) for a in {a.run_dir: a for a in agents}.values()]
+        seconds[name] = None if None in times else sum(times)
+    for name, controller in classical(args).items():
+        controllers[name], rows[name] = controller, [name]
     start = time.perf_counter()
-    results = compare(controllers, args.spec.episodes, args.spec.seed, mesh=mesh)
+    results = compare(controllers, args.spec.episodes, args.spec.seed, mesh=mesh, rows=rows)
     results["training_seconds"] = seconds
+    results["runs"] = {name: list(map(str, folders)) for name, (folders, _) in zip(rows, experiments.values())}
     table = comparison_table(results, seconds)
     print(table.markdown() + "\n")
     if args.out is not None:
@@ -207,6 +223,8 @@ def main(argv=None) -> int:
         fail(f"--out {args.out} is a file, not a folder")
     if args.compare and (args.checkpoint or args.controller or args.policy_file):
         fail("--compare takes the runs itself (and adds pid and pid-kf); drop --checkpoint/--policy-file/--controller")
+    if args.compare and args.agent:
+        fail("--compare evaluates every agent of each run; drop --agent")
     if not (args.compare or args.checkpoint or args.controller or args.policy_file):
         fail("give --checkpoint RUN (a train.py run), --policy-file DIR (an exported controller), --controller pid "
              "or --compare RUN ...")
@@ -224,7 +242,10 @@ def main(argv=None) -> int:
     try:
         for module in args.trajectory_module:
             load_trajectory_module(module)
-        runs = [load_policy(path, args.agent, which=args.policy) for path in args.compare or args.checkpoint]
+        if args.compare:
+            runs = [load_agents(path, which=args.policy) for path in args.compare]
+        else:
+            runs = [load_policy(path, args.agent, which=args.policy) for path in args.checkpoint]
         runs += [exported_policy(path) for path in args.policy_file]  # (a run's trajectory modules are now imported)
         args.spec.validate()
         if args.vehicles:

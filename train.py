@@ -110,7 +110,7 @@ def checked(check, *args) -> None:
 
 def resume_run(cli: TrainArgs) -> int:
     """Continues the run in cli.run_dir from its newest checkpoint that verifies (newer damaged
-    ones are set aside); the saved settings hold, and other flags than resume.RESUMABLE are refused."""
+    ones are set aside); the saved settings hold, and other flags than settings.RESUMABLE are refused."""
     run_dir, checkpoints = cli.run_dir, cli.run_dir / "checkpoints"
     if not checkpoints.is_dir():
         fail(f"cannot resume: no checkpoint in {checkpoints}")

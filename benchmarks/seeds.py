@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -22,6 +21,7 @@ from tune_baselines import train  # noqa: E402
 
 from uavland_jax.control import pid_controller, pid_kf_controller  # noqa: E402
 from uavland_jax.evaluation.cells import cells, sigma_key  # noqa: E402
+from uavland_jax.evaluation.seeds import over_seeds  # noqa: E402
 from uavland_jax.evaluation.suite import EvalSpec, evaluate  # noqa: E402
 from uavland_jax.evaluation.targets import (  # noqa: E402
     DEFAULT_WINDOW,
@@ -58,11 +58,10 @@ def spread(results: dict, num_seeds: int) -> dict:
             for node in per_sigma.values():
                 summaries = node.pop("summaries")
                 assert len(summaries) == num_seeds
-                values = [summary[SECTIONS[section]] for summary in summaries]
-                node.update(seeds=values, median=statistics.median(values), worst=min(values))
-                if section != "noise":  # the seed in the middle by success (the lower of two with an even count)
-                    middle = sorted(range(num_seeds), key=values.__getitem__)[(num_seeds - 1) // 2]
-                    node["median_seed"] = {k: summaries[middle][k] for k in OUTCOMES}
+                seeds = over_seeds(summaries, SECTIONS[section])
+                node.update(seeds=seeds["seeds"], median=seeds["median"], worst=seeds["worst"])
+                if section != "noise":
+                    node["median_seed"] = {k: seeds["median_seed"][k] for k in OUTCOMES}
     return table
 
 

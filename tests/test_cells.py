@@ -4,6 +4,7 @@ the nesting and order results.json has always had."""
 import json
 
 from uavland_jax.evaluation.cells import Cell, add, cells, lines, summary
+from uavland_jax.evaluation.seeds import over_seeds
 
 
 def s(n: int) -> dict:
@@ -38,3 +39,11 @@ def test_error_bars_are_never_negative_where_an_interval_ends_a_rounding_short()
 
     full = {"success_rate": 100.0, "ci_low": 69.0, "ci_high": 100.0 - 1e-12}  # as Wilson's bound can round
     assert rate_errors([full, {"success_rate": 50.0, "ci_low": 40.0, "ci_high": 60.0}]) == [[31.0, 10.0], [0.0, 10.0]]
+
+
+def test_a_cell_over_seeds_is_its_median_seed_and_its_worst():
+    four = [s(97), s(94), s(99), s(96)]
+    cell = over_seeds(four)
+    assert cell["seeds"] == [97.0, 94.0, 99.0, 96.0] and cell["worst"] == 94.0 and cell["median"] == 96.5
+    assert cell["median_seed"] is four[3]  # the lower of the two middle seeds: one seed's numbers, not a blend
+    assert over_seeds([s(5)])["median_seed"]["success_rate"] == over_seeds([s(5)])["worst"] == 5.0

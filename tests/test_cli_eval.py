@@ -7,6 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
+from conftest import tiny_args, train_run
 from helpers import damage, newest
 from scripts import error_line, eval_script, exits, run
 from uavland_jax.training.checkpoint import seal, verify
@@ -20,16 +21,32 @@ def test_eval_py_as_a_user_runs_it_prints_the_tables():
     assert "Table 3" in done.stdout and "| linear | pid |" in done.stdout
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_compare_table_and_files(tiny_run, tmp_path, capsys):
-    assert eval_script.main(["--compare", str(tiny_run), "--episodes", "4", "--out", str(tmp_path / "out")]) == 0
+    """Two runs that differ only in their seed are one row over two seeds."""
+    other = tmp_path / "seed1"
+    train_run(tiny_args(other, "--seed", "1"))
+    argv = ["--compare", str(tiny_run), str(other), "--episodes", "4", "--out", str(tmp_path / "out")]
+    assert eval_script.main(argv) == 0
     out = capsys.readouterr().out
-    assert "Fig. 10" in out and "| pid-kf | ours |" in out and "| DQN-single | paper (MORSE) | 85 |" in out
+    assert "Fig. 10" in out and "| pid-kf | ours | 1 |" in out and "| DQN-single | paper (MORSE) |  | 85 |" in out
+    (row,) = [line for line in out.splitlines() if line.startswith("| ddpg |")]
+    assert row.startswith("| ddpg | ours | 2 |") and row.count("[") == 9  # the worst seed of every cell
     results = json.loads((tmp_path / "out" / "comparison.json").read_text())
-    assert set(results["fig10"]) == {"ddpg", "pid", "pid-kf"}
-    assert results["landing"]["ddpg"]["random2"]["2.0"]["episodes"] == 4
+    assert results["rows"]["ddpg"] == ["ddpg seed 0", "ddpg seed 1"] and set(results["fig10"]) == {
+        "ddpg seed 0", "ddpg seed 1", "pid", "pid-kf"}
+    assert results["runs"]["ddpg"] == [str(tiny_run), str(other)]
+    assert results["landing"]["ddpg seed 1"]["random2"]["2.0"]["episodes"] == 4
     assert results["training_seconds"]["ddpg"] > 0
     assert (tmp_path / "out" / "comparison.png").stat().st_size > 0
+
+
+def test_compare_refuses_one_run_twice(tiny_run, tmp_path, capsys):
+    shutil.copytree(tiny_run, tmp_path / "copy")
+    with pytest.raises(SystemExit) as exit_:
+        eval_script.main(["--compare", str(tiny_run), str(tmp_path / "copy"), "--episodes", "4"])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1 and "one seed of one experiment twice" in err, err
 
 
 def test_compare_refuses_mixed_flags(tiny_run, capsys):
@@ -62,7 +79,7 @@ def recompute(records, task):
     return rmse[:, 0], rmse[:, 1], tsr, landed, crashed, n
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_results_match_a_recomputation_from_the_dump(tiny_run, tmp_path, capsys):
     out, dump = tmp_path / "out", tmp_path / "dump"
     argv = ["--checkpoint", str(tiny_run), "--episodes", "3", "--trajectories", "linear", "random2",
@@ -98,7 +115,7 @@ def test_results_match_a_recomputation_from_the_dump(tiny_run, tmp_path, capsys)
             np.testing.assert_allclose(windowed_cell["window_seen_rate"], seen)
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_several_checkpoints_add_table_a5(tiny_run, tmp_path, capsys):
     other = tmp_path / "other"
     shutil.copytree(tiny_run, other)

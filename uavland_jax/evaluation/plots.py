@@ -11,7 +11,8 @@ import matplotlib
 matplotlib.use("Agg")  # files only, no screen
 import matplotlib.pyplot as plt  # noqa: E402
 
-from uavland_jax.evaluation.cells import lines, summary  # noqa: E402
+from uavland_jax.evaluation.cells import lines  # noqa: E402
+from uavland_jax.evaluation.compare import row_cell  # noqa: E402
 from uavland_jax.files import replaced  # noqa: E402
 
 
@@ -96,22 +97,24 @@ def rate_errors(summaries: list[dict]) -> list[list[float]]:
 
 
 def comparison_bars(results: dict, out: Path) -> None:
-    """Fig. 10 (line at 3 m/s) and Table 5's trajectories at each sigma: one bar per controller,
-    99.7 % intervals as error bars (results of evaluation.compare.compare)."""
-    names = list(results["fig10"])
-    groups = [("Fig. 10", {n: results["fig10"][n] for n in names})]
-    for sigma in results["sigmas"]:
-        for trajectory in next(iter(results["landing"].values())):
-            groups.append((f"{trajectory}\nsigma {sigma:g}",
-                           {n: summary(results, "landing", n, trajectory, sigma) for n in names}))
-    fig, ax = plt.subplots(figsize=(max(8, 1.1 * len(groups) * len(names) / 2), 4.5))
-    width = 0.8 / len(names)
-    for i, name in enumerate(names):
-        xs = [g + (i - (len(names) - 1) / 2) * width for g in range(len(groups))]
-        s = [cells[name] for _, cells in groups]
-        rate = [c["success_rate"] for c in s]
-        err = rate_errors(s)
-        ax.bar(xs, rate, width, yerr=err, capsize=2, label=name)
+    """Fig. 10 (line at 3 m/s) and Table 5's trajectories at each sigma: one bar per row of the
+    comparison (evaluation.compare.compare's results), its median seed; the error bars span a
+    one-seed row's 99.7 % interval, a row of several seeds from its worst seed to its best."""
+    rows = results["rows"]
+    groups = [("Fig. 10", ("fig10", None, None))]
+    groups += [(f"{trajectory}\nsigma {sigma:g}", ("landing", trajectory, sigma)) for sigma in results["sigmas"]
+               for trajectory in next(iter(results["landing"].values()))]
+    fig, ax = plt.subplots(figsize=(max(8, 1.1 * len(groups) * len(rows) / 2), 4.5))
+    width = 0.8 / len(rows)
+    for i, (name, names) in enumerate(rows.items()):
+        xs = [g + (i - (len(rows) - 1) / 2) * width for g in range(len(groups))]
+        cells = [row_cell(results, names, *where) for _, where in groups]
+        rate = [c["median_seed"]["success_rate"] for c in cells]
+        if len(names) == 1:
+            err = rate_errors([c["median_seed"] for c in cells])
+        else:
+            err = [[r - c["worst"] for r, c in zip(rate, cells)], [max(c["seeds"]) - r for r, c in zip(rate, cells)]]
+        ax.bar(xs, rate, width, yerr=err, capsize=2, label=name if len(names) == 1 else f"{name} ({len(names)} seeds)")
     ax.set_xticks(range(len(groups)), [g for g, _ in groups], fontsize=8)
     ax.set(ylabel="landing success (%)", ylim=(0, 105), title="Landing success of every controller (as Fig. 10)")
     ax.legend(fontsize=7, ncol=2)

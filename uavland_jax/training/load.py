@@ -4,7 +4,6 @@ folder, or one checkpoint) in, the policy and what it was trained with out."""
 from __future__ import annotations
 
 import dataclasses
-import json
 import sys
 from pathlib import Path
 from typing import Callable, NamedTuple
@@ -17,7 +16,7 @@ from uavland_jax.control.base import WithParams
 from uavland_jax.control.hybrid import HybridStrategy
 from uavland_jax.env import EnvParams
 from uavland_jax.training.checkpoint import CheckpointError, load_state, read_meta, verified_step
-from uavland_jax.training.settings import TrainArgs, abstract_state, args_from_meta, build
+from uavland_jax.training.settings import TrainArgs, abstract_state, args_from_meta, build, experiment
 
 POLICIES = ("best", "last")
 READ_ATTEMPTS = 3  # a checkpoint removed under the reader: tries the newest intact one again, this often
@@ -95,26 +94,39 @@ def load_policy(path: Path, agent: int = 0, *, which: str = "best") -> SavedPoli
     Brax run has one agent and its final parameters)."""
     if not isinstance(agent, int) or isinstance(agent, bool):
         raise TypeError(f"agent must be an agent's index, got {agent!r}")
+    return _load(path, lambda args: [agent], which)[0]
+
+
+def load_agents(path: Path, *, which: str = "best") -> list[SavedPolicy]:
+    """Every agent's greedy policy from a run, in order (a --num-seeds run's, from one restore)."""
+    return _load(path, lambda args: range(args.num_seeds), which)
+
+
+def _load(path: Path, agents: Callable, which: str) -> list[SavedPolicy]:
     if which not in POLICIES:
         raise ValueError(f"the policy must be one of {POLICIES}, got {which!r}")
-    return _open(path, lambda directory, step, meta, args: _policy(directory, step, meta, args, agent, which))
+    return _open(path, lambda directory, step, meta, args: _policies(directory, step, meta, args, agents(args), which))
 
 
-def _policy(directory: Path, step: int, meta: dict, args: TrainArgs, agent: int, which: str) -> SavedPolicy:
+def _policies(directory: Path, step: int, meta: dict, args: TrainArgs, agents, which: str) -> list[SavedPolicy]:
     if args.family == "brax":
         env_params = brax_peers.env_params(args.algo, args.env.params())
         state = load_state(directory, step, jax.eval_shape(lambda: brax_peers.policy_template(args.algo)))
         settings = {k: v for k, v in brax_peers.settings(args.algo).items() if k != "network_factory"}
         kalman = args.kalman.config()
-        return SavedPolicy(args.algo, lambda env: brax_peers.brax_controller(args.algo, state, env, kalman),
-                           settings, env_params, directory.parent, meta)
-    if not 0 <= agent < args.num_seeds:
-        raise ValueError(f"--agent must be in [0, {args.num_seeds}), got {agent}")
+        return [SavedPolicy(args.algo, lambda env: brax_peers.brax_controller(args.algo, state, env, kalman),
+                            settings, env_params, directory.parent, meta)]
+    for agent in agents:
+        if not 0 <= agent < args.num_seeds:
+            raise ValueError(f"--agent must be in [0, {args.num_seeds}), got {agent}")
     evaluation = dataclasses.replace(args, devices=1)  # no training mesh
     trainer, state = restore_training(directory, step, evaluation)
-    params = state.best.params if which == "best" else trainer.policy_params(state)
-    params = jax.tree.map(lambda x: x[agent], params)
-    # Every agent of a run (and every run of the same settings) is one program with its own weights.
-    controller = WithParams(trainer.controller, params, program=json.dumps(meta["args"], sort_keys=True))
-    return SavedPolicy(args.algo, controller, dataclasses.asdict(args.agent_config), trainer.env.params,
-                       directory.parent, meta, params, trainer.policy)
+    batched = state.best.params if which == "best" else trainer.policy_params(state)
+    policies = []
+    for agent in agents:
+        params = jax.tree.map(lambda x: x[agent], batched)
+        # Every agent of a run, and of every run of the experiment, is one program with its own weights.
+        controller = WithParams(trainer.controller, params, program=experiment(meta))
+        policies.append(SavedPolicy(args.algo, controller, dataclasses.asdict(args.agent_config), trainer.env.params,
+                                    directory.parent, meta, params, trainer.policy))
+    return policies

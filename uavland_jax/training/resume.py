@@ -16,10 +16,8 @@ from uavland_jax.checks import require_room
 from uavland_jax.files import write_atomically
 from uavland_jax.training.checkpoint import CheckpointError, load_meta, set_aside, state_bytes, steps
 from uavland_jax.training.load import restore_training
-from uavland_jax.training.settings import GROUPS, TrainArgs, abstract_state, args_from_meta, build
+from uavland_jax.training.settings import GROUPS, RESUMABLE, TrainArgs, abstract_state, args_from_meta, build
 
-# What a --resume invocation may set: where the run is, this invocation's time, devices and processes.
-RESUMABLE = {"run_dir", "resume", "time_budget", "devices", "processes"}
 UNPREFIXED = {"replay", *GROUPS}  # TrainArgs' groups whose flags have no prefix
 
 

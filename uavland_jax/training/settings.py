@@ -236,6 +236,19 @@ def abstract_state(trainer: OffPolicyTrainer, num_seeds: int):
 GROUPS = {"env": EnvMix, "kalman": FilterSettings, "processes": Processes}  # TrainArgs' groups of flags
 
 
+# What a --resume invocation may set (where the run is, this invocation's time, devices and processes):
+# with the seeds, the fields that do not shape a run's agents.
+RESUMABLE = {"run_dir", "resume", "time_budget", "devices", "processes"}
+
+
+def experiment(meta: dict) -> str:
+    """A checkpoint's settings apart from its seeds and what an invocation sets: runs of one
+    experiment differ only in their seeds (eval.py --compare joins them into one row), and their
+    agents' policies are one program with different weights."""
+    settings = {k: v for k, v in meta["args"].items() if k not in RESUMABLE | {"seed", "num_seeds"}}
+    return json.dumps(settings, sort_keys=True)
+
+
 def run_meta(args: TrainArgs, env_params: EnvParams) -> dict:
     """What a checkpoint records beside the state: enough to rebuild the run (args_from_meta)."""
     return dict(format=RUN_FORMAT, package_version=uavland_jax.__version__, args=jsonable(dataclasses.asdict(args)),
