@@ -76,7 +76,7 @@ def final_actor(run_dir):
     return trainer.policy_params(state)
 
 
-@pytest.mark.slow
+@pytest.mark.nightly
 def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(tiny_run, tmp_path, capsys):
     whole, split = tiny_run, tmp_path / "split"  # tiny_run: TINY, uninterrupted
     # A time budget stops the second run after its first epoch; --resume continues it.

@@ -57,6 +57,7 @@ def two_seeds(tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("two_seeds")  # one worker trains the fixture's run
 def test_a_run_keeping_by_the_targets_scores_every_seed_on_the_same_episodes(two_seeds):
     """Each seed's kept actor is its best-scoring evaluation's, the record has the windowed cells,
     and the grid flies the same episodes at every evaluation."""
@@ -77,6 +78,7 @@ def test_a_run_keeping_by_the_targets_scores_every_seed_on_the_same_episodes(two
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("two_seeds")  # one worker trains the fixture's run
 def test_the_agents_of_a_run_share_one_compiled_evaluation_and_fly_as_each_alone(two_seeds):
     args, _ = two_seeds
     agents = [load_policy(args.run_dir, agent=i) for i in range(2)]
