@@ -37,13 +37,17 @@ from uavland_jax.env.groups import even_groups
 
 
 def machine() -> dict:
-    cpu = platform.processor() or "unknown"
+    """The processor (with its family and model: hosts named alike can be generations apart), cores, jax."""
+    cpu = {}
     try:
         with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
+            for key, _, value in (line.partition(":") for line in f if line.strip()):
+                cpu.setdefault(key.strip(), value.strip())
+    except OSError:
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "jax": jax.__version__, "backend": jax.default_backend(),
+    family = f", family {cpu['cpu family']} model {cpu['model']}" if "cpu family" in cpu and "model" in cpu else ""
+    name = cpu.get("model name", platform.processor() or "unknown")
+    return {"cpu": name + family, "cores": os.cpu_count(), "jax": jax.__version__, "backend": jax.default_backend(),
             "uavland_jax": uavland_jax.__version__}
 
 
