@@ -32,6 +32,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from uavland_jax.env import EnvParams, UAVLanding
 from uavland_jax.env import random as env_random
+from uavland_jax.env.sensors import noisy_values
 
 ENV_ID = "UAVLanding-v0"
 
@@ -46,9 +47,8 @@ def observation_space(params: EnvParams) -> spaces.Box:
     v, w = params.uav_vxy_max, params.platform_v_max
     low = np.array([-hx - reach, -hy - reach, 0.0, -v, -v, low_vz, -hx, -hy, 0.0, -w, -w, 0.0], np.float32)
     high = np.array([hx + reach, hy + reach, top, v, v, high_vz, hx, hy, 0.0, w, w, 0.0], np.float32)
-    if max(params.noise_std) > 0:
-        noisy = np.array([params.noise_on_uav] * 6 + [True] * 6)
-        low, high = np.where(noisy, -np.inf, low).astype(np.float32), np.where(noisy, np.inf, high).astype(np.float32)
+    noisy = noisy_values(params)
+    low, high = np.where(noisy, -np.inf, low).astype(np.float32), np.where(noisy, np.inf, high).astype(np.float32)
     return spaces.Box(low, high, dtype=np.float32)
 
 

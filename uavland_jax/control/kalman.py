@@ -16,7 +16,9 @@ The UAV's mean prediction is its own motion model driven by the known command
 linearisation; the platform's is constant velocity, its changes left to process noise. With
 2 x 2 blocks every operation is elementwise, which keeps the filter cheap beside the env step. A
 held observation (bitwise equal to the previous one: intermittent window or dropout) is not used
-twice: the filter predicts through, and its noise estimate skips it too.
+twice: the filter predicts through, and its noise estimate skips it too. With a camera that holds
+the platform's values alone (KalmanConfig.hold_per_source), each source is judged apart: the
+platform's filters predict through while the UAV's own readings are fused.
 
 Optionally (KalmanConfig.disturbance_std) the UAV's x and y filters gain a third state: the
 horizontal acceleration its commands do not explain (the wind's push, or a vehicle that does
@@ -61,6 +63,9 @@ class KalmanConfig:
     # m/s^2 per sqrt(s): how fast the unexplained horizontal acceleration may change; None: not estimated.
     disturbance_std: float | None = None
     disturbance_prior_std: float = 1.0  # m/s^2: its uncertainty before any reading
+    # A source (the UAV's 6 values, the platform's 6) is held when its own values repeat, not only
+    # all 12 at once: for a camera that loses the platform while GPS keeps coming.
+    hold_per_source: bool = False
 
 
 # The channels whose innovations estimate the noise, per filter (UAV x, y, z, platform x, y, z):
@@ -189,8 +194,23 @@ def kalman_correct(state: KalmanState, obs, params: EnvParams, config: KalmanCon
                             disturbance=state.disturbance, disturbance_cov=state.disturbance_cov)
     if config.disturbance_std is not None:
         corrected = _correct_uav_xy(corrected, state, innov_p[:2], innov_v[:2], r_pos[:2], r_vel[:2])
+    if config.hold_per_source:
+        return _fused_where_fresh(state, corrected, obs, w_pos + w_vel, samples)
     held = jnp.all(obs == state.last_obs)
     return jax.tree.map(lambda kept, new: jnp.where(held, kept, new), state, corrected)
+
+
+def _fused_where_fresh(prior: KalmanState, corrected: KalmanState, obs, weights, samples) -> KalmanState:
+    """The correction for the sources whose values changed, the prior for those held; only fresh
+    sources' innovations feed the noise estimate."""
+    fresh = jnp.stack([jnp.any(obs[:6] != prior.last_obs[:6]), jnp.any(obs[6:] != prior.last_obs[6:])])
+    value, per_filter = jnp.repeat(fresh, 6), jnp.repeat(fresh, 3)  # Eq. 1 order; the six filters
+    return corrected.replace(
+        mean=jnp.where(value, corrected.mean, prior.mean), cov=jnp.where(per_filter[:, None], corrected.cov, prior.cov),
+        noise_sum=prior.noise_sum + (per_filter * samples).sum(),
+        noise_count=prior.noise_count + (per_filter * weights).sum(),
+        disturbance=jnp.where(fresh[0], corrected.disturbance, prior.disturbance),
+        disturbance_cov=jnp.where(fresh[0], corrected.disturbance_cov, prior.disturbance_cov))
 
 
 def _correct_uav_xy(corrected: KalmanState, prior: KalmanState, innov_p, innov_v, r_pos, r_vel) -> KalmanState:

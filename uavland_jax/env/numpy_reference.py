@@ -44,8 +44,8 @@ class NumpyEnvs:
     """N envs stepped together with NumPy arrays (rows are envs)."""
 
     def __init__(self, params: EnvParams):
-        if params.latency_steps or params.action_dims != 2:
-            raise ValueError("the NumPy reference covers latency_steps=0 and action_dims=2")
+        if params.latency_steps or params.action_dims != 2 or params.per_source_sensing:
+            raise ValueError("the NumPy reference covers latency_steps=0, action_dims=2 and the paper's sensor")
         self.p = params
         self.kinds = np.array([_TRAJECTORY_IDS[name] for name in params.trajectory])
         self.mix_noise = np.array(params.noise_std, F)

@@ -98,6 +98,17 @@ class EnvParams:
     landing_window_latest: int = 100  # steps
     dropout_prob: float = 0.0  # per-step probability that the observation is not updated
     latency_steps: int = 0  # fixed delay of the observation, in steps
+    # Sensors per source (sensors.py); None keeps the paper's model, noise_std on that source's values.
+    # The UAV's own state, as from GPS: position and velocity sigmas of their own, per axis.
+    own_pos_std: float | None = None  # m
+    own_vel_std: float | None = None  # m/s
+    # The platform through a downward camera that a gimbal holds level: seen inside a cone of full
+    # angle camera_fov_deg below the UAV and within camera_range, relative to the UAV's own reading,
+    # with noise that grows with range (camera_angle_std: pixel error over focal length); out of
+    # view, the platform's values are held. None: no camera (the paper's model).
+    camera_fov_deg: float | None = None  # degrees, the cone's full angle
+    camera_range: float = 30.0  # m, the farthest detection
+    camera_angle_std: float = 0.003  # rad: 1 px at a 320 px focal length (640 px across 90 degrees)
 
     # Reward (Eq. 3) and task thresholds.
     lost_dist: float = 6.0  # m, beyond this the reward is -10 and the UAV climbs back
@@ -186,6 +197,15 @@ class EnvParams:
         require(0 <= self.dropout_prob < 1, f"dropout_prob must be in [0, 1), got {self.dropout_prob}")
         require(0 <= self.latency_steps < self.max_steps,
                 f"latency_steps must be in [0, max_steps), got {self.latency_steps}")
+        for name in ("own_pos_std", "own_vel_std"):
+            std = getattr(self, name)
+            require(std is None or 0 <= std < float("inf"), f"{name} must be None or finite and >= 0, got {std}")
+        fov = self.camera_fov_deg
+        require(fov is None or 0 < fov < 180, f"camera_fov_deg must be None or in (0, 180), got {fov}")
+        require(0 < self.camera_range < float("inf"), f"camera_range must be positive, got {self.camera_range}")
+        require(0 <= self.camera_angle_std < float("inf"),
+                f"camera_angle_std must be finite and >= 0, got {self.camera_angle_std}")
+        require(fov is None or self.latency_steps == 0, "a camera (camera_fov_deg) needs latency_steps = 0")
         require(0 < self.land_dist < self.track_dist <= self.lost_dist, "need 0 < land_dist < track_dist <= lost_dist")
         require(self.land_height > 0, "land_height must be positive")
 
@@ -197,6 +217,11 @@ class EnvParams:
     def crazyflow(self) -> bool:
         """Whether the plant is one of crazyflow's drones (vehicles.py)."""
         return self.plant in DRONES
+
+    @property
+    def per_source_sensing(self) -> bool:
+        """Whether any source has a sensor of its own (else every value reads with the paper's noise_std)."""
+        return (self.own_pos_std, self.own_vel_std, self.camera_fov_deg) != (None, None, None)
 
     @property
     def windy(self) -> bool:

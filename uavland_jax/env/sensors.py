@@ -1,12 +1,20 @@
 """What the controller sees: the true 12-value state (Eq. 1 order) through Gaussian noise, a
 fixed latency and held (not updated) observations during the intermittent window (§4.2) or a
-per-step dropout."""
+per-step dropout.
+
+The paper's model adds one sigma to all 12 values. Per source (EnvParams.per_source_sensing), the
+UAV's own position and velocity read with sigmas of their own (GPS), and the platform is seen by a
+downward camera: its position relative to the UAV, with noise that grows with range, is added to
+the UAV's own reading (as a flight stack places a detection in its world frame), and outside the
+camera's cone or range the platform's six values are held while the UAV's keep coming."""
 
 import jax.numpy as jnp
+import numpy as np
 
 from uavland_jax.env.params import LANDING, EnvParams
 
 OBS_SIZE = 12
+PLATFORM_VALUES = np.arange(OBS_SIZE) >= 6  # the platform's x, y, z, vx, vy, vz in Eq. 1 order
 
 
 def true_observation(uav_pos, uav_vel, plat_pos, plat_vel):
@@ -18,6 +26,18 @@ def noise_mask(params: EnvParams):
     """Which of the 12 values receive noise."""
     uav = 1.0 if params.noise_on_uav else 0.0
     return jnp.array([uav] * 6 + [1.0] * 6, jnp.float32)
+
+
+def noisy_values(params: EnvParams) -> np.ndarray:
+    """Which of the 12 readings can differ from the truth in some episode of the mix (bool)."""
+    paper = max(params.noise_std) > 0
+    own = {"pos": paper and params.noise_on_uav, "vel": paper and params.noise_on_uav}
+    for kind, std in (("pos", params.own_pos_std), ("vel", params.own_vel_std)):
+        own[kind] = own[kind] if std is None else std > 0
+    platform = {kind: paper for kind in own}
+    if params.camera_fov_deg is not None:
+        platform = {kind: own[kind] or params.camera_angle_std > 0 for kind in own}
+    return np.repeat([own["pos"], own["vel"], platform["pos"], platform["vel"]], 3)
 
 
 def in_window(step, window_start, window_len):
@@ -34,15 +54,45 @@ def window_start(u, window_len, task, params: EnvParams):
     return 1 + jnp.minimum((u * slots).astype(jnp.int32), slots - 1)
 
 
+def in_view(uav_pos, plat_pos, params: EnvParams):
+    """Whether the platform's centre is inside the camera's cone (full angle camera_fov_deg about
+    the vertical below the UAV: a gimbal holds the camera level) and within camera_range."""
+    rel = plat_pos - uav_pos
+    below = -rel[..., 2]
+    cone = below * np.tan(np.deg2rad(params.camera_fov_deg / 2))
+    return (below > 0) & (jnp.linalg.norm(rel[..., :2], axis=-1) <= cone) & \
+        (jnp.linalg.norm(rel, axis=-1) <= params.camera_range)
+
+
+def camera_relative(true_obs, gauss, params: EnvParams):
+    """The camera's platform relative to the UAV (position, velocity): the position's noise is
+    camera_angle_std times the range per axis (a pixel error seen from that far), the velocity's
+    that of two fixes one step apart, sqrt(2) / dt times it."""
+    rel = true_obs[6:12] - true_obs[0:6]
+    pos_std = params.camera_angle_std * jnp.linalg.norm(rel[:3])
+    std = jnp.concatenate([jnp.full(3, pos_std), jnp.full(3, np.sqrt(2.0) / params.dt * pos_std)])
+    return rel + std * gauss
+
+
 def noisy_reading(true_obs, gauss, noise_std, params: EnvParams):
-    """The sensor's reading: the truth plus noise_std times standard normal draws."""
-    return true_obs + noise_std * noise_mask(params) * gauss
+    """The sensor's reading: the truth plus noise_std times standard normal draws (the paper's), or
+    per source: the UAV's own values with own_pos_std and own_vel_std, the platform's from the camera."""
+    reading = true_obs + noise_std * noise_mask(params) * gauss
+    if not params.per_source_sensing:
+        return reading
+    if params.own_pos_std is not None:
+        reading = reading.at[0:3].set(true_obs[0:3] + params.own_pos_std * gauss[0:3])
+    if params.own_vel_std is not None:
+        reading = reading.at[3:6].set(true_obs[3:6] + params.own_vel_std * gauss[3:6])
+    if params.camera_fov_deg is not None:  # the same draws, so the stream is the paper model's
+        reading = reading.at[6:12].set(reading[0:6] + camera_relative(true_obs, gauss[6:12], params))
+    return reading
 
 
 def sense(queue, held, true_obs, gauss, noise_std, hold, params: EnvParams):
     """One observation. `queue` holds the latency_steps noisy readings not yet released (shape
     (max(latency_steps, 1), 12), unused without latency); `held` is the previous observation,
-    repeated when `hold` is true. Returns (queue, obs)."""
+    repeated where `hold` is true (one flag, or one a value). Returns (queue, obs)."""
     reading = noisy_reading(true_obs, gauss, noise_std, params)
     if params.latency_steps:
         released = queue[0]

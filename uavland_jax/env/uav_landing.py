@@ -40,7 +40,16 @@ from uavland_jax.env.groups import slot_trajectories, vmap_by_group
 from uavland_jax.env.landing_rules import landing_vz
 from uavland_jax.env.params import LANDING, TASKS, TRACKING, EnvParams
 from uavland_jax.env.reward import crashed, horizontal_dist, landed, tracking_reward
-from uavland_jax.env.sensors import OBS_SIZE, in_window, noisy_reading, sense, true_observation, window_start
+from uavland_jax.env.sensors import (
+    OBS_SIZE,
+    PLATFORM_VALUES,
+    in_view,
+    in_window,
+    noisy_reading,
+    sense,
+    true_observation,
+    window_start,
+)
 from uavland_jax.env.trajectories import INIT_RANDOMS, STEP_RANDOMS, get_trajectory
 
 with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional GPU backend prints on import
@@ -159,6 +168,10 @@ class UAVLanding(Env):
         plat_pos, plat_vel, uav_pos, uav_vel = jax.lax.optimization_barrier((plat_pos, plat_vel, uav_pos, uav_vel))
 
         hold = in_window(step, ep.window_start, ep.window_len) | (u[_DROPOUT] < p.dropout_prob)
+        view = None
+        if p.camera_fov_deg is not None:  # out of the camera's view, the platform's values are held
+            view = in_view(uav_pos, plat_pos, p)
+            hold = hold | (~view & PLATFORM_VALUES)
         truth = true_observation(uav_pos, uav_vel, plat_pos, plat_vel)
         queue, obs = sense(sim.queue, state.obs, truth, random.normal(u[:OBS_SIZE]), ep.noise_std, hold, p)
 
@@ -180,7 +193,7 @@ class UAVLanding(Env):
         done = (terminated | truncated).astype(jnp.float32)
         info = dict(state.info, truncation=truncated.astype(jnp.float32))
         # Keys that wrappers added to the metrics are kept (Brax's EvalWrapper scans over them).
-        metrics = dict(state.metrics, **self._metrics(sim, dist, height, success, crash, invalid, clipped))
+        metrics = dict(state.metrics, **self._metrics(sim, dist, height, success, crash, invalid, clipped, view))
         return State(sim, obs, reward, done, metrics, info)
 
     # Beyond the Brax interface.
@@ -234,7 +247,9 @@ class UAVLanding(Env):
         dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
         zero = jnp.zeros((), jnp.float32)
         no = jnp.zeros((), bool)
-        metrics = self._metrics(sim, dist, height, no, no, no, no)
+        # The first reading is a fix of the platform wherever it is (the rendezvous a landing starts from).
+        view = in_view(uav_pos, plat_pos, p) if p.camera_fov_deg is not None else None
+        metrics = self._metrics(sim, dist, height, no, no, no, no, view)
         return State(sim, reading, zero, zero, metrics, {"truncation": zero})
 
     def reset_with(self, rng: jax.Array, episode: EpisodeParams) -> State:
@@ -309,14 +324,17 @@ class UAVLanding(Env):
         return _switch(sim.episode.trajectory, branches, sim.traj_aux, sim.plat_pos[:2], sim.plat_vel[:2], u,
                        fixed=trajectory)
 
-    def _metrics(self, sim, dist, height, success, crash, invalid, clipped):
+    def _metrics(self, sim, dist, height, success, crash, invalid, clipped, view=None):
         err = sim.uav_pos[:2] - sim.plat_pos[:2]
         f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
-        return {
+        metrics = {
             "dist": f(dist), "height": f(height), "success": f(success), "crash": f(crash),
             "tracked": f(dist < self.params.track_dist), "err_x": f(err[0]), "err_y": f(err[1]),
             "platform_invalid": f(invalid), "platform_clipped": f(clipped),
         }
+        if view is not None:  # with a camera: the platform in its view (the paper's Table 4 share)
+            metrics["in_view"] = f(view)
+        return metrics
 
 
 def observed_height_dist(obs: jax.Array):

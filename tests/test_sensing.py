@@ -1,0 +1,104 @@
+"""Sensors per source: the UAV's own state with GPS-like sigmas, the platform through a downward
+camera (its cone, range and range-proportional noise; held out of view), and the filter that
+judges each source's hold apart."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from helpers import episode, truth
+from uavland_jax.control.kalman import KalmanConfig, kalman_correct, kalman_init, kalman_predict
+from uavland_jax.env import EnvParams, UAVLanding
+from uavland_jax.env.sensors import in_view
+
+CAMERA = dict(camera_fov_deg=60.0, camera_range=8.0, camera_angle_std=0.01)
+
+
+@pytest.mark.parametrize("platform, seen", [
+    ((2.88, 0.0, 0.0), True),  # 5 m below, the 60-degree cone's edge is 5 tan 30 = 2.887 m out
+    ((2.89, 0.0, 0.0), False),
+    ((0.0, -2.88, 0.0), True),
+    ((2.05, 2.05, 0.0), False),  # 2.90 m out diagonally
+    ((0.0, 0.0, 5.5), False),  # above the UAV
+])
+def test_the_cone_at_its_edge(platform, seen):
+    params = EnvParams(**CAMERA)
+    assert bool(in_view(jnp.array([0.0, 0.0, 5.0]), jnp.array(platform), params)) is seen
+
+
+def test_the_range_at_its_edge():
+    params = EnvParams(**CAMERA)
+    uav = jnp.array([0.0, 0.0, 7.99])
+    assert bool(in_view(uav, jnp.zeros(3), params))
+    assert not bool(in_view(uav + jnp.array([0.0, 0.0, 0.02]), jnp.zeros(3), params))
+
+
+def test_own_state_sigmas_and_the_cameras_noise_as_stated(key):
+    """Over 20 000 episodes' first readings: GPS position and velocity with their own sigmas, the
+    platform's relative position with camera_angle_std times the range, its velocity sqrt(2) / dt
+    times that; the paper's sigma no longer reaches any value."""
+    env = UAVLanding(noise_std=3.0, own_pos_std=1.0, own_vel_std=0.1, **CAMERA)
+    states = jax.vmap(env.reset)(jax.random.split(key, 20_000))
+    obs, true = np.asarray(states.obs), np.asarray(truth(states.pipeline_state))
+    err = obs - true
+    np.testing.assert_allclose(err[:, 0:3].std(0), 1.0, rtol=0.1)
+    np.testing.assert_allclose(err[:, 3:6].std(0), 0.1, rtol=0.1)
+    relative_err = (obs[:, 6:12] - obs[:, 0:6]) - (true[:, 6:12] - true[:, 0:6])
+    distance = np.linalg.norm(true[:, 6:9] - true[:, 0:3], axis=1, keepdims=True)
+    np.testing.assert_allclose((relative_err[:, 0:3] / distance).std(0), 0.01, rtol=0.1)
+    np.testing.assert_allclose((relative_err[:, 3:6] / distance).std(0), 0.01 * np.sqrt(2) / env.params.dt, rtol=0.1)
+
+
+def test_out_of_view_the_platform_is_held_and_the_uav_read(key):
+    """A UAV hovering beside a moving platform: while the platform is outside the cone its six
+    values repeat bit for bit and the UAV's change; in view both change; the in-view metric says which."""
+    env = UAVLanding(trajectory="linear", own_pos_std=0.5, own_vel_std=0.1, init_offset_max=6.0, **CAMERA)
+    state = env.reset_with(key, episode(task=1))  # tracking: the height held at 5 m
+    step = jax.jit(env.step)
+    seen, held = [], []
+    for _ in range(60):
+        previous = state.obs
+        state = step(state, jnp.zeros(2))
+        sim = state.pipeline_state
+        seen.append(bool(in_view(sim.uav_pos, sim.plat_pos, env.params)))
+        assert float(state.metrics["in_view"]) == seen[-1]
+        assert not np.array_equal(state.obs[:6], previous[:6])
+        held.append(np.array_equal(state.obs[6:], previous[6:]))
+    assert held == [not s for s in seen]
+    assert any(seen) and not all(seen)  # the episode is one that tests both
+
+
+def test_the_filter_predicts_a_held_platform_through_and_fuses_the_uav(key):
+    params = EnvParams(noise_std=1.0)
+    per_source = KalmanConfig(hold_per_source=True)
+    state = UAVLanding(params).reset(key)
+    kalman = kalman_predict(kalman_init(state.obs, params, per_source), jnp.array([1.0, 0.0, -0.5]), params)
+    obs = state.obs.at[:6].add(0.3)  # the UAV's readings fresh, the platform's as before
+    split = kalman_correct(kalman, obs, params, per_source)
+    whole = kalman_correct(kalman, obs, params, KalmanConfig())  # judged as one: nothing held, all fused
+    np.testing.assert_array_equal(split.mean[:6], whole.mean[:6])
+    np.testing.assert_array_equal(split.cov[:3], whole.cov[:3])
+    np.testing.assert_array_equal(split.mean[6:], kalman.mean[6:])
+    np.testing.assert_array_equal(split.cov[3:], kalman.cov[3:])
+    assert float(split.noise_count) < float(whole.noise_count)  # the held platform's z taught the noise nothing
+    unchanged = kalman_correct(kalman, kalman.last_obs, params, per_source)
+    np.testing.assert_array_equal(unchanged.mean, kalman.mean)
+
+
+def test_the_papers_sensor_is_the_default():
+    assert not EnvParams().per_source_sensing
+    assert not KalmanConfig().hold_per_source
+
+
+@pytest.mark.parametrize("bad, message", [
+    (dict(own_pos_std=-1.0), "own_pos_std must be None or finite"),
+    (dict(own_vel_std=float("nan")), "own_vel_std must be None or finite"),
+    (dict(camera_fov_deg=180.0), "camera_fov_deg must be None or in"),
+    (dict(camera_range=0.0), "camera_range must be positive"),
+    (dict(camera_angle_std=float("inf")), "camera_angle_std must be finite"),
+    (dict(camera_fov_deg=60.0, latency_steps=2), "needs latency_steps = 0"),
+])
+def test_bad_sensor_settings_say_what_is_wrong(bad, message):
+    with pytest.raises(ValueError, match=message):
+        EnvParams(**bad)
