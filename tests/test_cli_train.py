@@ -22,7 +22,7 @@ from uavland_jax.training.checkpoint import latest_step, steps
 from uavland_jax.training.load import load_policy, load_training
 from uavland_jax.training.lock import RunLock
 from uavland_jax.training.loop import NON_FINITE
-from uavland_jax.training.settings import GROUPS, TrainArgs, args_from_meta, run_meta
+from uavland_jax.training.settings import GROUPS, TrainArgs, args_from_meta, experiment, run_meta
 
 pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
 
@@ -166,6 +166,21 @@ def test_a_run_saved_before_keep_resumes_with_the_rule_it_kept_by():
     meta = json.loads(json.dumps(run_meta(args, args.env.params())))
     del meta["args"]["keep"]  # as the version before --keep wrote it
     assert args_from_meta(meta) == dataclasses.replace(args, keep="mean")
+
+
+def test_a_run_saved_before_the_sensor_settings_is_the_same_experiment_as_one_with_their_defaults():
+    """eval.py --compare joins runs of one experiment: a seed trained before a setting existed
+    joins one trained after, at its default."""
+    args = TrainArgs.defaults("ddpg")
+    meta = json.loads(json.dumps(run_meta(args, args.env.params())))
+    older = json.loads(json.dumps(meta))
+    for name in ("own_pos_std", "own_vel_std", "camera_fov_deg", "camera_range", "camera_angle_std"):
+        del older["args"]["env"][name]
+    del older["args"]["kalman"]["hold_per_source"]
+    older["args"]["seed"] = 1
+    assert experiment(older) == experiment(meta)
+    meta["args"]["env"]["camera_fov_deg"] = 60.0
+    assert experiment(older) != experiment(meta)
 
 
 @pytest.mark.nightly

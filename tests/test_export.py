@@ -2,6 +2,7 @@
 controllers against the JAX one, open and closed loop, on the shipped pretrained policy and on
 every perception and vertical; the shipped files; bad input."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -133,3 +134,12 @@ def test_the_shipped_policy_lands_on_any_machine_what_its_tables_say():
     # Rates of 1000 episodes are whole tenths of a percent: rounding only drops the float's last bit.
     rates = tuple(round(summary[k], 1) for k in ("success_rate", "crash_rate", "timeout_rate"))
     assert rates == (98.6, 0.9, 0.5), summary
+
+
+def test_a_filter_that_judges_each_source_apart_is_refused_one_line():
+    saved = export.exported_policy(PRETRAINED)
+    hybrid = dataclasses.replace(saved.hybrid, kalman=dataclasses.replace(saved.hybrid.kalman, hold_per_source=True))
+    with pytest.raises(export.ExportError, match="judges each source's hold apart"):
+        export.controller_files(saved._replace(hybrid=hybrid), {})
+    settings, _ = export.controller_files(saved, {})  # the paper's sensor: the format as before
+    assert "hold_per_source" not in settings["kalman"]

@@ -54,6 +54,9 @@ def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, 
     if hybrid.kalman.disturbance_std is not None:
         raise ExportError("cannot export a run whose filter estimates the wind's push (--disturbance-std): the NumPy "
                           "and C controllers do not implement that estimate yet")
+    if hybrid.kalman.hold_per_source:
+        raise ExportError("cannot export a run whose filter judges each source's hold apart (--hold-per-source): the "
+                          "NumPy and C controllers know only the paper's sensor")
     weights, layers = {}, []
     for name, activation in ACTOR_LAYERS:
         weights[f"{name}_kernel"] = np.asarray(params[name]["kernel"], np.float32)
@@ -65,7 +68,8 @@ def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, 
         "source": dict(source, package_version=uavland_jax.__version__),
         "policy": dict(filter=hybrid.filter, vertical=hybrid.vertical, vertical_priority=hybrid.vertical_priority),
         "env": {name: _plain(getattr(p, name)) for name in ENV_FIELDS},
-        "kalman": {k: v for k, v in dataclasses.asdict(hybrid.kalman).items() if not k.startswith("disturbance")},
+        "kalman": {k: v for k, v in dataclasses.asdict(hybrid.kalman).items()
+                   if not k.startswith("disturbance") and k != "hold_per_source"},
         # float32 values as the JAX code computes them, so that NumPy and C use the same bits.
         "constants": dict(lag_gain=float(jnp.float32(lag_gain(p))), lag_keep=float(jnp.exp(jnp.float32(-p.dt / p.tau))),
                           input_scale=INPUT_SCALE, fixed_descent=FIXED_DESCENT),

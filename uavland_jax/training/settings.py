@@ -64,6 +64,17 @@ class EnvMix:
     """a crazyflow drone's mass, thrust limit, attitude rate and drag each scaled per episode by U(1 - s, 1 + s)"""
     dynamics_hz: int = EnvParams.dynamics_hz
     """a crazyflow drone's dynamics rate (Hz, a multiple of 100): 200 lands within 2 points of 500 at 2.5x the speed"""
+    own_pos_std: float | None = None
+    """the UAV's own position sigma (m, as from GPS; docs/sensing.md); None: the sensor noise sigma above"""
+    own_vel_std: float | None = None
+    """the UAV's own velocity sigma (m/s, as from GPS); None: the sensor noise sigma above"""
+    camera_fov_deg: float | None = None
+    """the platform seen by a level downward camera of this full cone angle (degrees), its readings held out of view
+    (pair it with --hold-per-source); None: no camera, the platform read with the sensor noise sigma"""
+    camera_range: float = EnvParams.camera_range
+    """the camera's farthest detection (m)"""
+    camera_angle_std: float = EnvParams.camera_angle_std
+    """the camera's detection error over its focal length (rad): its noise is this times the range"""
 
     def __post_init__(self):  # files by absolute path, so eval.py and --resume find them from any folder
         object.__setattr__(self, "trajectory_module", tuple(map(trajectory_module_name, self.trajectory_module)))
@@ -77,7 +88,10 @@ class EnvMix:
         return EnvParams(task=self.task, action_dims=action_dims, trajectory=trajectory,
                          noise_std=self.noise_std, window_len=self.window_len, wind_speed=self.wind_speed,
                          gust_intensity=self.gust_intensity, plant=self.plant, command_delay=self.command_delay,
-                         vehicle_spread=self.vehicle_spread, dynamics_hz=self.dynamics_hz)
+                         vehicle_spread=self.vehicle_spread, dynamics_hz=self.dynamics_hz,
+                         own_pos_std=self.own_pos_std, own_vel_std=self.own_vel_std,
+                         camera_fov_deg=self.camera_fov_deg, camera_range=self.camera_range,
+                         camera_angle_std=self.camera_angle_std)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,9 +105,13 @@ class FilterSettings:
     """the filter knows the UAV starts at rest at 5 m and the platform's top is at z = 0"""
     noise_inflation: float = KalmanConfig.noise_inflation
     """the filter's measurement sigma is this times its online estimate of the sensor's sigma"""
+    hold_per_source: bool = False
+    """the filter judges the UAV's and the platform's readings held apart (a camera that loses the platform while
+    GPS keeps coming: --camera-fov-deg)"""
 
     def config(self) -> KalmanConfig:
-        kalman = KalmanConfig(noise_inflation=self.noise_inflation, disturbance_std=self.disturbance_std)
+        kalman = KalmanConfig(noise_inflation=self.noise_inflation, disturbance_std=self.disturbance_std,
+                              hold_per_source=self.hold_per_source)
         return kalman if self.filter_priors else dataclasses.replace(kalman, known_start=False, platform_top=None)
 
     def validate(self) -> None:
@@ -244,9 +262,10 @@ RESUMABLE = {"run_dir", "resume", "time_budget", "devices", "processes"}
 def experiment(meta: dict) -> str:
     """A checkpoint's settings apart from its seeds and what an invocation sets: runs of one
     experiment differ only in their seeds (eval.py --compare joins them into one row), and their
-    agents' policies are one program with different weights."""
-    settings = {k: v for k, v in meta["args"].items() if k not in RESUMABLE | {"seed", "num_seeds"}}
-    return json.dumps(settings, sort_keys=True)
+    agents' policies are one program with different weights. Read through args_from_meta, so a run
+    written before a setting existed is the same experiment as one that has it at its default."""
+    settings = jsonable(dataclasses.asdict(args_from_meta(meta)))
+    return json.dumps({k: v for k, v in settings.items() if k not in RESUMABLE | {"seed", "num_seeds"}}, sort_keys=True)
 
 
 def run_meta(args: TrainArgs, env_params: EnvParams) -> dict:
