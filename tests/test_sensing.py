@@ -102,3 +102,21 @@ def test_the_papers_sensor_is_the_default():
 def test_bad_sensor_settings_say_what_is_wrong(bad, message):
     with pytest.raises(ValueError, match=message):
         EnvParams(**bad)
+
+
+def test_the_in_view_share_counts_the_live_steps_alone():
+    """Four steps after the first reading, the episode ends at the second: seen on one of its two."""
+    from uavland_jax.evaluation.metrics import episode_metrics
+    from uavland_jax.evaluation.protocols import landing_summary
+
+    steps = 5
+    records = {k: jnp.zeros((steps, 1)) for k in ("err_x", "err_y", "tracked", "success", "crash", "platform_invalid",
+                                                  "platform_clipped")}
+    records.update(done=jnp.array([[0.0], [0.0], [1.0], [0.0], [0.0]]),
+                   in_view=jnp.array([[1.0], [1.0], [0.0], [1.0], [1.0]]))
+    m = episode_metrics(records)
+    np.testing.assert_allclose(m["in_view"], [50.0])
+    del records["in_view"]
+    assert "in_view" not in episode_metrics(records)  # the paper's sensor: no such share, the summaries as before
+    summary = landing_summary({k: np.asarray(v) for k, v in m.items()} | {"window_seen": np.zeros(1, bool)})
+    assert summary["in_view"] == 50.0

@@ -15,7 +15,7 @@ def episode_metrics(records):
     mask = alive_mask(records["done"])[1:]
     count = jnp.maximum(mask.sum(0), 1.0)
     mean = lambda x: (x[1:] * mask).sum(0) / count  # noqa: E731
-    return {
+    metrics = {
         "rmse_x": jnp.sqrt(mean(records["err_x"] ** 2)),
         "rmse_y": jnp.sqrt(mean(records["err_y"] ** 2)),
         "tsr": 100.0 * mean(records["tracked"]),
@@ -25,3 +25,6 @@ def episode_metrics(records):
         "platform_clipped_steps": (records["platform_clipped"][1:] * mask).sum(0),
         "steps": mask.sum(0),
     }
+    if "in_view" in records:  # a camera's: the share of steps it saw the platform (%, the paper's Table 4)
+        metrics["in_view"] = 100.0 * mean(records["in_view"])
+    return metrics

@@ -211,23 +211,29 @@ class Evaluator:
 
 
 def tracking_summary(m: dict) -> dict:
-    """RMSE x, RMSE y (m) and TSR (%) over episodes, each with its 99.7 % interval (mean +- 3 SE)."""
+    """RMSE x, RMSE y (m) and TSR (%) over episodes, each with its 99.7 % interval (mean +- 3 SE);
+    with a camera, the mean share of steps it saw the platform (%)."""
     out = {"episodes": int(len(m["tsr"]))}
     for name in ("rmse_x", "rmse_y", "tsr"):
         mean, low, high = mean_interval(m[name])
         out.update({name: mean, f"{name}_ci_low": low, f"{name}_ci_high": high})
-    return out
+    return _with_in_view(out, m)
+
+
+def _with_in_view(summary: dict, m: dict) -> dict:
+    return dict(summary, in_view=float(np.mean(m["in_view"]))) if "in_view" in m else summary
 
 
 def landing_summary(m: dict) -> dict:
     """Landing success, crash, invalid-platform and timeout (none of them within the episode)
-    rates (%), success with its 99.7 % Wilson interval, and the share of episodes that lived to
-    their window (%)."""
+    rates (%), success with its 99.7 % Wilson interval, the share of episodes that lived to
+    their window (%) and, with a camera, the mean share of steps it saw the platform (%)."""
     n = int(len(m["landed"]))
     landed, crashed, invalid = m["landed"] > 0, m["crashed"] > 0, m["platform_invalid"] > 0
     successes = int(np.sum(landed))
     low, high = wilson_interval(successes, n)
-    return {"success_rate": 100.0 * successes / n, "ci_low": 100.0 * low, "ci_high": 100.0 * high,
-            "crash_rate": 100.0 * float(np.mean(crashed)), "platform_invalid_rate": 100.0 * float(np.mean(invalid)),
-            "timeout_rate": 100.0 * float(np.mean(~landed & ~crashed & ~invalid)),
-            "window_seen_rate": 100.0 * float(np.mean(m["window_seen"])), "episodes": n}
+    return _with_in_view({
+        "success_rate": 100.0 * successes / n, "ci_low": 100.0 * low, "ci_high": 100.0 * high,
+        "crash_rate": 100.0 * float(np.mean(crashed)), "platform_invalid_rate": 100.0 * float(np.mean(invalid)),
+        "timeout_rate": 100.0 * float(np.mean(~landed & ~crashed & ~invalid)),
+        "window_seen_rate": 100.0 * float(np.mean(m["window_seen"])), "episodes": n}, m)
