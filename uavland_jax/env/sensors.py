@@ -92,7 +92,7 @@ def noisy_reading(true_obs, gauss, noise_std, params: EnvParams):
 def sense(queue, held, true_obs, gauss, noise_std, hold, params: EnvParams):
     """One observation. `queue` holds the latency_steps noisy readings not yet released (shape
     (max(latency_steps, 1), 12), unused without latency); `held` is the previous observation,
-    repeated where `hold` is true (one flag, or one a value). Returns (queue, obs)."""
+    repeated where `hold` is true (one flag for all 12, or one per value). Returns (queue, obs)."""
     reading = noisy_reading(true_obs, gauss, noise_std, params)
     if params.latency_steps:
         released = queue[0]
