@@ -39,6 +39,7 @@ from uavland_jax.evaluation.compare import compare, comparison_table
 from uavland_jax.evaluation.disturbances import disturbance_tables, evaluate_disturbances
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.evaluation.report import all_tables, write_results
+from uavland_jax.evaluation.sensing import evaluate_sensing, sensing_controllers, sensing_tables
 from uavland_jax.evaluation.suite import EvalSpec, evaluate, write_figures
 from uavland_jax.evaluation.vehicles import evaluate_vehicles, require_vehicles, vehicle_tables
 from uavland_jax.parallel import make_mesh
@@ -89,6 +90,10 @@ class EvalArgs:
     """also landing on each vehicle (the point mass, the attitude plant with a 1-step delay, crazyflow's hb_x500
     and cf2x_L250: the crazyflow extra), sigma 0 and 2, window on and off, for the first policy, pid and pid-kf
     (results.json's vehicles and vehicles_no_window)"""
+    sensing: bool = False
+    """also landing and tracking under the sensors per source (GPS, a downward camera: docs/sensing.md), one setting
+    changed at a time around GPS 1 m / 0.1 m/s and a 60-degree camera, sigma 0, for the first policy, pid and pid-kf
+    (results.json's sensing and sensing_tracking)"""
     spec: Annotated[EvalSpec, tyro.conf.OmitArgPrefixes] = EvalSpec()
     out: Path | None = None
     """write results.json, one CSV per table and PNG figures here"""
@@ -167,6 +172,11 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
                                          args.spec.episodes, args.spec.seed, args.spec.trajectories,
                                          args.spec.window_len))
         result_tables += vehicle_tables(results)
+    if args.sensing:
+        chosen = {name: make for name, make in controllers.items() if name == POLICY}
+        results.update(evaluate_sensing(sensing_controllers(chosen, classical(args)), env_params, args.spec.episodes,
+                                        args.spec.seed, args.spec.trajectories))
+        result_tables += sensing_tables(results)
     print(f"{', '.join(controllers)}: {args.spec.episodes} episodes per trajectory and condition, "
           f"seed {args.spec.seed}; "
           f"ours in this simulator, the paper's rows from MORSE\n")
@@ -179,6 +189,8 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
             plots.disturbance_curves(results, args.out)
         if args.vehicles:
             plots.vehicle_curves(results, args.out)
+        if args.sensing:
+            plots.sensing_curves(results, args.out)
         print(f"wrote {args.out / 'results.json'}, {len(result_tables)} CSVs and the figures")
         if args.animate:
             write_animations(args, controllers, env_params)
@@ -234,7 +246,8 @@ def main(argv=None) -> int:
         fail(f"--animate must be in [0, --episodes = {args.spec.episodes}], got {args.animate}")
     if not 0 <= args.animate_sigma < float("inf"):
         fail(f"--animate-sigma must be a finite sensor sigma >= 0, got {args.animate_sigma}")
-    for flag, asked in (("--disturbances", args.disturbances), ("--vehicles", args.vehicles)):
+    for flag, asked in (("--disturbances", args.disturbances), ("--vehicles", args.vehicles),
+                        ("--sensing", args.sensing)):
         if asked and args.compare:
             fail(f"{flag} adds tables to --checkpoint, --policy-file or --controller, not to --compare")
     if args.runtime and not args.policy_file:

@@ -1,6 +1,7 @@
-"""Landing under the sensors per source (docs/sensing.md): a policy (the shipped pretrained/ddpg,
-or a run's) and the filtered PID, at the tables' sigma 0, on each sensing setting; success /
-crash / timeout (%) per trajectory, and how often the camera saw the platform.
+"""Which part of the sensors per source costs the landings (docs/sensing.md): a policy (the shipped
+pretrained/ddpg, or a run's), pid and the filtered PID at the tables' sigma 0, from the paper's
+sensor through GPS alone to exact GPS with ever narrower cameras; the same tables as eval.py
+--sensing (success / crash / timeout, the camera's in-view share), on this ladder of settings.
 
     python benchmarks/sensing.py                        # 200 episodes a cell
     python benchmarks/sensing.py --checkpoint runs/mine --episodes 1000
@@ -9,28 +10,27 @@ crash / timeout (%) per trajectory, and how often the camera saw the platform.
 from __future__ import annotations
 
 import argparse
-import functools
 import sys
+import time
 from pathlib import Path
 
-from uavland_jax.control import pid_kf_controller
-from uavland_jax.control.kalman import KalmanConfig
+from uavland_jax.control import pid_controller
 from uavland_jax.deploy.export import exported_policy
-from uavland_jax.env import EnvParams
-from uavland_jax.evaluation import Condition, Evaluator
-from uavland_jax.evaluation.protocols import landing_summary
+from uavland_jax.env import PAPER_TRAJECTORIES
+from uavland_jax.evaluation.cells import POLICY
+from uavland_jax.evaluation.sensing import NOMINAL, PAPER, evaluate_sensing, sensing_controllers, sensing_tables
 from uavland_jax.training import CheckpointError, load_policy
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained" / "ddpg"
-GPS = dict(own_pos_std=1.0, own_vel_std=0.1)  # the issue's own-state figures (a u-blox M8: 2.5 m CEP, 0.05 m/s)
 EXACT_GPS = dict(own_pos_std=0.0, own_vel_std=0.0)
-SETTINGS = {  # name -> EnvParams fields
-    "the paper's sensor": {},
-    "GPS 1 m, 0.1 m/s, no camera": GPS,
-    "exact GPS, camera 170 deg": dict(EXACT_GPS, camera_fov_deg=170.0),
-    "exact GPS, camera 90 deg": dict(EXACT_GPS, camera_fov_deg=90.0),
-    "exact GPS, camera 60 deg": dict(EXACT_GPS, camera_fov_deg=60.0),
-    "GPS 1 m, 0.1 m/s, camera 60 deg": dict(GPS, camera_fov_deg=60.0),
+GPS = {k: NOMINAL[k] for k in ("own_pos_std", "own_vel_std")}
+LADDER = {  # label -> (EnvParams fields, wind speed)
+    "the paper's sensor": (PAPER, 0.0),
+    "GPS, no camera": (PAPER | GPS, 0.0),
+    "exact GPS, camera 170 deg": (PAPER | EXACT_GPS | dict(camera_fov_deg=170.0), 0.0),
+    "exact GPS, camera 90 deg": (PAPER | EXACT_GPS | dict(camera_fov_deg=90.0), 0.0),
+    "exact GPS, camera 60 deg": (PAPER | EXACT_GPS | dict(camera_fov_deg=60.0), 0.0),
+    "GPS, camera 60 deg (nominal)": (NOMINAL, 0.0),
 }
 
 
@@ -42,25 +42,18 @@ def main() -> int:
     if args.episodes < 1:
         parser.error("--episodes must be positive")
     try:
-        policy = load_policy(args.checkpoint) if args.checkpoint else exported_policy(PRETRAINED)
+        saved = load_policy(args.checkpoint) if args.checkpoint else exported_policy(PRETRAINED)
     except (ValueError, CheckpointError) as error:
         raise SystemExit(f"error: {error}") from None
-    controllers = {"policy": policy.controller,  # its filter as trained: it judges the 12 readings held as one
-                   "pid-kf, holds per source": functools.partial(pid_kf_controller,
-                                                                 kalman=KalmanConfig(hold_per_source=True))}
-    print(f"landing at sigma 0, {args.episodes} episodes a trajectory: success / crash / timeout (%) "
-          "[the share of steps the camera saw the platform]")
-    for setting, fields in SETTINGS.items():
-        evaluator = Evaluator(controllers, args.episodes, env_params=EnvParams(**fields))
-        for name in controllers:
-            metrics, _ = evaluator.run(name, Condition("landing", 0.0))
-            cells = []
-            for trajectory, m in evaluator.per_trajectory(metrics).items():
-                s = landing_summary(m)
-                seen = f" [{s['in_view']:.0f}]" if "in_view" in s else ""
-                cells.append(f"{trajectory} {s['success_rate']:.0f} / {s['crash_rate']:.0f} / "
-                             f"{s['timeout_rate']:.0f}{seen}")
-            print(f"{setting:34s} {name:26s} " + ", ".join(cells), flush=True)
+    start = time.perf_counter()
+    controllers = sensing_controllers({POLICY: saved.controller}, {"pid": pid_controller})
+    results = evaluate_sensing(controllers, saved.env_params, args.episodes, 0,
+                               PAPER_TRAJECTORIES, LADDER)
+    print(f"{args.checkpoint or PRETRAINED}, {args.episodes} episodes a cell, sigma 0, window off "
+          f"(GPS: {GPS['own_pos_std']:g} m, {GPS['own_vel_std']:g} m/s)\n")
+    for table in sensing_tables(results):
+        print(table.markdown() + "\n")
+    print(f"{time.perf_counter() - start:.0f} s")
     return 0
 
 

@@ -120,3 +120,25 @@ def test_the_in_view_share_counts_the_live_steps_alone():
     assert "in_view" not in episode_metrics(records)  # the paper's sensor: no such share, the summaries as before
     summary = landing_summary({k: np.asarray(v) for k, v in m.items()} | {"window_seen": np.zeros(1, bool)})
     assert summary["in_view"] == 50.0
+
+
+@pytest.mark.slow
+def test_the_sensing_sections_have_a_cell_for_every_setting(tmp_path):
+    """eval.py --sensing's library half: both sections, every setting a column with its in-view
+    share where it has a camera, its tables and figure; a run trained with a camera is flown with
+    the paper's sensor in that column."""
+    from uavland_jax.control import pid_controller
+    from uavland_jax.evaluation import plots
+    from uavland_jax.evaluation.sensing import SECTIONS, SETTINGS, evaluate_sensing, sensing_tables
+
+    trained_with = EnvParams(camera_fov_deg=90.0, own_vel_std=0.2)
+    results = evaluate_sensing({"pid": pid_controller}, trained_with, 2, 0, ("linear",))
+    for section in SECTIONS:
+        columns = results[section]["pid"]["linear"]["0.0"]
+        assert list(columns) == list(SETTINGS) and all(c["episodes"] == 2 for c in columns.values())
+        assert "in_view" not in columns["the paper's sensor"] and "in_view" in columns["nominal"]
+    assert results["sensing_meta"]["the paper's sensor"]["camera_fov_deg"] is None
+    tables = sensing_tables(results)
+    assert [t.name for t in tables] == list(SECTIONS) and all(len(t.rows) == 1 for t in tables)
+    plots.sensing_curves(results, tmp_path)
+    assert (tmp_path / "sensing.png").stat().st_size > 0

@@ -139,6 +139,12 @@ def vehicle_curves(results: dict, out: Path) -> None:
                   "Landing on each vehicle, no retraining (one line per trajectory)", out / "vehicles.png")
 
 
+def sensing_curves(results: dict, out: Path) -> None:
+    """Landing success under each sensor suite, at the tables' sigma 0, window off."""
+    _success_grid(results, [0.0], [("sensing", "sensor suite", ", window off", False)],
+                  "Landing under each sensor suite (one line per trajectory)", out / "sensing.png")
+
+
 def _success_grid(results: dict, sigmas: list, rows: list, title: str, path: Path) -> None:
     """One row of panels per (section, x label, panel title's tail, numeric columns), one panel per sigma."""
     fig, axes = plt.subplots(len(rows), len(sigmas), figsize=(12, 8), squeeze=False)
