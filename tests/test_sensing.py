@@ -156,7 +156,7 @@ def test_the_sensing_sections_have_a_cell_for_every_setting(tmp_path):
     from uavland_jax.evaluation import plots
     from uavland_jax.evaluation.sensing import SECTIONS, SETTINGS, evaluate_sensing, sensing_tables
 
-    trained_with = EnvParams(camera_fov_deg=90.0, own_vel_std=0.2)
+    trained_with = EnvParams(camera_fov_deg=90.0, camera_range=10.0, own_pos_std=0.5, own_pos_bias_std=1.0)
     results = evaluate_sensing({"pid": pid_controller}, trained_with, 2, 0, ("linear",))
     for section in SECTIONS:
         columns = results[section]["pid"]["linear"]["0.0"]
