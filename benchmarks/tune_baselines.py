@@ -24,6 +24,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT)]
+from uavland_jax.agents.registry import family_of  # noqa: E402
 from uavland_jax.env import PAPER_TRAJECTORIES  # noqa: E402
 from uavland_jax.evaluation.compare import compare  # noqa: E402
 from uavland_jax.evaluation.report import Table, _outcomes, write_results  # noqa: E402
@@ -109,6 +110,9 @@ def train(algo: str, flags: list[str], run_dir: Path) -> Path:
     """Trains `algo` with train.py `flags` into `run_dir`, or continues it there (complete: nothing to do)."""
     command = [sys.executable, str(ROOT / "train.py"), "--algo", algo, "--run-dir", str(run_dir), *flags]
     if latest_step(run_dir / "checkpoints") is not None:  # continues an interrupted run, or finds it complete
+        if family_of(algo) == "brax":  # Brax's own loop saves its one checkpoint at the end, and cannot resume
+            print(f"{run_dir} is complete (a Brax run)", flush=True)
+            return run_dir
         command.append("--resume")
     print("$", " ".join(command[1:]), flush=True)
     done = subprocess.run(command, capture_output=True, text=True)
