@@ -174,8 +174,7 @@ def test_a_run_saved_before_the_sensor_settings_is_the_same_experiment_as_one_wi
     args = TrainArgs.defaults("ddpg")
     meta = json.loads(json.dumps(run_meta(args, args.env.params())))
     older = json.loads(json.dumps(meta))
-    for name in ("own_pos_std", "own_vel_std", "own_pos_bias_std", "own_pos_bias_tau", "camera_fov_deg",
-                 "camera_range", "camera_angle_std"):
+    for name in ("own_pos_std", "own_vel_std", "camera_fov_deg", "camera_range", "camera_angle_std"):
         del older["args"]["env"][name]
     del older["args"]["kalman"]["hold_per_source"]
     older["args"]["seed"] = 1

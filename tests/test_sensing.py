@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from helpers import episode, run, truth
+from helpers import episode, truth
 from uavland_jax.control.kalman import KalmanConfig, kalman_correct, kalman_init, kalman_predict
 from uavland_jax.env import EnvParams, UAVLanding
 from uavland_jax.env.sensors import in_view
@@ -48,29 +48,6 @@ def test_own_state_sigmas_and_the_cameras_noise_as_stated(key):
     distance = np.linalg.norm(true[:, 6:9] - true[:, 0:3], axis=1, keepdims=True)
     np.testing.assert_allclose((relative_err[:, 0:3] / distance).std(0), 0.01, rtol=0.1)
     np.testing.assert_allclose((relative_err[:, 3:6] / distance).std(0), 0.01 * np.sqrt(2) / env.params.dt, rtol=0.1)
-
-
-def test_the_gps_bias_is_slow_and_stationary_and_cancels_in_the_cameras_relative_reading(key):
-    """Exact GPS noise and camera, so that the readings' errors are the bias alone: its std at the
-    start and 10 s on, its correlation one correlation time apart (e^-1), and none in platform - UAV."""
-    tau, std = 2.0, 1.5
-    env = UAVLanding(trajectory="linear", task="tracking", own_pos_std=0.0, own_vel_std=0.0, own_pos_bias_std=std,
-                     own_pos_bias_tau=tau, camera_fov_deg=170.0, camera_angle_std=0.0)
-    states = jax.vmap(env.reset)(jax.random.split(key, 4000))
-    steps = jax.vmap(lambda s: run(env, s, jnp.zeros((200, 2))))(states)
-    obs = np.concatenate([np.asarray(states.obs)[:, None], np.asarray(steps.obs)], axis=1)
-    true = np.concatenate([np.asarray(truth(states.pipeline_state))[:, None], np.asarray(truth(steps.pipeline_state))],
-                          axis=1)
-    bias = obs[..., 0:3] - true[..., 0:3]
-    lag = int(tau / env.params.dt)
-    np.testing.assert_allclose(bias[:, 0].std(0), std, rtol=0.1)
-    np.testing.assert_allclose(bias[:, 2 * lag].std(0), std, rtol=0.1)
-    correlation = (bias[:, lag] * bias[:, 2 * lag]).mean(0) / std**2
-    np.testing.assert_allclose(correlation, np.exp(-1.0), atol=0.06)
-    relative_err = (obs[:, 1:, 6:9] - obs[:, 1:, 0:3]) - (true[:, 1:, 6:9] - true[:, 1:, 0:3])
-    seen = np.asarray(steps.metrics["in_view"]) > 0  # (a platform out of view reads as it was)
-    assert seen.mean() > 0.5 and np.abs(relative_err[seen]).max() < 1e-3  # the bias is in both (float32 aside)
-    assert UAVLanding().reset(key).pipeline_state.gps_bias is None  # without a bias, no state for it
 
 
 def test_out_of_view_the_platform_is_held_and_the_uav_read(key):
@@ -121,8 +98,6 @@ def test_the_papers_sensor_is_the_default():
     (dict(camera_range=0.0), "camera_range must be positive"),
     (dict(camera_angle_std=float("inf")), "camera_angle_std must be finite"),
     (dict(camera_fov_deg=60.0, latency_steps=2), "needs latency_steps = 0"),
-    (dict(own_pos_bias_std=1.0), "it needs own_pos_std"),
-    (dict(own_pos_std=1.0, own_pos_bias_std=1.0, own_pos_bias_tau=0.0), "own_pos_bias_tau must be positive"),
 ])
 def test_bad_sensor_settings_say_what_is_wrong(bad, message):
     with pytest.raises(ValueError, match=message):

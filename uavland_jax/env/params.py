@@ -102,10 +102,6 @@ class EnvParams:
     # The UAV's own state, as from GPS: position and velocity sigmas of their own, per axis.
     own_pos_std: float | None = None  # m
     own_vel_std: float | None = None  # m/s
-    # A slow bias on the GPS position (first-order Gauss-Markov per axis, drawn from its stationary
-    # law at the start): its std and correlation time; 0: none. It needs own_pos_std.
-    own_pos_bias_std: float = 0.0  # m
-    own_pos_bias_tau: float = 60.0  # s
     # The platform through a downward camera that a gimbal holds level: seen inside a cone of full
     # angle camera_fov_deg below the UAV and within camera_range, relative to the UAV's own reading,
     # with noise that grows with range (camera_angle_std: pixel error over focal length); out of
@@ -204,12 +200,6 @@ class EnvParams:
         for name in ("own_pos_std", "own_vel_std"):
             std = getattr(self, name)
             require(std is None or 0 <= std < float("inf"), f"{name} must be None or finite and >= 0, got {std}")
-        require(0 <= self.own_pos_bias_std < float("inf"),
-                f"own_pos_bias_std must be finite and >= 0, got {self.own_pos_bias_std}")
-        require(0 < self.own_pos_bias_tau < float("inf"),
-                f"own_pos_bias_tau must be positive, got {self.own_pos_bias_tau}")
-        require(self.own_pos_bias_std == 0 or self.own_pos_std is not None,
-                "own_pos_bias_std is a GPS bias: it needs own_pos_std (the GPS's noise)")
         fov = self.camera_fov_deg
         require(fov is None or 0 < fov < 180, f"camera_fov_deg must be None or in (0, 180), got {fov}")
         require(0 < self.camera_range < float("inf"), f"camera_range must be positive, got {self.camera_range}")

@@ -34,7 +34,6 @@ def noisy_values(params: EnvParams) -> np.ndarray:
     own = {"pos": paper and params.noise_on_uav, "vel": paper and params.noise_on_uav}
     for kind, std in (("pos", params.own_pos_std), ("vel", params.own_vel_std)):
         own[kind] = own[kind] if std is None else std > 0
-    own["pos"] = own["pos"] or params.own_pos_bias_std > 0
     platform = {kind: paper for kind in own}
     if params.camera_fov_deg is not None:
         platform = {kind: own[kind] or params.camera_angle_std > 0 for kind in own}
@@ -75,23 +74,14 @@ def camera_relative(true_obs, gauss, params: EnvParams):
     return rel + std * gauss
 
 
-def gps_bias_step(bias, gauss, params: EnvParams):
-    """One step of the GPS position's slow bias: first-order Gauss-Markov per axis, correlation
-    time own_pos_bias_tau, stationary std own_pos_bias_std."""
-    keep = np.exp(-params.dt / params.own_pos_bias_tau)
-    return keep * bias + params.own_pos_bias_std * np.sqrt(1.0 - keep**2) * gauss
-
-
-def noisy_reading(true_obs, gauss, noise_std, params: EnvParams, gps_bias=None):
+def noisy_reading(true_obs, gauss, noise_std, params: EnvParams):
     """The sensor's reading: the truth plus noise_std times standard normal draws (the paper's), or
-    per source: the UAV's own values with own_pos_std (plus `gps_bias`) and own_vel_std, the
-    platform's from the camera."""
+    per source: the UAV's own values with own_pos_std and own_vel_std, the platform's from the camera."""
     reading = true_obs + noise_std * noise_mask(params) * gauss
     if not params.per_source_sensing:
         return reading
     if params.own_pos_std is not None:
-        bias = 0.0 if gps_bias is None else gps_bias
-        reading = reading.at[0:3].set(true_obs[0:3] + bias + params.own_pos_std * gauss[0:3])
+        reading = reading.at[0:3].set(true_obs[0:3] + params.own_pos_std * gauss[0:3])
     if params.own_vel_std is not None:
         reading = reading.at[3:6].set(true_obs[3:6] + params.own_vel_std * gauss[3:6])
     if params.camera_fov_deg is not None:  # the same draws, so the stream is the paper model's
@@ -99,11 +89,11 @@ def noisy_reading(true_obs, gauss, noise_std, params: EnvParams, gps_bias=None):
     return reading
 
 
-def sense(queue, held, true_obs, gauss, noise_std, hold, params: EnvParams, gps_bias=None):
+def sense(queue, held, true_obs, gauss, noise_std, hold, params: EnvParams):
     """One observation. `queue` holds the latency_steps noisy readings not yet released (shape
     (max(latency_steps, 1), 12), unused without latency); `held` is the previous observation,
     repeated where `hold` is true (one flag for all 12, or one per value). Returns (queue, obs)."""
-    reading = noisy_reading(true_obs, gauss, noise_std, params, gps_bias)
+    reading = noisy_reading(true_obs, gauss, noise_std, params)
     if params.latency_steps:
         released = queue[0]
         queue = jnp.concatenate([queue[1:], reading[None]], axis=0)

@@ -43,7 +43,6 @@ from uavland_jax.env.reward import crashed, horizontal_dist, landed, tracking_re
 from uavland_jax.env.sensors import (
     OBS_SIZE,
     PLATFORM_VALUES,
-    gps_bias_step,
     in_view,
     in_window,
     noisy_reading,
@@ -58,12 +57,10 @@ with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional GPU backend
 
 _RESET_COUNTER = 0xFFFFFFFF  # step counters never reach it, so reset draws are their own stream
 _VEHICLE_COUNTER = 0xFFFFFFFE  # a randomised vehicle's draws: a stream of their own, the others unchanged
-_GPS_BIAS_COUNTER = 0xFFFFFFFD  # the GPS bias's first value: a stream of its own, like the vehicle's
 # A step's draws: observation noise, the trajectory's, dropout, then the gusts' (drawn only in a
 # windy env; a draw's value does not depend on how many follow it).
 _DROPOUT = OBS_SIZE + STEP_RANDOMS
 _GUSTS = _DROPOUT + 1
-_GPS_BIAS = _GUSTS + 2  # the GPS bias's step draws (drawn only with a bias), after the gusts' two
 # A reset's draws: 4 for the episode mix, 2 for the spawn point, the trajectory's, 2 for the UAV
 # offset, the task's, then the wind's speed and direction and the gusts' start.
 _RESET_RANDOMS = 4 + 2 + INIT_RANDOMS + 2 + 1
@@ -101,7 +98,6 @@ class SimState:
     tilt: jax.Array  # (2,) rad, the attitude plant's tilt vector (0 for the point mass)
     commands: jax.Array  # (max(command_delay, 1), 3) m/s, commands not yet applied (unused without delay)
     body: vehicles.Body | None = None  # a crazyflow drone's attitude, rates, thrust, controller (else None)
-    gps_bias: jax.Array | None = None  # (3,) m, the GPS position's slow bias (None without one)
 
 
 class UAVLanding(Env):
@@ -177,15 +173,11 @@ class UAVLanding(Env):
             view = in_view(uav_pos, plat_pos, p)
             hold = hold | (~view & PLATFORM_VALUES)
         truth = true_observation(uav_pos, uav_vel, plat_pos, plat_vel)
-        gps_bias = sim.gps_bias
-        if p.own_pos_bias_std > 0:
-            gps_bias = gps_bias_step(gps_bias, random.normal(random.uniforms(sim.seed, step, 3, start=_GPS_BIAS)), p)
-        queue, obs = sense(sim.queue, state.obs, truth, random.normal(u[:OBS_SIZE]), ep.noise_std, hold, p, gps_bias)
+        queue, obs = sense(sim.queue, state.obs, truth, random.normal(u[:OBS_SIZE]), ep.noise_std, hold, p)
 
         sim = sim.replace(
             uav_pos=uav_pos, uav_vel=uav_vel, plat_pos=plat_pos, plat_vel=plat_vel,
             traj_aux=traj_aux, step=step, queue=queue, gust=gust, tilt=tilt, commands=commands, body=body,
-            gps_bias=gps_bias,
         )
         dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
         success = landed(height, dist, p) & (ep.task == LANDING)
@@ -241,10 +233,7 @@ class UAVLanding(Env):
 
         truth = true_observation(uav_pos, uav_vel, plat_pos, plat_vel)
         gauss = random.normal(random.uniforms(seed, 0, OBS_SIZE))
-        gps_bias = None
-        if p.own_pos_bias_std > 0:  # from its stationary law
-            gps_bias = p.own_pos_bias_std * random.normal(random.uniforms(seed, _GPS_BIAS_COUNTER, 3))
-        reading = noisy_reading(truth, gauss, episode.noise_std, p, gps_bias)
+        reading = noisy_reading(truth, gauss, episode.noise_std, p)
         # The sensor's past readings; one row even without latency, since checkpoints cannot hold empty arrays.
         queue = jnp.broadcast_to(reading, (max(p.latency_steps, 1), OBS_SIZE))
         sim = SimState(
@@ -253,7 +242,7 @@ class UAVLanding(Env):
             # The gusts start from their stationary law (drawn only in a windy env, like the step's).
             gust=episode.gust_std * random.normal(u[n + 2 :]) if p.windy else jnp.zeros(2, jnp.float32),
             tilt=jnp.zeros(2, jnp.float32), commands=jnp.zeros((max(p.command_delay, 1), 3), jnp.float32),
-            body=vehicles.initial_body(uav_pos, self.vehicle) if p.crazyflow else None, gps_bias=gps_bias,
+            body=vehicles.initial_body(uav_pos, self.vehicle) if p.crazyflow else None,
         )
         dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
         zero = jnp.zeros((), jnp.float32)

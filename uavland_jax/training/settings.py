@@ -68,10 +68,6 @@ class EnvMix:
     """the UAV's own position sigma (m, as from GPS; docs/sensing.md); None: the sensor noise sigma above"""
     own_vel_std: float | None = None
     """the UAV's own velocity sigma (m/s, as from GPS); None: the sensor noise sigma above"""
-    own_pos_bias_std: float = EnvParams.own_pos_bias_std
-    """a slow bias on the GPS position (m per axis, its std; needs --own-pos-std)"""
-    own_pos_bias_tau: float = EnvParams.own_pos_bias_tau
-    """the GPS bias's correlation time (s)"""
     camera_fov_deg: float | None = None
     """the platform seen by a level downward camera of this full cone angle (degrees), its readings held out of view
     (pair it with --hold-per-source); None: no camera, the platform read with the sensor noise sigma"""
@@ -94,7 +90,6 @@ class EnvMix:
                          gust_intensity=self.gust_intensity, plant=self.plant, command_delay=self.command_delay,
                          vehicle_spread=self.vehicle_spread, dynamics_hz=self.dynamics_hz,
                          own_pos_std=self.own_pos_std, own_vel_std=self.own_vel_std,
-                         own_pos_bias_std=self.own_pos_bias_std, own_pos_bias_tau=self.own_pos_bias_tau,
                          camera_fov_deg=self.camera_fov_deg, camera_range=self.camera_range,
                          camera_angle_std=self.camera_angle_std)
 
