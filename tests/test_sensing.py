@@ -131,7 +131,7 @@ def test_the_sensing_sections_have_a_cell_for_every_setting(tmp_path):
     from uavland_jax.evaluation import plots
     from uavland_jax.evaluation.sensing import SECTIONS, SETTINGS, evaluate_sensing, sensing_tables
 
-    trained_with = EnvParams(camera_fov_deg=90.0, camera_range=10.0, own_pos_std=0.5, own_pos_bias_std=1.0)
+    trained_with = EnvParams(camera_fov_deg=90.0, camera_range=10.0, own_pos_std=0.5)
     results = evaluate_sensing({"pid": pid_controller}, trained_with, 2, 0, ("linear",))
     for section in SECTIONS:
         columns = results[section]["pid"]["linear"]["0.0"]
@@ -142,3 +142,19 @@ def test_the_sensing_sections_have_a_cell_for_every_setting(tmp_path):
     assert [t.name for t in tables] == list(SECTIONS) and all(len(t.rows) == 1 for t in tables)
     plots.sensing_curves(results, tmp_path)
     assert (tmp_path / "sensing.png").stat().st_size > 0
+
+
+def test_the_env_state_keeps_the_fields_saved_runs_hold(key):
+    """Every checkpoint holds env states, and orbax restores only into the tree it saved: a state
+    field added even as None by default stops every saved run from loading. A change to these
+    fields must raise training.settings.RUN_FORMAT (runs of the old format then say so)."""
+    from uavland_jax.training.settings import RUN_FORMAT
+
+    sim = UAVLanding().reset(key).pipeline_state
+    paths, _ = jax.tree_util.tree_flatten_with_path(sim, is_leaf=lambda x: x is None)
+    episode = [f".episode.{f}" for f in ("trajectory", "noise_std", "window_len", "window_start", "task", "wind",
+                                         "gust_std", "gust_tau", "vehicle")]
+    assert [jax.tree_util.keystr(p) for p, _ in paths] == [
+        ".uav_pos", ".uav_vel", ".plat_pos", ".plat_vel", ".traj_aux", *episode, ".seed", ".step", ".queue", ".gust",
+        ".tilt", ".commands", ".body"]
+    assert RUN_FORMAT == 5

@@ -23,8 +23,8 @@ from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summa
 from uavland_jax.evaluation.report import SUCCESS, Table, _outcomes
 
 # Every sensor field set, so that a run trained with sensors of its own is flown on these alone.
-PAPER = dict(own_pos_std=None, own_vel_std=None, own_pos_bias_std=0.0, camera_fov_deg=None)
-NOMINAL = dict(own_pos_std=1.0, own_vel_std=0.1, own_pos_bias_std=0.0, camera_fov_deg=60.0,
+PAPER = dict(own_pos_std=None, own_vel_std=None, camera_fov_deg=None)
+NOMINAL = dict(own_pos_std=1.0, own_vel_std=0.1, camera_fov_deg=60.0,
                camera_range=EnvParams.camera_range, camera_angle_std=0.003)
 SETTINGS = {  # label -> (EnvParams fields, wind speed m/s)
     "the paper's sensor": (PAPER, 0.0),
