@@ -122,11 +122,11 @@ def _policies(directory: Path, step: int, meta: dict, args: TrainArgs, agents, w
     evaluation = dataclasses.replace(args, devices=1)  # no training mesh
     trainer, state = restore_training(directory, step, evaluation)
     batched = state.best.params if which == "best" else trainer.policy_params(state)
+    program = experiment(meta)  # every agent of a run, and of every run of the experiment, is one program
     policies = []
     for agent in agents:
         params = jax.tree.map(lambda x: x[agent], batched)
-        # Every agent of a run, and of every run of the experiment, is one program with its own weights.
-        controller = WithParams(trainer.controller, params, program=experiment(meta))
+        controller = WithParams(trainer.controller, params, program=program)
         policies.append(SavedPolicy(args.algo, controller, dataclasses.asdict(args.agent_config), trainer.env.params,
                                     directory.parent, meta, params, trainer.policy))
     return policies
