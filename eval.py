@@ -117,7 +117,7 @@ def compare_runs(args: EvalArgs, runs: list[list], mesh) -> int:
         name = agents[0].algo if agents[0].algo not in rows else f"{agents[0].algo} ({folders[0]})"
         rows[name] = [name] if len(agents) == 1 else [f"{name} seed {i}" for i in range(len(agents))]
         controllers.update(zip(rows[name], (a.controller for a in agents)))
-        times = [training_seconds(a.run_dir) for a in {a.run_dir: a for a in agents}.values()]
+        times = [training_seconds(run_dir) for run_dir in dict.fromkeys(a.run_dir for a in agents)]  # a run once
         seconds[name] = None if None in times else sum(times)
     for name, controller in classical(args).items():
         controllers[name], rows[name] = controller, [name]
