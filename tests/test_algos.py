@@ -39,7 +39,8 @@ def test_actor_vertical_maps_both_ways_and_zero_hovers():
     assert float(policy.command(jnp.array([0.0, 0.0, -1.0]), belief, LANDING)[2]) == pytest.approx(low)
     assert float(policy.command(jnp.array([0.0, 0.0, 1.0]), belief, LANDING)[2]) == pytest.approx(high)
     for a in ([0.2, -0.4, -0.7], [0.0, 0.5, 0.3]):
-        np.testing.assert_allclose(policy.executed_action(policy.command(jnp.array(a), belief, LANDING)), a, atol=1e-6)
+        np.testing.assert_allclose(policy.executed_action(policy.command(jnp.array(a), belief, LANDING), belief), a,
+                                   atol=1e-6)
 
 
 def test_fixed_vertical_descends_only_when_aligned():
@@ -81,11 +82,29 @@ def test_reward_scale_multiplies_what_both_families_learn_from():
     for algo in ("ddpg-3d", "dqn-multi"):
         unscaled = dataclasses.replace(registry.default_config(algo), reward_scale=1.0)
         scaled = dataclasses.replace(unscaled, reward_scale=0.01)
-        (r1, d1), (r2, d2) = (registry.make_agent(algo, params, c, total_steps=1000).reward(stepped)
+        (r1, d1), (r2, d2) = (registry.make_agent(algo, params, c, total_steps=1000).reward(stepped, None, None)
                               for c in (unscaled, scaled))
         assert np.all(np.asarray(r1) != 0), algo
         np.testing.assert_allclose(r2, 0.01 * np.asarray(r1), rtol=1e-6)
         np.testing.assert_array_equal(d1, d2)
+
+
+def test_the_smoothness_term_charges_the_step_of_the_horizontal_command():
+    params = EnvParams(action_dims=3)
+    env = UAVLanding(params)
+    keys = jax.random.split(jax.random.key(0), 2)
+    stepped = jax.vmap(lambda k: env.step(env.reset(k), jnp.zeros(3)))(keys)
+    config = dataclasses.replace(registry.default_config("ddpg"), command_history=1, command_smoothing=0.1)
+    plain, smooth = (registry.make_agent("ddpg", params, dataclasses.replace(config, smoothness=s), total_steps=1000)
+                     for s in (0.0, 0.5))
+    belief = jax.vmap(smooth.policy.perceive_first)(stepped.obs)
+    belief = belief.replace(commands=jnp.array([[[1.0, 2.0]], [[0.0, 0.0]]]))  # the last commands sent
+    command = jnp.array([[2.0, 0.0, -1.0], [0.0, 0.0, 3.0]])  # a step of (1, -2) m/s, and none (vz is free)
+    (r0, _), (r1, _) = (agent.reward(stepped, command, belief) for agent in (plain, smooth))
+    np.testing.assert_allclose(np.asarray(r0) - np.asarray(r1), [0.5 * 5.0, 0.0], rtol=1e-6)
+    with pytest.raises(ValueError, match="needs command_history >= 1"):
+        registry.make_agent("ddpg", params, dataclasses.replace(registry.default_config("ddpg"), smoothness=0.5),
+                            total_steps=1000)
 
 
 def test_td3_target_takes_the_smaller_critic():

@@ -122,17 +122,23 @@ OTHER_WORLDS = {"attitude": dict(WIND, plant="attitude", tilt_max_deg=20.0, atti
 
 
 @pytest.mark.parametrize("world", list(OTHER_WORLDS))
-@pytest.mark.parametrize("name", ["pid", "pid-kf", "hybrid", "hybrid, disturbance estimate"])
+@pytest.mark.parametrize("name", ["pid", "pid-kf", "hybrid", "hybrid, disturbance estimate", "hybrid, vehicle-robust"])
 def test_commands_do_not_depend_on_the_wind_or_the_vehicle(name, world, readings):
     """A controller built for a windy env with another vehicle (ours, or crazyflow's when the extra
     is installed) gives bit-identical commands on the same readings (its filter models the point
-    mass; the disturbance it estimates from readings)."""
+    mass; the disturbance it estimates from readings; its command history is its own)."""
     if OTHER_WORLDS[world]["plant"] != "attitude":
         pytest.importorskip("crazyflow")
     actor = lambda x: jnp.tanh(x[:2] - 0.3 * x[3:5])  # noqa: E731  (any fixed function of the input)
-    kalman = KalmanConfig(disturbance_std=0.3) if "disturbance" in name else KalmanConfig()
+    kalman, recall = KalmanConfig(), {}
+    if "disturbance" in name:
+        kalman = KalmanConfig(disturbance_std=0.3)
+    if "robust" in name:  # what a policy for slow and delayed vehicles adds (docs/vehicles.md)
+        kalman, recall = KalmanConfig(disturbance_std=1.0, noise_from="deck"), dict(command_history=2,
+                                                                                   command_smoothing=0.1)
+        actor = lambda x: jnp.tanh(x[:2] - 0.3 * x[3:5] + 0.5 * x[8:10])  # noqa: E731  (reads its last command)
     make = {"pid": pid_controller, "pid-kf": lambda env: pid_kf_controller(env, kalman)}.get(
-        name, lambda env: hybrid_controller(env, HybridStrategy(env.params, kalman=kalman), actor))
+        name, lambda env: hybrid_controller(env, HybridStrategy(env.params, kalman=kalman, **recall), actor))
 
     def commands(env):
         controller = make(env)

@@ -165,7 +165,7 @@ def make_agent(config: DQNConfig, env_params: EnvParams, kalman: KalmanConfig = 
         action = jax.vmap(actions.action)(indices, actor_in)
         return jax.vmap(policy.command)(action, belief, task), indices.astype(jnp.float32)
 
-    def reward(stepped):
+    def reward(stepped, command, belief):
         """(Eq. 3, landing reward) and their discounts (a crash ends both; a landing the second)."""
         crash, landing = stepped.metrics["crash"], stepped.metrics["success"]
         shaped = c.landing_reward(stepped, env_params)

@@ -41,7 +41,7 @@ class Agent(NamedTuple):
     explore: Callable  # (state, actor inputs, beliefs, tasks, env_steps, key) -> (commands, stored actions)
     greedy: Callable  # (policy params, one actor input) -> the action the policy flies, no exploration
     policy_params: Callable  # state -> the parameters `greedy` takes (kept by keep-best, evaluated)
-    reward: Callable  # stepped env states -> (rewards, discounts) the agent learns from
+    reward: Callable  # (stepped env states, commands flown, beliefs they were flown from) -> (rewards, discounts)
     update: Callable  # (state, minibatch of Transitions, key) -> (state, {loss name: scalar})
     loss_names: tuple[str, ...]  # the keys `update` reports
     stored_action_size: int  # width of the actions the replay buffer keeps
@@ -175,7 +175,7 @@ class OffPolicyTrainer:
         next_critic_in = self._critic_inputs(stepped, next_actor_in)
 
         ended = stepped.done > 0
-        reward, discount = self.agent.reward(stepped)
+        reward, discount = self.agent.reward(stepped, command, belief)
         transition = Transition(actor_in, critic_in, action, reward, discount, next_actor_in, next_critic_in)
 
         # Auto-reset from a fresh seed (Brax's AutoResetWrapper would replay the same episode).

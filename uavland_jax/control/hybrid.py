@@ -20,6 +20,8 @@ from typing import Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
+from flax import struct
 
 from uavland_jax.control.base import Controller
 from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step
@@ -34,6 +36,14 @@ FIXED_DESCENT = 1.0  # m/s, the "fixed" vertical's descent while aligned (within
 INPUT_SCALE = 5.0  # m and m/s: typical relative distances and speeds, to keep network inputs near 1
 
 
+@struct.dataclass
+class Recalling:
+    """The belief of a strategy whose actor sees its own recent commands: the filter's, and those."""
+
+    filter: KalmanState
+    commands: jax.Array  # (command_history, 2) m/s, the last horizontal commands sent, newest first
+
+
 @dataclasses.dataclass(frozen=True)
 class HybridStrategy:
     """Everything of the hybrid strategy but the actor: how the actor and the landing rules perceive
@@ -44,8 +54,18 @@ class HybridStrategy:
     kalman: KalmanConfig = KalmanConfig()
     vertical_priority: bool = True  # keep the vertical command flyable within the accel bound
     vertical: str = "rules"
+    # The actor also sees its last k horizontal commands: what a slow or delayed vehicle still acts on.
+    command_history: int = 0
+    # s: the horizontal command follows the actor's through a first-order low-pass of this time
+    # constant (0: off), so that a vehicle is not asked to jump; it needs command_history >= 1.
+    command_smoothing: float = 0.0
 
     def __post_init__(self):
+        if self.command_history < 0:
+            raise ValueError(f"command_history must be >= 0, got {self.command_history}")
+        if self.command_smoothing < 0 or (self.command_smoothing > 0 and self.command_history < 1):
+            raise ValueError("command_smoothing must be >= 0 and needs command_history >= 1 (the actor must see "
+                             f"the command it smooths), got {self.command_smoothing} with {self.command_history}")
         if self.filter not in FILTERS:
             raise ValueError(f"filter must be one of {FILTERS}, got {self.filter!r}")
         if self.vertical not in VERTICALS:
@@ -58,33 +78,56 @@ class HybridStrategy:
 
     @property
     def actor_input_size(self) -> int:
-        return 8 if self.filter == "kalman" else 12
+        return (8 if self.filter == "kalman" else 12) + 2 * self.command_history
 
-    def perceive_first(self, obs) -> KalmanState:
+    def perceive_first(self, obs):
+        """The belief from the first reading: a KalmanState, or a Recalling with command_history."""
         belief = kalman_init(obs, self.params, self.kalman)
-        return belief.replace(mean=obs) if self.filter == "none" else belief
+        belief = belief.replace(mean=obs) if self.filter == "none" else belief
+        if self.command_history:
+            return Recalling(belief, jnp.zeros((self.command_history, 2), jnp.float32))
+        return belief
 
-    def perceive(self, belief: KalmanState, command, obs) -> KalmanState:
+    def perceive(self, belief, command, obs):
         """The belief after `command` was flown and `obs` came back."""
+        estimate = self.estimate(belief)
         if self.filter == "none":
-            return belief.replace(mean=obs, last_obs=obs)
-        return kalman_step(belief, command, obs, self.params, self.kalman)
+            estimate = estimate.replace(mean=obs, last_obs=obs)
+        else:
+            estimate = kalman_step(estimate, command, obs, self.params, self.kalman)
+        if self.command_history:
+            return Recalling(estimate, jnp.concatenate([command[None, :2], belief.commands[:-1]]))
+        return estimate
 
-    def actor_input(self, belief: KalmanState) -> jax.Array:
-        m = belief.mean
+    def estimate(self, belief) -> KalmanState:
+        """The filter's part of a belief."""
+        return belief.filter if self.command_history else belief
+
+    def actor_input(self, belief) -> jax.Array:
+        m = self.estimate(belief).mean
         if self.filter == "none":  # the paper's 12 observed values, scaled to about [-1, 1]
             half_x, half_y = self.params.half_arena
             scale = jnp.array([half_x, half_y, self.params.start_altitude] + [INPUT_SCALE] * 3
                               + [half_x, half_y, self.params.start_altitude] + [INPUT_SCALE] * 3, jnp.float32)
-            return m / scale
-        # The estimate alone: given the filter's uncertainty too, the actor learned to hang back
-        # from a platform it could not see (docs/modelling.md).
-        return jnp.concatenate([m[6:8] - m[0:2], m[2:3] - m[8:9], m[3:6], m[9:11]]) / INPUT_SCALE
+            seen = m / scale
+        else:  # The estimate alone: given the filter's uncertainty too, the actor learned to hang back
+            # from a platform it could not see (docs/modelling.md).
+            seen = jnp.concatenate([m[6:8] - m[0:2], m[2:3] - m[8:9], m[3:6], m[9:11]]) / INPUT_SCALE
+        if self.command_history:
+            return jnp.concatenate([seen, belief.commands.reshape(-1) / INPUT_SCALE])
+        return seen
 
-    def command(self, action, belief: KalmanState, task) -> jax.Array:
+    @property
+    def smoothing_gain(self) -> float:
+        """The share of the step from the last horizontal command to the actor's that one step takes."""
+        return 1.0 if self.command_smoothing == 0 else float(1.0 - np.exp(-self.params.dt / self.command_smoothing))
+
+    def command(self, action, belief, task) -> jax.Array:
         """Velocity command (m/s, our frame): actor's (vx, vy) in [-1, 1], vz from `vertical`,
         or 0 in a tracking episode (`task`: params.TASKS's index; altitude held)."""
         p = self.params
+        last = belief.commands[0] if self.command_smoothing else None
+        belief = self.estimate(belief)
         action = jnp.clip(jnp.nan_to_num(action), -1.0, 1.0)
         height, dist = observed_height_dist(belief.mean)
         if self.vertical == "actor":
@@ -98,6 +141,8 @@ class HybridStrategy:
         vxy = action[:2] * p.uav_vxy_max
         if self.kalman.disturbance_std is not None and self.filter == "kalman":
             vxy = vxy - belief.disturbance / lag_gain(p)  # cancels the estimated push (kalman.py)
+        if last is not None:
+            vxy = last + self.smoothing_gain * (vxy - last)
         if self.vertical_priority:
             vxy = self._leave_room_for_vz(vxy, vz, belief.mean[3:6])
         return jnp.concatenate([vxy, vz[None]])
@@ -115,10 +160,15 @@ class HybridStrategy:
         accel_xy = accel_xy * jnp.minimum(1.0, room / jnp.maximum(norm, 1e-9))
         return velocity[:2] + accel_xy / gain
 
-    def executed_action(self, command) -> jax.Array:
-        """The actor's action in [-1, 1] that `command` flies (what the replay buffer stores)."""
+    def executed_action(self, command, belief) -> jax.Array:
+        """The actor's action in [-1, 1] that `command` flies from `belief` (what the replay buffer
+        stores; with smoothing, the action whose smoothed step is `command`)."""
         p = self.params
-        action = command[:2] / p.uav_vxy_max
+        vxy = command[:2]
+        if self.command_smoothing:
+            last = belief.commands[0]
+            vxy = last + (vxy - last) / self.smoothing_gain
+        action = vxy / p.uav_vxy_max
         if self.vertical == "actor":
             action = jnp.concatenate([action, vz_to_actor(command[2], p)[None]])
         return jnp.clip(action, -1.0, 1.0)

@@ -9,7 +9,10 @@ the episode, estimates sigma^2. It uses the channels whose prediction is nearly 
 the subtracted variance is small beside sigma^2 and the estimate does not feed on itself: the
 UAV's height and velocity (known at the start, then following its own commands) and the
 platform's height and vertical speed (a ground vehicle). The UAV's horizontal position (its
-start is not known) and the platform's horizontal channels (its manoeuvres) are left out.
+start is not known) and the platform's horizontal channels (its manoeuvres) are left out. On a
+vehicle the model does not fit, the UAV's channels read the mismatch as noise (0.76 m at sigma 0
+on the attitude plant with a delay): KalmanConfig.noise_from="deck" takes the platform's height and
+vertical speed alone, whose truth the known deck fixes whatever the UAV flies.
 
 The UAV's mean prediction is its own motion model driven by the known command
 (`env.dynamics.uav_step`: lag, acceleration bound, limits) and its covariance uses the lag's
@@ -46,6 +49,13 @@ POSITION_INDEX = np.array([0, 1, 2, 6, 7, 8])
 VELOCITY_INDEX = np.array([3, 4, 5, 9, 10, 11])
 
 
+# The channels whose innovations estimate the noise, per filter (UAV x, y, z, platform x, y, z), as
+# (positions, velocities) weights: "model", the positions of the UAV's and the platform's z and the
+# velocities of the UAV's three and the platform's z; "deck", the platform's z position and velocity.
+NOISE_CHANNELS = {"model": (np.array([0, 0, 1, 0, 0, 1], np.float32), np.array([1, 1, 1, 0, 0, 1], np.float32)),
+                  "deck": (np.array([0, 0, 0, 0, 0, 1], np.float32), np.array([0, 0, 0, 0, 0, 1], np.float32))}
+
+
 @dataclasses.dataclass(frozen=True)
 class KalmanConfig:
     """The filter's process noise, its sigma estimator (prior, inflation, floor) and the task facts it uses."""
@@ -66,12 +76,16 @@ class KalmanConfig:
     # A source (the UAV's 6 values, the platform's 6) is held when its own values repeat, not only
     # all 12 at once: for a camera that loses the platform while GPS keeps coming.
     hold_per_source: bool = False
+    # Which innovations estimate the noise (NOISE_CHANNELS): "model", the channels the filter predicts
+    # nearly exactly on the point mass; "deck", the platform's height and vertical speed alone, whose
+    # truth the known deck fixes on any vehicle (a vehicle the model does not fit reads as noise in "model").
+    noise_from: str = "model"
+
+    def __post_init__(self):
+        if self.noise_from not in NOISE_CHANNELS:
+            raise ValueError(f"noise_from must be one of {tuple(NOISE_CHANNELS)}, got {self.noise_from!r}")
 
 
-# The channels whose innovations estimate the noise, per filter (UAV x, y, z, platform x, y, z):
-# positions of the UAV's and the platform's z, velocities of the UAV's three and the platform's z.
-NOISE_POSITIONS = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 1.0], np.float32)
-NOISE_VELOCITIES = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 1.0], np.float32)
 
 
 @struct.dataclass
@@ -186,7 +200,8 @@ def kalman_correct(state: KalmanState, obs, params: EnvParams, config: KalmanCon
     new_d = -k21 * b + (1 - k22) * d
     # Noise samples of the trusted, noisy channels, with the prediction's own variance taken out.
     noisy = noise_mask(params)[POSITION_INDEX]
-    w_pos, w_vel = NOISE_POSITIONS * noisy, NOISE_VELOCITIES * noisy
+    positions, velocities = NOISE_CHANNELS[config.noise_from]
+    w_pos, w_vel = positions * noisy, velocities * noisy
     samples = w_pos * (innov_p**2 - a) + w_vel * (innov_v**2 - d)
     corrected = KalmanState(mean=mean, cov=jnp.stack([new_a, new_b, new_d], axis=-1), last_obs=obs,
                             noise_sum=state.noise_sum + samples.sum(),

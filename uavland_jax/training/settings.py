@@ -17,7 +17,7 @@ from uavland_jax.agents.ddpg.agent import DDPGConfig
 from uavland_jax.agents.dqn import DQNConfig
 from uavland_jax.agents.off_policy import OffPolicyTrainer, ReplayConfig
 from uavland_jax.checks import require
-from uavland_jax.control.kalman import KalmanConfig
+from uavland_jax.control.kalman import NOISE_CHANNELS, KalmanConfig
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, UAVLanding
 from uavland_jax.env.params import PLANTS
 from uavland_jax.env.trajectories import load_trajectory_module, trajectory_module_name
@@ -108,10 +108,14 @@ class FilterSettings:
     hold_per_source: bool = False
     """the filter judges the UAV's and the platform's readings held apart (a camera that loses the platform while
     GPS keeps coming: --camera-fov-deg)"""
+    noise_from: Literal[tuple(NOISE_CHANNELS)] = KalmanConfig.noise_from
+    """which innovations estimate the sensor noise: model (the channels the point-mass model predicts nearly exactly)
+    or deck (the platform's height and vertical speed alone, fixed by its known deck: a vehicle the model does not
+    fit is not read as noise; docs/vehicles.md)"""
 
     def config(self) -> KalmanConfig:
         kalman = KalmanConfig(noise_inflation=self.noise_inflation, disturbance_std=self.disturbance_std,
-                              hold_per_source=self.hold_per_source)
+                              hold_per_source=self.hold_per_source, noise_from=self.noise_from)
         return kalman if self.filter_priors else dataclasses.replace(kalman, known_start=False, platform_top=None)
 
     def validate(self) -> None:

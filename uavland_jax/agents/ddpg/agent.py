@@ -69,6 +69,14 @@ class DDPGConfig(RewardSettings):
     """TD3: std of the clipped noise on the target action (policy smoothing)"""
     target_noise_clip: float = 0.5
     """TD3: the clip of that noise"""
+    command_history: int = 0
+    """the actor also sees its last k horizontal commands: what a slow or delayed vehicle still acts on"""
+    command_smoothing: float = 0.0
+    """s: the horizontal command follows the actor's through a first-order low-pass of this time constant (0: off;
+    needs command_history >= 1)"""
+    smoothness: float = 0.0
+    """the learning reward loses this times the squared step-to-step change of the horizontal command ((m/s)^2 a
+    step; needs command_history >= 1: the critic sees the last command in the actor's input)"""
     guide: bool = False
     """the "actor" vertical's curriculum: a share of the exploring envs, falling linearly from all
     to none over the exploration's decay, fly Table 2's vz instead of the actor's"""
@@ -84,6 +92,9 @@ class DDPGConfig(RewardSettings):
         require(not self.guide or self.vertical == "actor", "guide is a curriculum for the actor's vz: it needs"
                 " vertical 'actor'")
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
+        require(self.smoothness >= 0 and (self.smoothness == 0 or self.command_history >= 1),
+                f"smoothness must be >= 0 and needs command_history >= 1 (the critic must see the last command), "
+                f"got {self.smoothness} with {self.command_history}")
         require(0 < self.actor_lr <= MAX_LR and 0 < self.critic_lr <= MAX_LR,
                 f"learning rates must be in (0, {MAX_LR:g}], got {self.actor_lr:g} and {self.critic_lr:g}")
         require(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
@@ -114,7 +125,8 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
     config.validate()
     c = config
     policy = HybridStrategy(env_params, filter=c.filter, kalman=kalman, vertical_priority=c.vertical_priority,
-                          vertical=c.vertical)
+                          vertical=c.vertical, command_history=c.command_history,
+                          command_smoothing=c.command_smoothing)
     actor, critic = Actor(hidden=c.hidden, action_size=policy.action_size), Critic(hidden=c.hidden)
     actor_opt, critic_opt = optax.adam(c.actor_lr), optax.adam(c.critic_lr)
     critic_size = critic_input_size(policy, c.asymmetric)
@@ -145,9 +157,9 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
             share = decaying(env_steps, 1.0, 0.0, c.explore_decay_steps)
             guided = jnp.mod(jnp.arange(action.shape[0]) * GOLDEN, 1.0) < share
             command = jnp.where(guided[:, None], jax.vmap(table2.command)(action, belief, task), command)
-        return command, jax.vmap(policy.executed_action)(command)
+        return command, jax.vmap(policy.executed_action)(command, belief)
 
-    def reward(stepped):
+    def reward(stepped, command, belief):
         # The time limit never stops bootstrapping; a crash ends all future reward; a landing may
         # count as continued tracking (the actor flies only the horizontal).
         crash, landing = stepped.metrics["crash"], stepped.metrics["success"]
@@ -156,6 +168,8 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
             r = stepped.reward
         else:
             r = c.landing_reward(stepped, env_params)
+        if c.smoothness:  # what the vehicle is asked to jump
+            r = r - c.smoothness * jnp.sum((command[:, :2] - belief.commands[:, 0]) ** 2, axis=-1)
         return c.reward_scale * r, 1.0 - terminal
 
     def update(state: DDPGState, batch, key):
