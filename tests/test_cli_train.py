@@ -16,6 +16,7 @@ from helpers import damage, newest
 from scripts import error_line, eval_script, exits, export_script, run, train_script
 from uavland_jax.agents import brax_peers
 from uavland_jax.agents.critic_state import critic_input_size
+from uavland_jax.deploy import numpy_controller
 from uavland_jax.env import PAPER_TRAJECTORIES, trajectories
 from uavland_jax.training import build, fit, run_dir_saver
 from uavland_jax.training.checkpoint import latest_step, steps
@@ -186,7 +187,8 @@ def test_a_run_saved_before_the_sensor_settings_is_the_same_experiment_as_one_wi
 @pytest.mark.nightly
 def test_windy_run_on_the_attitude_plant_trains_and_evaluates_under_disturbances(tmp_path, capsys):
     """The wind and vehicle flags reach the run; its critic sees the air's velocity, its filter
-    estimates the push; the disturbance tables and figure come out whole; export.py refuses it."""
+    estimates the push; the disturbance tables and figure come out whole; export.py writes its
+    controller with the estimate."""
     from uavland_jax.evaluation import plots
     from uavland_jax.evaluation.disturbances import PLANTS, WIND_SPEEDS, disturbance_tables, evaluate_disturbances
 
@@ -205,11 +207,8 @@ def test_windy_run_on_the_attitude_plant_trains_and_evaluates_under_disturbances
     assert len(wind_table.rows) == 2 and len(wind_table.header) == 3 + len(WIND_SPEEDS) + 1
     plots.disturbance_curves(results, tmp_path)
     assert (tmp_path / "disturbances.png").stat().st_size > 0
-    capsys.readouterr()
-    with pytest.raises(SystemExit) as exit_:
-        export_script.main(["--checkpoint", str(run), "--out", str(tmp_path / "export")])
-    assert exit_.value.code == 2 and "wind" in one_error_line(capsys)
-    assert not (tmp_path / "export").exists()
+    assert export_script.main(["--checkpoint", str(run), "--out", str(tmp_path / "export"), "--no-onnx"]) == 0
+    assert numpy_controller.load(tmp_path / "export").estimates_disturbance
 
 
 @pytest.mark.slow

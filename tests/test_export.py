@@ -54,7 +54,7 @@ def test_the_exported_controllers_fly_the_jax_controllers_episodes():
         state, estimates = reference.init(recorded["reading"][0], recorded["tasks"]), []
         for reading in recorded["reading"]:
             state, _ = reference.step(state, reading)
-            estimates.append(reference.actor_input(state.mean))
+            estimates.append(reference.actor_input(state))
         # The filter: 1e-3 of the actor's 5 m units is 5 mm, float32 steps of 42 m positions summed.
         assert np.abs(np.stack(estimates) - recorded["actor_input"])[recorded["alive"]].max() < 1e-3, sigma
         landed_jax = recorded["landed"].reshape(4, -1).sum(1)
@@ -71,12 +71,25 @@ def test_the_exported_controllers_fly_the_jax_controllers_episodes():
     assert np.abs(onnx_actor.run_onnx(PRETRAINED / onnx_actor.ONNX_FILE, sample) - flax).max() < 1e-5
 
 
-@pytest.mark.parametrize("filter_, vertical", [("kalman", "fixed"), ("kalman", "actor"), ("none", "rules")])
-def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter_, vertical):
+# What a slow or delayed vehicle's policy adds (command history and smoothing, the deck's noise
+# channels, the disturbance estimate): its own parity case, on both perceptions.
+VEHICLE_ROBUST = dict(policy=dict(command_history=2, command_smoothing=0.1),
+                      kalman=dict(noise_from="deck", disturbance_std=1.0, disturbance_prior_std=1.0))
+
+
+@pytest.mark.parametrize("filter_, vertical, extras", [("kalman", "fixed", {}), ("kalman", "actor", {}),
+                                                       ("none", "rules", {}), ("kalman", "rules", VEHICLE_ROBUST),
+                                                       ("none", "rules", VEHICLE_ROBUST)])
+def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter_, vertical, extras):
     """The branches the pretrained policy does not take, with a random actor of the right shape."""
     settings = json.loads((PRETRAINED / numpy_controller.SETTINGS_FILE).read_text())
-    inputs, outputs = (12 if filter_ == "none" else 8), (3 if vertical == "actor" else 2)
-    settings["policy"] = dict(filter=filter_, vertical=vertical, vertical_priority=filter_ == "kalman")
+    history = extras.get("policy", {}).get("command_history", 0)
+    inputs, outputs = (12 if filter_ == "none" else 8) + 2 * history, (3 if vertical == "actor" else 2)
+    settings["policy"] = dict(filter=filter_, vertical=vertical, vertical_priority=filter_ == "kalman",
+                              **extras.get("policy", {}))
+    settings["kalman"].update(extras.get("kalman", {}))
+    smoothing = settings["policy"].get("command_smoothing", 0.0)
+    settings["constants"]["smoothing_gain"] = float(np.float32(1 - np.exp(-0.05 / smoothing))) if smoothing else 1.0
     settings["actor"].update(input_size=inputs, output_size=outputs)
     params = Actor(hidden=16, action_size=outputs).init(jax.random.key(3), jnp.zeros(inputs))["params"]
     settings["actor"]["hidden"] = 16

@@ -11,6 +11,7 @@
 static const int FILTER_KALMAN = 1; /* 1: the Kalman estimate; 0: the raw readings */
 static const int VERTICAL = 0;     /* 0: Table 2; 1: fixed descent when aligned; 2: the actor's */
 static const int VERTICAL_PRIORITY = 1;
+static const float SMOOTHING_GAIN = 1.0f; /* the horizontal command's low-pass: 1 is none */
 
 /* The vehicle and Table 2's thresholds (m, m/s, s). */
 static const float DT = 0.0500000007f;
@@ -42,6 +43,10 @@ static const float PRIOR_SUM = 4.0f;
 static const int HAS_PLATFORM_TOP = 1;
 static const float PLATFORM_TOP = 0.0f;
 static const int KNOWN_START = 1;
+/* The UAV's unexplained horizontal acceleration (the wind's push, a vehicle the model does not fit). */
+static const int ESTIMATES_DISTURBANCE = 0;
+static const float DISTURBANCE_VAR = 0.0f;             /* its random walk's variance per step */
+static const float DISTURBANCE_PRIOR_VAR = 0.0f; /* before any reading */
 
 /* The actor (Table 1): input -> 30 relu -> 2 tanh. */
 #define HIDDEN 30
@@ -218,6 +223,11 @@ void uavland_init_task(uavland_state *s, const float first_reading[UAVLAND_READI
         s->cov[j][2] = var[VEL[j]];
     }
     for (int i = 0; i < 3; ++i) s->command[i] = 0.0f;
+    for (int i = 0; i < (UAVLAND_HISTORY > 0 ? UAVLAND_HISTORY : 1); ++i) s->commands[i][0] = s->commands[i][1] = 0.0f;
+    for (int i = 0; i < 2; ++i) {
+        s->disturbance[i] = s->disturbance_cov[i][0] = s->disturbance_cov[i][1] = 0.0f;
+        s->disturbance_cov[i][2] = ESTIMATES_DISTURBANCE ? DISTURBANCE_PRIOR_VAR : 0.0f;
+    }
     s->task = task;
     s->started = 0;
 }
@@ -226,16 +236,34 @@ void uavland_init(uavland_state *s, const float first_reading[UAVLAND_READING_SI
     uavland_init_task(s, first_reading, UAVLAND_LANDING);
 }
 
-/* The UAV's motion model: first-order velocity lag, acceleration norm bound, velocity limits. */
+/* The UAV's x or y filter with its disturbance, as a symmetric 3 x 3 covariance (position, velocity, disturbance). */
+static void uav_xy_cov(const uavland_state *s, int j, float p[3][3]) {
+    p[0][0] = s->cov[j][0]; p[0][1] = p[1][0] = s->cov[j][1]; p[1][1] = s->cov[j][2];
+    p[0][2] = p[2][0] = s->disturbance_cov[j][0];
+    p[1][2] = p[2][1] = s->disturbance_cov[j][1];
+    p[2][2] = s->disturbance_cov[j][2];
+}
+
+static void set_uav_xy_cov(uavland_state *s, int j, float p[3][3]) { /* symmetrised */
+    float sym[3][3];
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) sym[r][c] = 0.5f * (p[r][c] + p[c][r]);
+    s->cov[j][0] = sym[0][0]; s->cov[j][1] = sym[0][1]; s->cov[j][2] = sym[1][1];
+    s->disturbance_cov[j][0] = sym[0][2]; s->disturbance_cov[j][1] = sym[1][2]; s->disturbance_cov[j][2] = sym[2][2];
+}
+
+/* The UAV's motion model: first-order velocity lag, acceleration norm bound, (the disturbance,) velocity limits. */
 static void predict(uavland_state *s) {
-    float *m = s->mean, accel[3], norm2 = 0.0f;
+    float *m = s->mean, accel[3], norm2 = 0.0f, prior[2][3][3];
+    for (int j = 0; j < 2; ++j) uav_xy_cov(s, j, prior[j]);
     for (int i = 0; i < 3; ++i) {
         accel[i] = LAG_GAIN * (clipf(s->command[i], LOW[i], HIGH[i]) - m[3 + i]);
         norm2 += accel[i] * accel[i];
     }
     float scale = minf(1.0f, ACCEL_MAX / maxf(sqrtf(norm2), 1e-9f));
     for (int i = 0; i < 3; ++i) {
-        m[3 + i] = clipf(m[3 + i] + accel[i] * scale * DT, LOW[i], HIGH[i]);
+        float a = accel[i] * scale + (ESTIMATES_DISTURBANCE && i < 2 ? s->disturbance[i] : 0.0f);
+        m[3 + i] = clipf(m[3 + i] + a * DT, LOW[i], HIGH[i]);
         m[i] = m[i] + m[3 + i] * DT;
     }
     m[2] = maxf(m[2], 0.0f);
@@ -246,12 +274,31 @@ static void predict(uavland_state *s) {
         s->cov[j][1] = e * b + c * e * d + q * DT;
         s->cov[j][2] = e * e * d + q;
     }
+    if (!ESTIMATES_DISTURBANCE) return;
+    for (int j = 0; j < 2; ++j) { /* F P F^T with F = [[1, dt e, dt^2], [0, e, dt], [0, 0, 1]], then the noise */
+        float f[3][3] = {{1.0f, DT * KEEP[j], DT * DT}, {0.0f, KEEP[j], DT}, {0.0f, 0.0f, 1.0f}}, fp[3][3], p[3][3];
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) {
+                fp[r][c] = 0.0f;
+                for (int k = 0; k < 3; ++k) fp[r][c] += f[r][k] * prior[j][k][c];
+            }
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) {
+                p[r][c] = 0.0f;
+                for (int k = 0; k < 3; ++k) p[r][c] += fp[r][k] * f[c][k];
+            }
+        p[0][0] += DT * DT * Q[j]; p[0][1] += DT * Q[j]; p[1][0] += DT * Q[j]; p[1][1] += Q[j];
+        p[2][2] += DISTURBANCE_VAR;
+        set_uav_xy_cov(s, j, p);
+    }
 }
 
 /* Fuses a new reading and adds its noise samples to the noise estimate. */
 static void correct(uavland_state *s, const float obs[12]) {
-    float var[12], samples = 0.0f, count = 0.0f;
+    float var[12], samples = 0.0f, count = 0.0f, prior[2][3][3], prior_mean[6];
     measurement_var(s, var);
+    for (int j = 0; j < 2; ++j) uav_xy_cov(s, j, prior[j]);
+    for (int i = 0; i < 6; ++i) prior_mean[i] = s->mean[i];
     for (int j = 0; j < 6; ++j) {
         float a = s->cov[j][0], b = s->cov[j][1], d = s->cov[j][2];
         float r_pos = var[POS[j]], r_vel = var[VEL[j]];
@@ -273,6 +320,24 @@ static void correct(uavland_state *s, const float obs[12]) {
     s->noise_count = s->noise_count + count;
     s->noise_sum = s->noise_sum + samples;
     for (int i = 0; i < 12; ++i) s->last_obs[i] = obs[i];
+    if (!ESTIMATES_DISTURBANCE) return;
+    for (int j = 0; j < 2; ++j) { /* x and y again, with their disturbance: K = P H^T S^-1, H = [I2 0] */
+        float (*p)[3] = prior[j];
+        float s00 = p[0][0] + var[POS[j]], s01 = p[0][1], s11 = p[1][1] + var[VEL[j]];
+        float det = s00 * s11 - s01 * s01;
+        float inv[2][2] = {{s11 / det, -s01 / det}, {-s01 / det, s00 / det}}, gain[3][2], next[3][3];
+        float innov[2] = {obs[POS[j]] - prior_mean[j], obs[VEL[j]] - prior_mean[3 + j]}, step[3];
+        for (int r = 0; r < 3; ++r) {
+            for (int c = 0; c < 2; ++c) gain[r][c] = p[r][0] * inv[0][c] + p[r][1] * inv[1][c];
+            step[r] = gain[r][0] * innov[0] + gain[r][1] * innov[1];
+        }
+        s->mean[j] = prior_mean[j] + step[0];
+        s->mean[3 + j] = prior_mean[3 + j] + step[1];
+        s->disturbance[j] += step[2];
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) next[r][c] = p[r][c] - (gain[r][0] * p[0][c] + gain[r][1] * p[1][c]);
+        set_uav_xy_cov(s, j, next);
+    }
 }
 
 static void perceive(uavland_state *s, const float obs[12]) {
@@ -301,11 +366,16 @@ void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], f
     if (s->started) perceive(s, reading);
     s->started = 1;
     const float *m = s->mean;
+    int seen = FILTER_KALMAN ? 8 : 12;
     if (FILTER_KALMAN) {
         float rel[8] = {m[6] - m[0], m[7] - m[1], m[2] - m[8], m[3], m[4], m[5], m[9], m[10]};
         for (int i = 0; i < 8; ++i) in[i] = rel[i] / INPUT_SCALE;
     } else {
-        for (int i = 0; i < UAVLAND_ACTOR_INPUTS; ++i) in[i] = m[i] / RAW_SCALE[i];
+        for (int i = 0; i < 12; ++i) in[i] = m[i] / RAW_SCALE[i];
+    }
+    for (int i = 0; i < UAVLAND_HISTORY; ++i) { /* the last horizontal commands, newest first */
+        in[seen + 2 * i] = s->commands[i][0] / INPUT_SCALE;
+        in[seen + 2 * i + 1] = s->commands[i][1] / INPUT_SCALE;
     }
     uavland_actor(in, action);
     for (int k = 0; k < UAVLAND_ACTOR_OUTPUTS; ++k) action[k] = clipf(action[k] != action[k] ? 0.0f : action[k], -1.0f, 1.0f);
@@ -321,6 +391,14 @@ void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], f
     }
     if (s->task == UAVLAND_TRACKING) vz = 0.0f;
     float vx = action[0] * HIGH[0], vy = action[1] * HIGH[1];
+    if (ESTIMATES_DISTURBANCE && FILTER_KALMAN) { /* cancels the estimated push */
+        vx = vx - s->disturbance[0] / LAG_GAIN;
+        vy = vy - s->disturbance[1] / LAG_GAIN;
+    }
+    if (UAVLAND_HISTORY > 0 && SMOOTHING_GAIN != 1.0f) { /* the horizontal command's low-pass */
+        vx = s->commands[0][0] + SMOOTHING_GAIN * (vx - s->commands[0][0]);
+        vy = s->commands[0][1] + SMOOTHING_GAIN * (vy - s->commands[0][1]);
+    }
     if (VERTICAL_PRIORITY) { /* leave the vertical command its share of the acceleration bound */
         float accel_z = LAG_GAIN * (vz - m[5]);
         float room = sqrtf(maxf(ACCEL_MAX2 - accel_z * accel_z, 0.0f));
@@ -332,4 +410,12 @@ void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], f
     s->command[0] = command_out[0] = vx;
     s->command[1] = command_out[1] = vy;
     s->command[2] = command_out[2] = vz;
+    for (int i = UAVLAND_HISTORY - 1; i > 0; --i) {
+        s->commands[i][0] = s->commands[i - 1][0];
+        s->commands[i][1] = s->commands[i - 1][1];
+    }
+    if (UAVLAND_HISTORY > 0) {
+        s->commands[0][0] = vx;
+        s->commands[0][1] = vy;
+    }
 }

@@ -82,7 +82,10 @@ def c_files(controller: NumpyController) -> dict[str, str]:
         floor_var=c_float(c.floor_var), inflation=c_float(k["noise_inflation"]),
         prior_count=c_float(c.prior_count), prior_sum=c_float(c.prior_sum),
         has_platform_top=int(k["platform_top"] is not None), platform_top=c_float(k["platform_top"] or 0.0),
-        known_start=int(k["known_start"]),
+        known_start=int(k["known_start"]), history=c.history, smoothing_gain=c_float(c.smoothing_gain),
+        estimates_disturbance=int(c.estimates_disturbance),
+        disturbance_var=c_float(c.disturbance_var if c.estimates_disturbance else 0.0),
+        disturbance_prior_var=c_float(c.disturbance_prior_var if c.estimates_disturbance else 0.0),
         fc1_kernel=_rows(fc1_kernel), fc1_bias=_floats(fc1_bias), fc2_kernel=_rows(fc2_kernel),
         fc2_bias=_floats(fc2_bias),
     )

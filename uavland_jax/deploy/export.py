@@ -51,9 +51,6 @@ def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, 
         raise ExportError(f"cannot export a {saved.algo} run: export.py exports the DDPG family's runs "
                           f"({', '.join(EXPORTABLE)})")
     hybrid, params = saved.hybrid, saved.params["params"]
-    if hybrid.kalman.disturbance_std is not None:
-        raise ExportError("cannot export a run whose filter estimates the wind's push (--disturbance-std): the NumPy "
-                          "and C controllers do not implement that estimate yet")
     if hybrid.kalman.hold_per_source:
         raise ExportError("cannot export a run whose filter judges each source's hold apart (--hold-per-source): the "
                           "NumPy and C controllers know only the paper's sensor")
@@ -66,13 +63,14 @@ def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, 
     settings = {
         "format": fmt.FORMAT, "format_version": fmt.FORMAT_VERSION, "algo": saved.algo,
         "source": dict(source, package_version=uavland_jax.__version__),
-        "policy": dict(filter=hybrid.filter, vertical=hybrid.vertical, vertical_priority=hybrid.vertical_priority),
+        "policy": dict(filter=hybrid.filter, vertical=hybrid.vertical, vertical_priority=hybrid.vertical_priority,
+                       command_history=hybrid.command_history, command_smoothing=hybrid.command_smoothing),
         "env": {name: _plain(getattr(p, name)) for name in ENV_FIELDS},
-        "kalman": {k: v for k, v in dataclasses.asdict(hybrid.kalman).items()
-                   if not k.startswith("disturbance") and k != "hold_per_source"},
+        "kalman": {k: v for k, v in dataclasses.asdict(hybrid.kalman).items() if k != "hold_per_source"},
         # float32 values as the JAX code computes them, so that NumPy and C use the same bits.
         "constants": dict(lag_gain=float(jnp.float32(lag_gain(p))), lag_keep=float(jnp.exp(jnp.float32(-p.dt / p.tau))),
-                          input_scale=INPUT_SCALE, fixed_descent=FIXED_DESCENT),
+                          input_scale=INPUT_SCALE, fixed_descent=FIXED_DESCENT,
+                          smoothing_gain=float(np.float32(hybrid.smoothing_gain))),
         "actor": dict(input_size=hybrid.actor_input_size, hidden=int(weights["fc1_bias"].shape[0]),
                       output_size=hybrid.action_size, layers=layers),
     }

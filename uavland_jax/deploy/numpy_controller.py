@@ -33,7 +33,9 @@ from typing import NamedTuple
 import numpy as np
 
 FORMAT = "uavland_jax controller"
-FORMAT_VERSION = 2  # 2: a known deck height is held exactly by the filter
+FORMAT_VERSION = 3  # 2: a known deck height is held exactly; 3: command history and smoothing, the
+# deck's noise channels, the disturbance estimate (a version-2 file has none of them, and reads as before)
+READABLE_VERSIONS = (2, 3)
 SETTINGS_FILE, WEIGHTS_FILE, DIGEST_FILE = "controller.json", "controller.npz", "digest.json"
 LANDING, TRACKING = 0, 1  # the task, as the env's TASKS index it
 F = np.float32
@@ -41,9 +43,9 @@ F = np.float32
 # Eq. 1 indices of the six (position, velocity) filters: UAV x, y, z, then platform x, y, z.
 POSITION_INDEX = np.array([0, 1, 2, 6, 7, 8])
 VELOCITY_INDEX = np.array([3, 4, 5, 9, 10, 11])
-# The channels whose innovations estimate the noise (control/kalman.py).
-NOISE_POSITIONS = np.array([0, 0, 1, 0, 0, 1], F)
-NOISE_VELOCITIES = np.array([1, 1, 1, 0, 0, 1], F)
+# The channels whose innovations estimate the noise, by KalmanConfig.noise_from (control/kalman.py).
+NOISE_CHANNELS = {"model": (np.array([0, 0, 1, 0, 0, 1], F), np.array([1, 1, 1, 0, 0, 1], F)),
+                  "deck": (np.array([0, 0, 0, 0, 0, 1], F), np.array([0, 0, 0, 0, 0, 1], F))}
 ACTIVATIONS = {"relu": lambda x: np.maximum(x, F(0)), "tanh": np.tanh}
 
 
@@ -67,6 +69,9 @@ class State(NamedTuple):
     command: np.ndarray  # (n, 3) the last command, m/s
     task: np.ndarray  # (n,) int32 task: LANDING or TRACKING (altitude held)
     started: np.ndarray  # (n,) bool: a step has been taken since init
+    commands: np.ndarray  # (n, command_history, 2) the last horizontal commands, newest first, m/s
+    disturbance: np.ndarray  # (n, 2) the estimated unexplained horizontal acceleration, m/s^2 (0 unless estimated)
+    disturbance_cov: np.ndarray  # (n, 2, 3) its covariance with the UAV's x and y (position, velocity), its variance
 
 
 def digest(files: dict[str, str | bytes]) -> str:
@@ -108,9 +113,10 @@ def parse_settings(data: bytes, where) -> dict:
         raise FormatError(f"cannot read {where}: {error}") from None
     if not isinstance(settings, dict) or settings.get("format") != FORMAT:
         raise FormatError(f"{where} is not an exported uavland_jax controller")
-    if settings.get("format_version") != FORMAT_VERSION:
+    if settings.get("format_version") not in READABLE_VERSIONS:
         raise FormatError(f"{where} has format version {settings.get('format_version')}; this version of "
-                          f"uavland_jax reads version {FORMAT_VERSION} (export the run again with export.py)")
+                          f"uavland_jax reads versions {', '.join(map(str, READABLE_VERSIONS))} (export the run again "
+                          "with export.py)")
     bad = non_finite(settings)
     if bad:
         raise FormatError(f"{where}: the setting {bad} is not finite")
@@ -188,7 +194,9 @@ class NumpyController:
     def __init__(self, settings: dict, layers):
         self.settings, self.layers = settings, layers
         env, k, c = settings["env"], settings["kalman"], settings["constants"]
-        self.policy = settings["policy"]
+        # A version-2 file has no history, smoothing, deck channels or disturbance estimate.
+        self.policy = dict(dict(command_history=0, command_smoothing=0.0), **settings["policy"])
+        k = dict(dict(noise_from="model", disturbance_std=None), **k)
         self.dt, self.accel_max, self.vxy_max = F(env["dt"]), F(env["accel_max"]), F(env["uav_vxy_max"])
         self.accel_max2 = F(env["accel_max"] ** 2)  # squared in float64 first, as JAX's Python float is
         climb_paper, descend_paper = env["uav_vz_paper"]
@@ -208,7 +216,13 @@ class NumpyController:
         self.q = np.array([k["uav_vel_std"]] * 3 + [k["platform_accel_std"] * env["dt"]] * 2
                           + [platform_z_std * env["dt"]], F) ** 2
         noisy = self.noise_mask[POSITION_INDEX]
-        self.w_pos, self.w_vel = NOISE_POSITIONS * noisy, NOISE_VELOCITIES * noisy
+        positions, velocities = NOISE_CHANNELS[k["noise_from"]]
+        self.w_pos, self.w_vel = positions * noisy, velocities * noisy
+        self.history, self.smoothing_gain = int(self.policy["command_history"]), F(c.get("smoothing_gain", 1.0))
+        self.estimates_disturbance = k["disturbance_std"] is not None
+        if self.estimates_disturbance:
+            self.disturbance_var = F(k["disturbance_std"] ** 2 * env["dt"])
+            self.disturbance_prior_var = F(k["disturbance_prior_std"] ** 2)
         self.floor_var, self.inflation = F(k["floor_std"] ** 2), F(k["noise_inflation"])
         self.prior_count = F(k["noise_prior_count"])
         self.prior_sum = self.prior_count * F(k["noise_prior_std"] ** 2)
@@ -219,14 +233,19 @@ class NumpyController:
             x = ACTIVATIONS[activation](x @ kernel + bias)
         return x
 
-    def actor_input(self, mean: np.ndarray) -> np.ndarray:
+    def actor_input(self, state: State) -> np.ndarray:
+        mean = state.mean
         if self.policy["filter"] == "none":  # the 12 readings, scaled to about [-1, 1]
             hx, hy = self.half_arena
             alt, s = self.start_altitude, self.input_scale
-            return mean / np.array([hx, hy, alt, s, s, s, hx, hy, alt, s, s, s], F)
-        m = mean  # the estimate as the actor reads it: relative position, height, own and platform velocity
-        relative = np.concatenate([m[:, 6:8] - m[:, 0:2], m[:, 2:3] - m[:, 8:9], m[:, 3:6], m[:, 9:11]], 1)
-        return relative / self.input_scale
+            seen = mean / np.array([hx, hy, alt, s, s, s, hx, hy, alt, s, s, s], F)
+        else:  # the estimate as the actor reads it: relative position, height, own and platform velocity
+            m = mean
+            relative = np.concatenate([m[:, 6:8] - m[:, 0:2], m[:, 2:3] - m[:, 8:9], m[:, 3:6], m[:, 9:11]], 1)
+            seen = relative / self.input_scale
+        if self.history:  # its last horizontal commands, newest first
+            return np.concatenate([seen, state.commands.reshape(len(mean), -1) / self.input_scale], 1)
+        return seen
 
     # The filter.
     def _measurement_var(self, noise_sum, noise_count):
@@ -252,14 +271,20 @@ class NumpyController:
         cov = np.stack([r_pos, np.zeros_like(r_pos), r_vel], -1)
         if self.policy["filter"] == "none":
             mean = obs.copy()
+        disturbance_cov = np.zeros((n, 2, 3), F)
+        if self.estimates_disturbance:
+            disturbance_cov[:, :, 2] = self.disturbance_prior_var
         return State(mean, cov, obs.copy(), noise_sum, count, np.zeros((n, 3), F),
-                     np.broadcast_to(np.asarray(task, np.int32), (n,)).copy(), np.zeros(n, bool))
+                     np.broadcast_to(np.asarray(task, np.int32), (n,)).copy(), np.zeros(n, bool),
+                     np.zeros((n, self.history, 2), F), np.zeros((n, 2), F), disturbance_cov)
 
-    def _uav_step(self, pos, vel, command):
+    def _uav_step(self, pos, vel, command, push):
         command = np.clip(command, self.low, self.high)
         accel = self.lag_gain * (command - vel)
         norm = np.sqrt(np.sum(accel**2, -1, keepdims=True))
         accel = accel * np.minimum(F(1), self.accel_max / np.maximum(norm, F(1e-9)))
+        if push is not None:
+            accel = accel + push
         vel = np.clip(vel + accel * self.dt, self.low, self.high)
         pos = pos + vel * self.dt
         pos[:, 2] = np.maximum(pos[:, 2], F(0))
@@ -267,14 +292,23 @@ class NumpyController:
 
     def _predict(self, s: State):
         m, dt = s.mean, self.dt
-        uav_pos, uav_vel = self._uav_step(m[:, 0:3], m[:, 3:6], s.command)
+        push = np.concatenate([s.disturbance, np.zeros((len(m), 1), F)], 1) if self.estimates_disturbance else None
+        uav_pos, uav_vel = self._uav_step(m[:, 0:3], m[:, 3:6], s.command, push)
         plat_vel = m[:, 9:12]
         mean = np.concatenate([uav_pos, uav_vel, m[:, 6:9] + dt * plat_vel, plat_vel], 1)
         e, q = self.keep, self.q
         a, b, d = s.cov[..., 0], s.cov[..., 1], s.cov[..., 2]
         c = dt * e
         cov = np.stack([a + 2 * c * b + c * c * d + q * dt * dt, e * b + c * e * d + q * dt, e * e * d + q], -1)
-        return s._replace(mean=mean, cov=cov)
+        predicted = s._replace(mean=mean, cov=cov)
+        if not self.estimates_disturbance:
+            return predicted
+        # The UAV's x and y with the disturbance: F = [[1, dt e, dt^2], [0, e, dt], [0, 0, 1]].
+        f = np.array([[1, dt * e[0], dt * dt], [0, e[0], dt], [0, 0, 1]], F)
+        full = f @ _uav_xy_cov(s.cov, s.disturbance_cov) @ f.T
+        full[:, :, :2, :2] += np.array([[dt * dt, dt], [dt, 1]], F) * q[0]
+        full[:, :, 2, 2] += self.disturbance_var
+        return _with_uav_xy_cov(predicted, full)
 
     def _correct(self, s: State, obs):
         r_pos, r_vel = self._measurement_var(s.noise_sum, s.noise_count)
@@ -292,13 +326,29 @@ class NumpyController:
         new_d = -k21 * b + (1 - k22) * d
         w_pos, w_vel = self.w_pos, self.w_vel
         samples = w_pos * (innov_p**2 - a) + w_vel * (innov_v**2 - d)
+        corrected = s._replace(mean=mean, cov=np.stack([new_a, new_b, new_d], -1), last_obs=obs,
+                               noise_sum=s.noise_sum + samples.sum(-1),
+                               noise_count=s.noise_count + w_pos.sum() + w_vel.sum())
+        if self.estimates_disturbance:
+            corrected = self._correct_uav_xy(corrected, s, innov_p[:, :2], innov_v[:, :2], r_pos[:, :2], r_vel[:, :2])
         held = np.all(obs == s.last_obs, -1)  # the sensor repeated its last reading: nothing new to fuse
         fused = ~held
         keep = lambda new, old: np.where(fused.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)  # noqa: E731
-        return s._replace(mean=keep(mean, s.mean), cov=keep(np.stack([new_a, new_b, new_d], -1), s.cov),
-                          last_obs=keep(obs, s.last_obs),
-                          noise_sum=keep(s.noise_sum + samples.sum(-1), s.noise_sum),
-                          noise_count=keep(s.noise_count + w_pos.sum() + w_vel.sum(), s.noise_count))
+        return State(*(keep(new, old) for new, old in zip(corrected, s)))
+
+    def _correct_uav_xy(self, corrected: State, prior: State, innov_p, innov_v, r_pos, r_vel) -> State:
+        """The UAV's x and y corrected with their disturbance state: K = P H^T S^-1, H = [I2 0]."""
+        full = _uav_xy_cov(prior.cov, prior.disturbance_cov)  # (n, 2, 3, 3)
+        s00, s01, s11 = full[..., 0, 0] + r_pos, full[..., 0, 1], full[..., 1, 1] + r_vel
+        det = s00 * s11 - s01 * s01
+        s_inv = np.stack([np.stack([s11, -s01], -1), np.stack([-s01, s00], -1)], -2) / det[..., None, None]
+        gain = full[..., :, :2] @ s_inv  # (n, 2, 3, 2)
+        step = gain @ np.stack([innov_p, innov_v], -1)[..., None]  # (n, 2, 3, 1)
+        mean = corrected.mean.copy()
+        mean[:, 0:2] = prior.mean[:, 0:2] + step[..., 0, 0]
+        mean[:, 3:5] = prior.mean[:, 3:5] + step[..., 1, 0]
+        full = full - gain @ full[..., :2, :]  # (I - K H) P
+        return _with_uav_xy_cov(corrected._replace(mean=mean, disturbance=prior.disturbance + step[..., 2, 0]), full)
 
     def _perceive(self, s: State, obs):
         if self.policy["filter"] == "none":
@@ -317,8 +367,9 @@ class NumpyController:
         vz = np.where(dist > self.lost_dist, self._climb_back(height), -vz)
         return np.clip(vz, self.vz_low, self.vz_high)
 
-    def command(self, action, mean, task):
-        """Velocity command (n, 3), m/s, from the actor's action in [-1, 1] and the estimate."""
+    def command(self, action, state: State):
+        """Velocity command (n, 3), m/s, from the actor's action in [-1, 1] and the state's estimate."""
+        mean, task, disturbance, commands = state.mean, state.task, state.disturbance, state.commands
         action = np.clip(np.nan_to_num(action), F(-1), F(1))
         height = mean[:, 2] - mean[:, 8]
         dist = np.sqrt(np.sum((mean[:, 0:2] - mean[:, 6:8]) ** 2, -1))
@@ -333,6 +384,11 @@ class NumpyController:
             vz = self._landing_vz(height, dist)
         vz = np.where(task == TRACKING, F(0), vz).astype(F)
         vxy = action[:, :2] * self.vxy_max
+        if self.estimates_disturbance and self.policy["filter"] == "kalman":
+            vxy = vxy - disturbance / self.lag_gain  # cancels the estimated push
+        if self.history and self.smoothing_gain != 1:  # the horizontal command's low-pass
+            last = commands[:, 0]
+            vxy = last + self.smoothing_gain * (vxy - last)
         if self.policy["vertical_priority"]:
             vxy = self._leave_room_for_vz(vxy, vz, mean[:, 3:6])
         return np.concatenate([vxy, vz[:, None]], 1)
@@ -353,6 +409,23 @@ class NumpyController:
         started = state.started
         pick = lambda new, old: np.where(started.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)  # noqa: E731
         state = state._replace(**{f: pick(getattr(updated, f), getattr(state, f))
-                                  for f in ("mean", "cov", "last_obs", "noise_sum", "noise_count")})
-        command = self.command(self.actor(self.actor_input(state.mean)), state.mean, state.task)
-        return state._replace(command=command, started=np.ones_like(started)), command
+                                  for f in ("mean", "cov", "last_obs", "noise_sum", "noise_count", "disturbance",
+                                            "disturbance_cov")})
+        command = self.command(self.actor(self.actor_input(state)), state)
+        commands = np.concatenate([command[:, None, :2], state.commands[:, :-1]], 1)[:, :self.history]
+        return state._replace(command=command, started=np.ones_like(started), commands=commands), command
+
+
+def _uav_xy_cov(cov, disturbance_cov):
+    """The UAV's x and y (position, velocity, disturbance) covariances, (n, 2, 3, 3)."""
+    a, b, d = cov[:, :2, 0], cov[:, :2, 1], cov[:, :2, 2]
+    pb, vb, bb = disturbance_cov[..., 0], disturbance_cov[..., 1], disturbance_cov[..., 2]
+    return np.stack([np.stack([a, b, pb], -1), np.stack([b, d, vb], -1), np.stack([pb, vb, bb], -1)], -2)
+
+
+def _with_uav_xy_cov(state: State, full) -> State:
+    """Writes (n, 2, 3, 3) covariances back, symmetrised."""
+    full = F(0.5) * (full + np.swapaxes(full, -1, -2))
+    cov = state.cov.copy()
+    cov[:, :2] = np.stack([full[..., 0, 0], full[..., 0, 1], full[..., 1, 1]], -1)
+    return state._replace(cov=cov, disturbance_cov=np.stack([full[..., 0, 2], full[..., 1, 2], full[..., 2, 2]], -1))

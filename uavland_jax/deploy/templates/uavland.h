@@ -27,6 +27,7 @@
 #define UAVLAND_READING_SIZE 12
 #define UAVLAND_ACTOR_INPUTS $actor_inputs
 #define UAVLAND_ACTOR_OUTPUTS $actor_outputs
+#define UAVLAND_HISTORY $history /* the last horizontal commands the actor sees */
 #define UAVLAND_LANDING 0  /* the task: land on the platform ... */
 #define UAVLAND_TRACKING 1 /* ... or track it, altitude held */
 
@@ -39,6 +40,9 @@ typedef struct {
     float command[3];    /* the last command (m/s) */
     int task;            /* UAVLAND_LANDING or UAVLAND_TRACKING */
     int started;         /* a step has been taken since init */
+    float commands[UAVLAND_HISTORY > 0 ? UAVLAND_HISTORY : 1][2]; /* the last horizontal commands, newest first */
+    float disturbance[2];        /* the estimated unexplained horizontal acceleration (m/s^2), 0 unless estimated */
+    float disturbance_cov[2][3]; /* its covariance with the UAV's x and y (position, velocity), and its variance */
 } uavland_state;
 
 /* Starts a landing from the first reading. */
