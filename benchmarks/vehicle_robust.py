@@ -1,0 +1,110 @@
+"""Policies for slow and delayed vehicles against the shipped one: landing on the point mass, the
+attitude plant with a one-step delay and crazyflow's hb_x500 (when the crazyflow extra is
+installed), sigma 0 and 2, with the window (L = 50) and without, for every agent of each run, and
+each cell's mean step-to-step change of the horizontal command.
+
+    python train.py --noise-from deck --disturbance-std 1 --ddpg.command-history 1 --ddpg.command-smoothing 0.1 \
+        --num-seeds 3 --run-dir runs/robust3
+    python benchmarks/vehicle_robust.py --policy pretrained/ddpg runs/robust3
+
+A row per policy (a run's agents as policy:agent), vehicle, sigma and window: landing success,
+lowest-highest over the paper's four trajectories, the worst trajectory's crash and timeout
+shares, and the command change (m/s a step, over 50 episodes a trajectory). The same episodes fly
+on every vehicle (docs/vehicles.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import uavland_jax  # noqa: F401  (switches SciPy's array API on before SciPy loads)
+from uavland_jax.deploy.export import exported_policy
+from uavland_jax.deploy.numpy_controller import SETTINGS_FILE, FormatError
+from uavland_jax.env import EnvParams, vehicles
+from uavland_jax.evaluation.metrics import alive_mask
+from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary
+from uavland_jax.evaluation.vehicles import VEHICLES
+from uavland_jax.training.checkpoint import CheckpointError
+from uavland_jax.training.load import load_agents
+
+sys.path.insert(0, str(Path(__file__).parent))
+from env_throughput import machine  # noqa: E402
+
+SIGMAS, WINDOWS, TRACED = (0.0, 2.0), (50, 0), 50  # TRACED episodes a trajectory give the command change
+
+
+def policies(paths) -> dict:
+    """{name: make(env)} for exported controllers and every agent of train.py runs."""
+    made = {}
+    for path in paths:
+        if (path / SETTINGS_FILE).is_file():
+            made[str(path)] = exported_policy(path).controller
+        else:
+            agents = load_agents(path)
+            made.update({f"{path}:{i}" if len(agents) > 1 else str(path): a.controller for i, a in enumerate(agents)})
+    return made
+
+
+def command_change(evaluator: Evaluator, name: str, condition: Condition) -> float:
+    """Mean |c_t - c_(t-1)| of the horizontal command (m/s) over the live steps of TRACED episodes a trajectory."""
+    e = evaluator.episodes
+    indices = np.concatenate([np.arange(t * e, t * e + min(TRACED, e)) for t in range(len(evaluator.trajectories))])
+    records = evaluator.run_episodes(name, condition, indices)
+    command = records["action"][..., :2] * evaluator.env.params.uav_vxy_max  # the env's action, as m/s
+    alive = np.asarray(alive_mask(records["done"])) > 0
+    change = np.linalg.norm(np.diff(command[1:], axis=0), axis=-1)  # row 0 is the reset's (no action)
+    return float(change[alive[2:]].mean())
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", type=Path, nargs="+", default=[Path("pretrained/ddpg"), Path("runs/robust3")],
+                        help="exported controllers or train.py runs (every agent)")
+    parser.add_argument("--episodes", type=int, default=1000, help="per trajectory, on our own vehicles")
+    parser.add_argument("--drone-episodes", type=int, default=200, help="per trajectory, on hb_x500")
+    parser.add_argument("--out", type=Path, default=Path("results/vehicle_robust.json"))
+    args = parser.parse_args()
+    try:
+        controllers = policies(args.policy)
+    except (FormatError, CheckpointError, ValueError) as error:
+        parser.exit(1, f"error: {error}\n")
+    chosen = {label: VEHICLES[label] for label in ("point mass", "attitude, 1-step delay")}
+    if vehicles.available():
+        chosen["hb_x500"] = VEHICLES["hb_x500"]
+    else:
+        print("note: crazyflow is not installed: hb_x500 left out", file=sys.stderr)
+    started, rows = time.perf_counter(), []
+    print("| policy | vehicle | sigma | window | landing (%) | worst: crash / timeout (%) | command change (m/s) |")
+    print("|---|---|---:|---|---:|---:|---:|")
+    for label, fields in chosen.items():
+        episodes = args.drone_episodes if fields["plant"] in vehicles.DRONES else args.episodes
+        evaluator = Evaluator(controllers, episodes, 0, env_params=EnvParams().replace(**fields))
+        for name in controllers:
+            for sigma in SIGMAS:
+                for window in WINDOWS:
+                    condition = Condition("landing", sigma, window)
+                    metrics, _ = evaluator.run(name, condition)
+                    cells = {t: landing_summary(m) for t, m in evaluator.per_trajectory(metrics).items()}
+                    success = [c["success_rate"] for c in cells.values()]
+                    worst = min(cells.values(), key=lambda c: c["success_rate"])
+                    change = command_change(evaluator, name, condition)
+                    rows.append(dict(policy=name, vehicle=label, sigma=sigma, window=window, episodes=episodes,
+                                     cells=cells, command_change=change))
+                    print(f"| {name} | {label} | {sigma:g} | {'L = 50' if window else 'none'} | "
+                          f"{min(success):.1f}-{max(success):.1f} | "
+                          f"{worst['crash_rate']:.1f} / {worst['timeout_rate']:.1f} | {change:.3f} |", flush=True)
+    seconds = time.perf_counter() - started
+    print(f"{seconds:.0f} s on {machine()['cpu']}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(dict(machine=machine(), seconds=seconds, rows=rows), indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
