@@ -1,5 +1,6 @@
-"""The whole exported controller in NumPy: noise estimator and Kalman filter, actor, Table 2 (or
-the run's other vertical), vertical priority and the held-reading rule, for a batch of UAVs.
+"""The whole exported controller in NumPy: noise estimator and Kalman filter (with the disturbance
+estimate where the run has one), actor (with its command history), Table 2 (or the run's other
+vertical), the command's low-pass, vertical priority and the held-reading rule, for a batch of UAVs.
 
 This file imports NumPy and the standard library only (no JAX, nothing else of uavland_jax), so
 it can be copied onto a companion computer beside an exported controller's two files:
