@@ -93,7 +93,7 @@ def test_the_smoothness_term_charges_the_step_of_the_horizontal_command():
     params = EnvParams(action_dims=3)
     env = UAVLanding(params)
     keys = jax.random.split(jax.random.key(0), 2)
-    stepped = jax.vmap(lambda k: env.step(env.reset(k), jnp.zeros(3)))(keys)
+    stepped = jax.jit(jax.vmap(lambda k: env.step(env.reset(k), jnp.zeros(3))))(keys)
     config = dataclasses.replace(registry.default_config("ddpg"), command_history=1, command_smoothing=0.1)
     plain, smooth = (registry.make_agent("ddpg", params, dataclasses.replace(config, smoothness=s), total_steps=1000)
                      for s in (0.0, 0.5))

@@ -56,17 +56,17 @@ def test_an_unknown_noise_source_is_one_clear_error():
         KalmanConfig(noise_from="everything")
 
 
-def noise_estimates(noise_from: str, sigma: float) -> np.ndarray:
+def noise_estimates(noise_from: str) -> dict:
     """The filter's noise estimate after 300 steps of a tracking actor on the attitude plant with
-    a one-step delay (a vehicle its point-mass model does not fit), per episode."""
+    a one-step delay (a vehicle its point-mass model does not fit): {sigma: per-episode estimates}."""
     env = UAVLanding(EnvParams(task="tracking", action_dims=3, plant="attitude", command_delay=1,
-                               trajectory="random2", noise_std=sigma, window_len=0))
+                               trajectory="random2", noise_std=(0.0, 2.0), window_len=0))
     policy = HybridStrategy(env.params, kalman=KalmanConfig(noise_from=noise_from))
     actor = lambda x: jnp.tanh(x[:2] + 0.5 * x[6:8])  # noqa: E731  (flies toward the platform and with it)
     controller = hybrid_controller(env, policy, actor)
 
     def last_estimate(key):
-        keys = jax.random.split(key, 64)
+        keys = jax.random.split(key, 128)
         states = env.vreset_from_seed(jax.vmap(random.seed_from_key)(keys))
         carry = jax.vmap(controller.init)(states.obs, states.pipeline_state.episode)
 
@@ -76,16 +76,18 @@ def noise_estimates(noise_from: str, sigma: float) -> np.ndarray:
             return (env.vstep(state, action), ctrl), None
 
         (_, ctrl), _ = jax.lax.scan(body, (states, carry), None, length=300)
-        return jax.vmap(noise_std_estimate)(ctrl[0])
+        return states.pipeline_state.episode.noise_std, jax.vmap(noise_std_estimate)(ctrl[0])
 
-    return np.asarray(jax.jit(last_estimate)(jax.random.key(0)))
+    sigma, estimate = (np.asarray(x) for x in jax.jit(last_estimate)(jax.random.key(0)))
+    return {s: estimate[sigma == s] for s in (0.0, 2.0)}
 
 
 def test_the_decks_channels_estimate_the_noise_on_a_vehicle_the_model_does_not_fit():
     """On the attitude plant with a delay, the channels the point-mass model predicts read its
     mismatch as noise; the deck's height and vertical speed (known exactly) do not."""
-    deck = np.median(noise_estimates("deck", 2.0))
-    assert abs(deck / 2.0 - 1) < 0.1, deck
+    deck, model = noise_estimates("deck"), noise_estimates("model")
+    assert min(len(deck[0.0]), len(deck[2.0])) > 30  # both sigmas drawn
+    assert abs(np.median(deck[2.0]) / 2.0 - 1) < 0.1, np.median(deck[2.0])
     # Exact readings: the deck's estimate only forgets its 1 m prior (sqrt(4 / 604) m after 300 steps).
-    deck0, model0 = np.median(noise_estimates("deck", 0.0)), np.median(noise_estimates("model", 0.0))
+    deck0, model0 = np.median(deck[0.0]), np.median(model[0.0])
     assert deck0 < 0.1 and model0 > 0.5, (deck0, model0)
