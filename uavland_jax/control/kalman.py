@@ -10,7 +10,7 @@ the subtracted variance is small beside sigma^2 and the estimate does not feed o
 UAV's height and velocity (known at the start, then following its own commands) and the
 platform's height and vertical speed (a ground vehicle). The UAV's horizontal position (its
 start is not known) and the platform's horizontal channels (its manoeuvres) are left out. On a
-vehicle the model does not fit, the UAV's channels read the mismatch as noise (0.76 m at sigma 0
+vehicle the model does not fit, the UAV's channels read the mismatch as noise (0.74 m at sigma 0
 on the attitude plant with a delay): KalmanConfig.noise_from="deck" takes the platform's height and
 vertical speed alone, whose truth the known deck fixes whatever the UAV flies.
 
