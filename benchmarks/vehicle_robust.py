@@ -68,7 +68,7 @@ def main() -> int:
                         help="exported controllers or train.py runs (every agent)")
     parser.add_argument("--episodes", type=int, default=1000, help="per trajectory, on our own vehicles")
     parser.add_argument("--drone-episodes", type=int, default=200, help="per trajectory, on hb_x500")
-    parser.add_argument("--out", type=Path, default=Path("results/vehicle_robust.json"))
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/vehicle_robust.json"))
     args = parser.parse_args()
     try:
         controllers = policies(args.policy)
