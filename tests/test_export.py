@@ -15,8 +15,10 @@ import pytest
 from exports import PRETRAINED, replay_jax, synthetic_readings
 
 from uavland_jax.agents.ddpg.networks import Actor
+from uavland_jax.control.hybrid import HybridStrategy
 from uavland_jax.deploy import c_source, export, numpy_controller, onnx_actor
 from uavland_jax.deploy.parity import command_gaps, record_jax, replay
+from uavland_jax.env import EnvParams
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary
 from uavland_jax.evaluation.suite import EvalSpec, run_split
 
@@ -88,8 +90,8 @@ def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter
     settings["policy"] = dict(filter=filter_, vertical=vertical, vertical_priority=filter_ == "kalman",
                               **extras.get("policy", {}))
     settings["kalman"].update(extras.get("kalman", {}))
-    smoothing = settings["policy"].get("command_smoothing", 0.0)
-    settings["constants"]["smoothing_gain"] = float(np.float32(1 - np.exp(-0.05 / smoothing))) if smoothing else 1.0
+    strategy = HybridStrategy(EnvParams(), **extras.get("policy", {}))  # the gain as export.py writes it
+    settings["constants"]["smoothing_gain"] = float(np.float32(strategy.smoothing_gain))
     settings["actor"].update(input_size=inputs, output_size=outputs)
     params = Actor(hidden=16, action_size=outputs).init(jax.random.key(3), jnp.zeros(inputs))["params"]
     settings["actor"]["hidden"] = 16

@@ -75,6 +75,10 @@ class State(NamedTuple):
     disturbance_cov: np.ndarray  # (n, 2, 3) its covariance with the UAV's x and y (position, velocity), its variance
 
 
+# What the filter owns of a State: kept as it was where a reading is held or before the first step.
+FILTER_FIELDS = ("mean", "cov", "last_obs", "noise_sum", "noise_count", "disturbance", "disturbance_cov")
+
+
 def digest(files: dict[str, str | bytes]) -> str:
     """digest.json's contents for {file name: contents}: the SHA-256 of each file."""
     data = {name: body.encode() if isinstance(body, str) else body for name, body in files.items()}
@@ -335,7 +339,7 @@ class NumpyController:
         held = np.all(obs == s.last_obs, -1)  # the sensor repeated its last reading: nothing new to fuse
         fused = ~held
         keep = lambda new, old: np.where(fused.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)  # noqa: E731
-        return State(*(keep(new, old) for new, old in zip(corrected, s)))
+        return s._replace(**{f: keep(getattr(corrected, f), getattr(s, f)) for f in FILTER_FIELDS})
 
     def _correct_uav_xy(self, corrected: State, prior: State, innov_p, innov_v, r_pos, r_vel) -> State:
         """The UAV's x and y corrected with their disturbance state: K = P H^T S^-1, H = [I2 0]."""
@@ -409,9 +413,7 @@ class NumpyController:
         updated = self._perceive(state, obs)
         started = state.started
         pick = lambda new, old: np.where(started.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)  # noqa: E731
-        state = state._replace(**{f: pick(getattr(updated, f), getattr(state, f))
-                                  for f in ("mean", "cov", "last_obs", "noise_sum", "noise_count", "disturbance",
-                                            "disturbance_cov")})
+        state = state._replace(**{f: pick(getattr(updated, f), getattr(state, f)) for f in FILTER_FIELDS})
         command = self.command(self.actor(self.actor_input(state)), state)
         commands = np.concatenate([command[:, None, :2], state.commands[:, :-1]], 1)[:, :self.history]
         return state._replace(command=command, started=np.ones_like(started), commands=commands), command
