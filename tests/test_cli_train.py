@@ -197,7 +197,7 @@ def test_windy_run_on_the_attitude_plant_trains_and_evaluates_under_disturbances
     assert train_script.main(TINY + flags + ["--run-dir", str(run)]) == 0
     saved = load_policy(run)
     p = saved.env_params
-    assert (p.wind_speed, p.plant, p.command_delay) == ((0.0, 4.0), "attitude", 1)
+    assert (p.wind_speed, p.plant, p.command_delay) == ((0.0, 4.0), ("attitude",), (1,))
     assert saved.hybrid.kalman.disturbance_std == 0.3 and critic_input_size(saved.hybrid, True) == 8 + 8 + 2 + 2
     results = evaluate_disturbances({"policy": saved.controller}, p, 2, 0, ("linear",), 50)
     cells = results["landing_wind"]["policy"]["linear"]["2.0"]

@@ -157,4 +157,4 @@ def test_the_env_state_keeps_the_fields_saved_runs_hold(key):
     assert [jax.tree_util.keystr(p) for p, _ in paths] == [
         ".uav_pos", ".uav_vel", ".plat_pos", ".plat_vel", ".traj_aux", *episode, ".seed", ".step", ".queue", ".gust",
         ".tilt", ".commands", ".body"]
-    assert RUN_FORMAT == 5
+    assert RUN_FORMAT == 6

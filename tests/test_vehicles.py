@@ -119,7 +119,7 @@ def test_randomised_vehicles_stay_inside_their_ranges_in_one_compiled_batch():
     env = UAVLanding(EnvParams(plant="hb_x500", vehicle_spread=0.2))
     keys = jax.random.split(jax.random.key(4), 64)
     states = jax.jit(jax.vmap(env.reset))(keys)
-    factors = np.asarray(states.pipeline_state.episode.vehicle)
+    factors = np.asarray(states.pipeline_state.episode.vehicle.factors)
     assert factors.shape == (64, len(vehicles.SPREAD)) and (factors >= 0.8).all() and (factors <= 1.2).all()
     assert (factors.std(0) > 0.05).all()  # each factor drawn per episode
     nominal = jax.jit(jax.vmap(UAVLanding(EnvParams(plant="hb_x500")).reset))(keys)

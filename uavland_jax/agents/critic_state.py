@@ -18,7 +18,8 @@ TRUE_STATE_SIZE = 8  # relative position and height, UAV velocity, platform velo
 def critic_input_size(policy: HybridStrategy, sees_state: bool) -> int:
     """The critic's input: the actor's, after the true state when it sees that."""
     p = policy.params
-    state_size = TRUE_STATE_SIZE + (2 if p.windy else 0) + (2 if p.plant == "attitude" or p.crazyflow else 0)
+    state_size = TRUE_STATE_SIZE + (2 if p.windy else 0) + (2 if "attitude" in p.plant else 0) \
+        + (2 if p.crazyflow else 0)
     return policy.actor_input_size + (state_size if sees_state else 0)
 
 
@@ -32,7 +33,7 @@ def critic_state_input(sim: SimState, params: EnvParams) -> jax.Array:
     state = [rel, height, sim.uav_vel, sim.plat_vel[:2]]
     if params.windy:
         state.append(sim.episode.wind + sim.gust)
-    if params.plant == "attitude":
+    if "attitude" in params.plant:
         state.append(GRAVITY * jnp.tan(sim.tilt))
     if params.crazyflow:
         state.append(GRAVITY * thrust_axis(sim.body))

@@ -52,7 +52,9 @@ class EnvParams:
     # tilt follows its command with attitude_tau, bounded by tilt_max_deg, thrust by thrust_max_g.
     # Or one of crazyflow's identified drones (vehicles.py; the crazyflow extra), flown by its
     # Mellinger controller: "hb_x500" (Holybro X500, 2.3 kg) or a Crazyflie ("cf2x_L250", ...).
-    plant: str = "point_mass"
+    # A tuple mixes vehicles per episode (EpisodeParams.plant; under vmap every env computes
+    # every plant of the mix).
+    plant: str | tuple[str, ...] = "point_mass"
     attitude_tau: float = 0.15  # s, tilt time constant of the attitude loop
     tilt_max_deg: float = 30.0  # degrees, bound on the commanded tilt
     thrust_max_g: float = 2.0  # thrust-to-weight ratio, bound on the thrust
@@ -62,7 +64,8 @@ class EnvParams:
     # +- fraction: each episode scales a crazyflow drone's mass, thrust limit, attitude response rate
     # and drag by its own U(1 - s, 1 + s) draw; its controller keeps the nominal values (vehicles.py)
     vehicle_spread: float = 0.0
-    command_delay: int = 0  # steps between a velocity command and the plant acting on it (link + motors)
+    # steps between a velocity command and the plant acting on it (link + motors); a tuple mixes per episode
+    command_delay: int | tuple[int, ...] = 0
     init_offset_max: float = 4.0  # m, initial horizontal UAV-platform offset, uniform in a disc
 
     # Platform: on the ground (z = 0), inside the arena.
@@ -119,6 +122,8 @@ class EnvParams:
     def __post_init__(self):
         object.__setattr__(self, "task", _as_tuple(self.task))
         object.__setattr__(self, "trajectory", _as_tuple(self.trajectory))
+        object.__setattr__(self, "plant", _as_tuple(self.plant))
+        object.__setattr__(self, "command_delay", tuple(int(d) for d in _as_tuple(self.command_delay)))
         object.__setattr__(self, "noise_std", tuple(float(s) for s in _as_tuple(self.noise_std)))
         object.__setattr__(self, "window_len", tuple(int(w) for w in _as_tuple(self.window_len)))
         object.__setattr__(self, "wind_speed", tuple(float(w) for w in _as_tuple(self.wind_speed)))
@@ -140,11 +145,14 @@ class EnvParams:
         require(self.uav_vxy_max > 0, f"uav_vxy_max must be positive, got {self.uav_vxy_max}")
         lo, hi = self.uav_vz_paper
         require(lo < 0 < hi, f"uav_vz_paper must bracket 0 (climb < 0 < descend), got {self.uav_vz_paper}")
-        require(self.plant in PLANTS, f"plant must be one of {PLANTS}, got {self.plant!r}")
+        require(len(self.plant) > 0, "plant must name at least one vehicle")
+        for plant in self.plant:
+            require(plant in PLANTS, f"plant must be one of {PLANTS}, got {plant!r}")
         if self.crazyflow:
             from uavland_jax.env.vehicles import STATE_HZ, require_available
 
-            require_available(self.plant)
+            for drone in self.drones:
+                require_available(drone)
             require(abs(self.dt * STATE_HZ - round(self.dt * STATE_HZ)) < 1e-9 and self.dt * STATE_HZ >= 1,
                     f"dt must be a multiple of 1/{STATE_HZ} s on a crazyflow vehicle, got {self.dt}")
             require(self.dynamics_hz >= STATE_HZ and self.dynamics_hz % STATE_HZ == 0,
@@ -154,12 +162,13 @@ class EnvParams:
         require(0 < self.crash_tilt_deg <= 180, f"crash_tilt_deg must be in (0, 180], got {self.crash_tilt_deg}")
         require(0 <= self.vehicle_spread < 1, f"vehicle_spread must be in [0, 1), got {self.vehicle_spread}")
         require(self.vehicle_spread == 0 or self.crazyflow,
-                f"vehicle_spread randomises a crazyflow drone; plant {self.plant!r} is not one")
+                f"vehicle_spread randomises a crazyflow drone; plant {', '.join(self.plant)} has none")
         require(self.attitude_tau > 0, f"attitude_tau must be positive, got {self.attitude_tau}")
         require(0 < self.tilt_max_deg < 90, f"tilt_max_deg must be in (0, 90), got {self.tilt_max_deg}")
         require(self.thrust_max_g > 1, f"thrust_max_g must exceed 1 (the UAV must hover), got {self.thrust_max_g}")
-        require(0 <= self.command_delay < self.max_steps,
-                f"command_delay must be in [0, max_steps), got {self.command_delay}")
+        require(len(self.command_delay) > 0, "command_delay needs at least one value")
+        for delay in self.command_delay:
+            require(0 <= delay < self.max_steps, f"command_delay must be in [0, max_steps), got {delay}")
         require(self.start_altitude > self.land_height, "start_altitude must exceed land_height")
         require(self.init_offset_max >= 0, "init_offset_max must be non-negative")
         require(self.platform_v_max > 0, "platform_v_max must be positive")
@@ -215,8 +224,18 @@ class EnvParams:
 
     @property
     def crazyflow(self) -> bool:
-        """Whether the plant is one of crazyflow's drones (vehicles.py)."""
-        return self.plant in DRONES
+        """Whether any plant of the mix is one of crazyflow's drones (vehicles.py)."""
+        return bool(self.drones)
+
+    @property
+    def drones(self) -> tuple[str, ...]:
+        """The mix's crazyflow drones, in its order."""
+        return tuple(plant for plant in self.plant if plant in DRONES)
+
+    @property
+    def max_delay(self) -> int:
+        """The longest command delay of the mix (steps): the length of the commands' queue."""
+        return max(self.command_delay)
 
     @property
     def per_source_sensing(self) -> bool:

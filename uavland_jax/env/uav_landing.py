@@ -20,6 +20,7 @@ delay) are EnvParams options (dynamics.py, vehicles.py); the observation does no
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 
 import jax
@@ -51,6 +52,7 @@ from uavland_jax.env.sensors import (
     window_start,
 )
 from uavland_jax.env.trajectories import INIT_RANDOMS, STEP_RANDOMS, get_trajectory
+from uavland_jax.env.vehicles import DRONES
 
 with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional GPU backend prints on import
     from brax.envs.base import Env, State
@@ -67,6 +69,15 @@ _RESET_RANDOMS = 4 + 2 + INIT_RANDOMS + 2 + 1
 
 
 @struct.dataclass
+class VehicleDraw:
+    """An episode's vehicle, drawn where the env mixes vehicles or delays or randomises a drone."""
+
+    plant: jax.Array  # int32, index into the env's plant mix
+    delay: jax.Array  # int32, steps between a command and the vehicle acting on it
+    factors: jax.Array  # (4,) a crazyflow drone's vehicles.SPREAD multipliers (1 without vehicle_spread)
+
+
+@struct.dataclass
 class EpisodeParams:
     """Per-episode parameters, traced so one batch can mix them and one jit can sweep them."""
 
@@ -78,7 +89,7 @@ class EpisodeParams:
     wind: jax.Array  # (2,) float32, m/s, the steady wind's horizontal velocity
     gust_std: jax.Array  # float32, m/s, the gusts' std per horizontal axis
     gust_tau: jax.Array  # float32, s, their correlation time
-    vehicle: jax.Array | None = None  # (4,) a crazyflow drone's vehicles.SPREAD multipliers; None: nominal
+    vehicle: VehicleDraw | None = None  # None: the env's one vehicle, nominal
 
 
 @struct.dataclass
@@ -96,7 +107,7 @@ class SimState:
     queue: jax.Array  # (max(latency_steps, 1), 12) readings not yet released (unused without latency)
     gust: jax.Array  # (2,) m/s, the gusts' horizontal air velocity (0 without wind)
     tilt: jax.Array  # (2,) rad, the attitude plant's tilt vector (0 for the point mass)
-    commands: jax.Array  # (max(command_delay, 1), 3) m/s, commands not yet applied (unused without delay)
+    commands: jax.Array  # (max(max_delay, 1), 3) m/s, commands not yet applied, oldest first (unused without delay)
     body: vehicles.Body | None = None  # a crazyflow drone's attitude, rates, thrust, controller (else None)
 
 
@@ -116,7 +127,12 @@ class UAVLanding(Env):
         self._mix_window = jnp.array(p.window_len, jnp.int32)
         self._mix_task = jnp.array([TASKS.index(m) for m in p.task], jnp.int32)
         self._mix_wind = jnp.array(p.wind_speed, jnp.float32)
-        self.vehicle = vehicles.load(p.plant) if p.crazyflow else None
+        self._vehicles = {name: vehicles.load(name) for name in p.drones}
+        hover = [self._vehicles[name].hover_thrust if name in p.drones else 0.0 for name in p.plant]
+        self._hover = jnp.array(hover, jnp.float32)  # N, each plant's thrust at rest (0: not a drone)
+        self._is_drone = jnp.array([n in p.drones for n in p.plant])
+        self._mix_plant = jnp.arange(len(p.plant), dtype=jnp.int32)
+        self._mix_delay = jnp.array(p.command_delay, jnp.int32)
 
     # Brax Env interface.
     @property
@@ -139,9 +155,12 @@ class UAVLanding(Env):
         p, sim = self.params, state.pipeline_state
         ep = sim.episode
         command = self.action_to_velocity(action, state.obs, ep.task)
+        drawn = ep.vehicle
         commands = sim.commands
-        if p.command_delay:
-            command, commands = commands[0], jnp.concatenate([commands[1:], command[None]], axis=0)
+        if p.max_delay:  # the queue holds the last max_delay commands; the episode flies the one `delay` old
+            queued = jnp.concatenate([commands, command[None]], axis=0)
+            command = queued[p.max_delay - (p.command_delay[0] if drawn is None else drawn.delay)]
+            commands = queued[1:]
 
         step = sim.step + 1
         u = random.uniforms(sim.seed, step, _GUSTS + 2 if p.windy else _GUSTS)
@@ -149,16 +168,13 @@ class UAVLanding(Env):
         if p.windy:  # the air's velocity over this step is the wind plus the gusts at its start
             push = wind_push(ep.wind, gust, p)
             gust = gust_step(gust, ep.gust_std, ep.gust_tau, random.normal(u[_GUSTS:]), p)
-        tilt, body = sim.tilt, sim.body
-        if p.plant == "attitude":
-            uav_pos, uav_vel, tilt = attitude_step(sim.uav_pos, sim.uav_vel, tilt, command, p, push)
-        elif p.crazyflow:  # the air's velocity is what the wind's push is made of (vehicles.py)
-            air = jnp.concatenate([ep.wind + sim.gust, jnp.zeros(1, jnp.float32)]) if p.windy else None
-            uav_pos, uav_vel, body = vehicles.vehicle_step(sim.uav_pos, sim.uav_vel, body,
-                                                           jnp.clip(command, *velocity_limits(p)), self.vehicle,
-                                                           p.dt, p.setpoint_leash, air, ep.vehicle, p.dynamics_hz)
-        else:
-            uav_pos, uav_vel = uav_step(sim.uav_pos, sim.uav_vel, command, p, push)
+        # The air's velocity is what the wind's push on a crazyflow drone is made of (vehicles.py).
+        air = jnp.concatenate([ep.wind + sim.gust, jnp.zeros(1, jnp.float32)]) if p.windy else None
+        factors = drawn.factors if p.vehicle_spread > 0 else None
+        branches = [functools.partial(self._fly, plant, command=command, push=push, air=air, factors=factors)
+                    for plant in p.plant]
+        plant = None if drawn is None else drawn.plant
+        uav_pos, uav_vel, tilt, body = _switch(plant, branches, sim.uav_pos, sim.uav_vel, sim.tilt, sim.body)
 
         traj_aux, asked = self._trajectory_step(sim, u[OBS_SIZE:_DROPOUT]) if motion is None else motion
         plat_p2, plat_v2 = platform_step(sim.plat_pos[:2], asked, p)
@@ -184,6 +200,7 @@ class UAVLanding(Env):
         crash = crashed(height, dist, p)
         if p.crazyflow:  # a drone tilted past the limit, or whose state left the numbers, has lost control
             lost = (vehicles.tilt(body) > jnp.deg2rad(p.crash_tilt_deg)) | ~jnp.isfinite(uav_pos).all()
+            lost = lost if plant is None else lost & self._is_drone[plant]
             crash = (crash | lost) & ~success
         # A trajectory that produced a non-finite platform ends its episode, as a failure of its own kind.
         invalid = ~(jnp.isfinite(plat_pos).all() & jnp.isfinite(plat_vel).all())
@@ -196,17 +213,27 @@ class UAVLanding(Env):
         metrics = dict(state.metrics, **self._metrics(sim, dist, height, success, crash, invalid, clipped, view))
         return State(sim, obs, reward, done, metrics, info)
 
+    def _fly(self, plant, pos, vel, tilt, body, command, push, air, factors):
+        """One dt of vehicle `plant` (a name of the mix) flying `command`: (pos, vel, tilt, body)."""
+        p = self.params
+        if plant == "attitude":
+            pos, vel, tilt = attitude_step(pos, vel, tilt, command, p, push)
+        elif plant in DRONES:
+            pos, vel, body = vehicles.vehicle_step(pos, vel, body, jnp.clip(command, *velocity_limits(p)),
+                                                   self._vehicles[plant], p.dt, p.setpoint_leash, air, factors,
+                                                   p.dynamics_hz)
+        else:
+            pos, vel = uav_step(pos, vel, command, p, push)
+        return pos, vel, tilt, body
+
     # Beyond the Brax interface.
     def sample_episode(self, u: jax.Array) -> EpisodeParams:
         """Draws the per-episode parameters from the configured mix, given 7 U(0, 1) values."""
 
-        def pick(values, x):
-            return values[jnp.minimum((x * values.shape[0]).astype(jnp.int32), values.shape[0] - 1)]
-
-        window_len, task = pick(self._mix_window, u[2]), pick(self._mix_task, u[4])
-        speed, heading = pick(self._mix_wind, u[5]), 2 * jnp.pi * u[6]
+        window_len, task = _pick(self._mix_window, u[2]), _pick(self._mix_task, u[4])
+        speed, heading = _pick(self._mix_wind, u[5]), 2 * jnp.pi * u[6]
         gust_std, gust_tau = gust_law(speed, self.params)
-        return EpisodeParams(pick(self._mix_trajectory, u[0]), pick(self._mix_noise, u[1]), window_len,
+        return EpisodeParams(_pick(self._mix_trajectory, u[0]), _pick(self._mix_noise, u[1]), window_len,
                              window_start(u[3], window_len, task, self.params), task,
                              wind=speed * jnp.stack([jnp.cos(heading), jnp.sin(heading)]),
                              gust_std=gust_std, gust_tau=gust_tau)
@@ -218,9 +245,7 @@ class UAVLanding(Env):
         n = _RESET_RANDOMS
         u = _reset_uniforms(seed)
         episode = self._sample_episode(u) if episode is None else _as_episode(episode)
-        if p.vehicle_spread > 0 and episode.vehicle is None:
-            draws = random.uniforms(seed, _VEHICLE_COUNTER, len(vehicles.SPREAD))
-            episode = episode.replace(vehicle=vehicles.spread_factors(draws, p.vehicle_spread))
+        episode = self._sample_vehicle(seed, episode)
         half = jnp.asarray(p.half_arena, jnp.float32)
         plat_p2, plat_v2, traj_aux = self._trajectory_init(u, episode.trajectory) if start is None else start
         plat_p2, plat_v2 = jnp.clip(plat_p2, -half, half), jnp.clip(plat_v2, -p.platform_v_max, p.platform_v_max)
@@ -241,8 +266,8 @@ class UAVLanding(Env):
             episode=episode, seed=jnp.asarray(seed, jnp.uint32), step=jnp.zeros((), jnp.int32), queue=queue,
             # The gusts start from their stationary law (drawn only in a windy env, like the step's).
             gust=episode.gust_std * random.normal(u[n + 2 :]) if p.windy else jnp.zeros(2, jnp.float32),
-            tilt=jnp.zeros(2, jnp.float32), commands=jnp.zeros((max(p.command_delay, 1), 3), jnp.float32),
-            body=vehicles.initial_body(uav_pos, self.vehicle) if p.crazyflow else None,
+            tilt=jnp.zeros(2, jnp.float32), commands=jnp.zeros((max(p.max_delay, 1), 3), jnp.float32),
+            body=self._initial_body(uav_pos, episode) if p.crazyflow else None,
         )
         dist, height = horizontal_dist(uav_pos, plat_pos), uav_pos[2] - plat_pos[2]
         zero = jnp.zeros((), jnp.float32)
@@ -251,6 +276,24 @@ class UAVLanding(Env):
         view = in_view(uav_pos, plat_pos, p) if p.camera_fov_deg is not None else None
         metrics = self._metrics(sim, dist, height, no, no, no, no, view)
         return State(sim, reading, zero, zero, metrics, {"truncation": zero})
+
+    def _sample_vehicle(self, seed, episode: EpisodeParams) -> EpisodeParams:
+        """The episode with its vehicle drawn (VehicleDraw), where the env mixes vehicles or delays
+        or randomises a drone and `episode` does not set it; from a stream of its own, the SPREAD
+        multipliers' draws first (the other draws of the episode as without the mix)."""
+        p = self.params
+        if episode.vehicle is not None or (len(p.plant), len(p.command_delay), p.vehicle_spread) == (1, 1, 0):
+            return episode
+        u = random.uniforms(seed, _VEHICLE_COUNTER, len(vehicles.SPREAD) + 2)
+        factors = vehicles.spread_factors(u[: len(vehicles.SPREAD)], p.vehicle_spread)
+        return episode.replace(vehicle=VehicleDraw(_pick(self._mix_plant, u[-2]), _pick(self._mix_delay, u[-1]),
+                                                   factors))
+
+    def _initial_body(self, pos, episode: EpisodeParams) -> vehicles.Body:
+        """A crazyflow drone's start (vehicles.initial_body), at the hover thrust of the episode's drone."""
+        body = vehicles.initial_body(pos, self._vehicles[self.params.drones[0]])
+        hover = self._hover[0 if episode.vehicle is None else episode.vehicle.plant]
+        return body.replace(thrust=jnp.full(4, hover, jnp.float32))
 
     def reset_with(self, rng: jax.Array, episode: EpisodeParams) -> State:
         """A fresh episode with the given per-episode parameters."""
@@ -347,6 +390,11 @@ def _reset_uniforms(seed) -> jax.Array:
     return random.uniforms(seed, _RESET_COUNTER, _RESET_RANDOMS + 4)
 
 
+def _pick(values, x):
+    """The entry of `values` that the U(0, 1) draw `x` falls on, each equally likely."""
+    return values[jnp.minimum((x * values.shape[0]).astype(jnp.int32), values.shape[0] - 1)]
+
+
 def _switch(index, branches, *args, fixed=None):
     """branches[index](*args); a static `fixed` index (or a single branch) calls that branch alone."""
     if fixed is not None or len(branches) == 1:
@@ -364,5 +412,7 @@ def _as_episode(episode: EpisodeParams) -> EpisodeParams:
         jnp.asarray(episode.window_len, jnp.int32), jnp.asarray(episode.window_start, jnp.int32),
         jnp.asarray(episode.task, jnp.int32), jnp.asarray(episode.wind, jnp.float32),
         jnp.asarray(episode.gust_std, jnp.float32), jnp.asarray(episode.gust_tau, jnp.float32),
-        None if episode.vehicle is None else jnp.asarray(episode.vehicle, jnp.float32),
+        None if episode.vehicle is None else VehicleDraw(jnp.asarray(episode.vehicle.plant, jnp.int32),
+                                                         jnp.asarray(episode.vehicle.delay, jnp.int32),
+                                                         jnp.asarray(episode.vehicle.factors, jnp.float32)),
     )

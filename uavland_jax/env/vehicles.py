@@ -16,7 +16,7 @@ integrated setpoint gives (3.09 m/s peak for a 2 m/s step). docs/vehicles.md has
 
 Randomisation (EnvParams.vehicle_spread = s): each episode scales the drone's mass, thrust limit,
 attitude response rate (the second-order model's natural frequency) and drag by its own draw from
-U(1 - s, 1 + s) (EpisodeParams.vehicle, traced: one batch mixes them); its controller keeps the
+U(1 - s, 1 + s) (EpisodeParams.vehicle.factors, traced: one batch mixes them); its controller keeps the
 nominal values, as firmware tuned for the nominal vehicle would.
 
 Wind: the vehicle's own identified drag acts on its air-relative velocity, so the wind adds the
@@ -41,7 +41,7 @@ from uavland_jax.checks import require
 DRONES = ("hb_x500", "cf2x_L250", "cf2x_P250", "cf2x_T350", "cf21B_500")  # crazyflow's, with so_rpy_rotor_drag
 STATE_HZ, DYNAMICS_HZ = 100, 500  # crazyflow Sim's default rates: the state controller's, the dynamics'
 EXTRA = "pip install 'uavland_jax[crazyflow]'"
-SPREAD = ("mass", "thrust limit", "attitude rate", "drag")  # what EpisodeParams.vehicle scales, in order
+SPREAD = ("mass", "thrust limit", "attitude rate", "drag")  # what EpisodeParams.vehicle.factors scale, in order
 
 
 @struct.dataclass

@@ -58,13 +58,13 @@ def store(results: dict, section: str, evaluator: Evaluator, name: str, conditio
 
 
 def vehicle_fields(p: EnvParams) -> dict:
-    """The EnvParams fields that define `p`'s vehicle."""
-    if p.crazyflow:
-        fields = ("plant", "command_delay", "dynamics_hz", "setpoint_leash", "crash_tilt_deg", "vehicle_spread")
-    else:
-        fields = ("plant", "tau", "accel_max", "command_delay")
-        fields += ("attitude_tau", "tilt_max_deg", "thrust_max_g") if p.plant == "attitude" else ()
-    return {f: getattr(p, f) for f in fields}
+    """The EnvParams fields that define `p`'s vehicles (a mix's plant and delay as tuples, else one value)."""
+    fields = ("plant", "command_delay")
+    fields += ("tau", "accel_max") if len(p.drones) < len(p.plant) else ()
+    fields += ("attitude_tau", "tilt_max_deg", "thrust_max_g") if "attitude" in p.plant else ()
+    fields += ("dynamics_hz", "setpoint_leash", "crash_tilt_deg", "vehicle_spread") if p.crazyflow else ()
+    values = {f: getattr(p, f) for f in fields}
+    return values | {f: values[f][0] for f in ("plant", "command_delay") if len(values[f]) == 1}
 
 
 def vehicle_tables(results: dict) -> list[Table]:

@@ -27,8 +27,10 @@ from uavland_jax.training.keep import RULES
 # Checkpoints' layout: 2 = learner / runner / buffer / best (agents/off_policy.py); 3 = the same, with
 # the DQN's relative speeds and the landing reward's settings (older DQN runs would fly other actions);
 # 4 = the same, with the wind, the plant and the filter's disturbance in the env's and the filter's states;
-# 5 = the same, the episode's task named `task` (it was `mode`).
-RUN_FORMAT = 5
+# 5 = the same, the episode's task named `task` (it was `mode`); 6 = the same, a drawn vehicle (a mix of plants or
+# delays, or a randomised drone) held as EpisodeParams.vehicle's VehicleDraw (a format-5 run drew only a drone's
+# multipliers, there): a format-5 run of one nominal vehicle has the state of format 6 and reads as one.
+RUN_FORMAT = 6
 AlgoName = Literal[tuple(registry.ALGOS)]
 ALGO_HELP = ("; ".join(f"{name}: {algo.about}" for name, algo in registry.ALGOS.items())
              + " (Brax's: a --num-envs other than 256 overrides theirs). The --ddpg.* and --dqn.* defaults shown are"
@@ -55,11 +57,12 @@ class EnvMix:
     """steady wind speed (m/s), one drawn per episode (random heading), with gusts of --gust-intensity times it"""
     gust_intensity: float = EnvParams.gust_intensity
     """gusts' std per horizontal axis over the steady wind speed"""
-    plant: Literal[PLANTS] = "point_mass"
-    """the vehicle: point_mass (first-order velocity lag), attitude (tilt loop, tilt and thrust bounds), or one of
-    crazyflow's identified drones under its Mellinger controller (hb_x500, cf2x_L250, ...: the crazyflow extra)"""
-    command_delay: int = 0
-    """steps between a velocity command and the vehicle acting on it"""
+    plant: tuple[Literal[PLANTS], ...] = ("point_mass",)
+    """the vehicle, one drawn per episode: point_mass (first-order velocity lag), attitude (tilt loop, tilt and thrust
+    bounds), or one of crazyflow's identified drones under its Mellinger controller (hb_x500, cf2x_L250, ...: the
+    crazyflow extra)"""
+    command_delay: tuple[int, ...] = (0,)
+    """steps between a velocity command and the vehicle acting on it, one drawn per episode"""
     vehicle_spread: float = 0.0
     """a crazyflow drone's mass, thrust limit, attitude rate and drag each scaled per episode by U(1 - s, 1 + s)"""
     dynamics_hz: int = EnvParams.dynamics_hz
@@ -280,7 +283,8 @@ def run_meta(args: TrainArgs, env_params: EnvParams) -> dict:
 
 def args_from_meta(meta: dict) -> TrainArgs:
     """The TrainArgs a checkpoint was written with; ValueError if it is of another format."""
-    if meta.get("format") != RUN_FORMAT:
+    older = meta.get("format") == 5 and not meta.get("env", {}).get("vehicle_spread")
+    if meta.get("format") != RUN_FORMAT and not older:
         raise ValueError(f"it was written by an older version of uavland_jax (run format {meta.get('format', 1)}, "
                          f"this version reads {RUN_FORMAT}); retrain it with this version")
     try:
@@ -291,6 +295,9 @@ def args_from_meta(meta: dict) -> TrainArgs:
         env = saved["env"]
         for name in ("noise_std", "window_len", "task", "wind_speed", "trajectory_module"):
             env[name] = tuple(env.get(name, ()))
+        for name in ("plant", "command_delay"):  # one value before they mixed per episode
+            if name in env:
+                env[name] = tuple(env[name]) if isinstance(env[name], (list, tuple)) else (env[name],)
         saved["run_dir"] = Path(saved["run_dir"])
         saved.setdefault("keep", "mean")  # written before --keep: the rule then
         saved.update({name: group(**saved[name]) for name, group in GROUPS.items()})
