@@ -88,8 +88,8 @@ class EvalArgs:
     and 2, window on, for the first policy, pid and pid-kf (results.json's landing_wind and landing_plant)"""
     vehicles: bool = False
     """also landing on each vehicle (the point mass, the attitude plant with a 1-step delay, crazyflow's hb_x500
-    and cf2x_L250: the crazyflow extra), sigma 0 and 2, window on and off, for the first policy, pid and pid-kf
-    (results.json's vehicles and vehicles_no_window)"""
+    and cf2x_L250: the crazyflow extra; the Crazyflie also on the task scaled for it, docs/vehicles.md), sigma 0 and
+    2, window on and off, for the first policy, pid and pid-kf (results.json's vehicles and vehicles_no_window)"""
     sensing: bool = False
     """also landing and tracking under the sensors per source (GPS, a downward camera: docs/sensing.md), one setting
     changed at a time around GPS 1 m / 0.1 m/s and a 60-degree camera, sigma 0, for the first policy, pid and pid-kf

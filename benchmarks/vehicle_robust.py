@@ -1,7 +1,8 @@
 """Policies for slow and delayed vehicles against the shipped one: landing on the point mass, the
-attitude plant with a one-step delay and crazyflow's hb_x500 (when the crazyflow extra is
-installed), sigma 0 and 2, with the window (L = 50) and without, for every agent of each run, and
-each cell's mean step-to-step change of the horizontal command.
+attitude plant with a one-step delay, crazyflow's hb_x500 and its Crazyflie on the task scaled for it
+(cf2x_L250, scaled 0.2: env/scaling.py; when the crazyflow extra is installed), sigma 0 and 2, with
+the window (L = 50) and without, for every agent of each run, and each cell's mean step-to-step
+change of the horizontal command (on the scaled task in the paper's units, as its sigma).
 
     python train.py --noise-from deck --disturbance-std 1 --ddpg.command-history 1 --ddpg.command-smoothing 0.1 \
         --num-seeds 3 --run-dir runs/robust3
@@ -29,7 +30,7 @@ from uavland_jax.deploy.numpy_controller import SETTINGS_FILE, FormatError
 from uavland_jax.env import EnvParams, vehicles
 from uavland_jax.evaluation.metrics import alive_mask
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary
-from uavland_jax.evaluation.vehicles import VEHICLES
+from uavland_jax.evaluation.vehicles import SCALED, VEHICLES, vehicle_evaluator
 from uavland_jax.training.checkpoint import CheckpointError
 from uavland_jax.training.load import load_agents
 
@@ -67,25 +68,25 @@ def main() -> int:
     parser.add_argument("--policy", type=Path, nargs="+", default=[Path("pretrained/ddpg"), Path("runs/robust3")],
                         help="exported controllers or train.py runs (every agent)")
     parser.add_argument("--episodes", type=int, default=1000, help="per trajectory, on our own vehicles")
-    parser.add_argument("--drone-episodes", type=int, default=200, help="per trajectory, on hb_x500")
+    parser.add_argument("--drone-episodes", type=int, default=200, help="per trajectory, on crazyflow's drones")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/vehicle_robust.json"))
     args = parser.parse_args()
     try:
         controllers = policies(args.policy)
     except (FormatError, CheckpointError, ValueError) as error:
         parser.exit(1, f"error: {error}\n")
-    chosen = {label: VEHICLES[label] for label in ("point mass", "attitude, 1-step delay")}
+    chosen = ["point mass", "attitude, 1-step delay"]
     if vehicles.available():
-        chosen["hb_x500"] = VEHICLES["hb_x500"]
+        chosen += ["hb_x500", *SCALED]
     else:
-        print("note: crazyflow is not installed: hb_x500 left out", file=sys.stderr)
+        print("note: crazyflow is not installed: hb_x500 and the Crazyflie left out", file=sys.stderr)
     started, rows = time.perf_counter(), []
     print("| policy | vehicle | sigma | window | landing (%) | worst: crash / timeout (%) | command change (m/s) |")
     print("|---|---|---:|---|---:|---:|---:|")
-    for label, fields in chosen.items():
-        episodes = args.drone_episodes if fields["plant"] in vehicles.DRONES else args.episodes
-        evaluator = Evaluator(controllers, episodes, 0, env_params=EnvParams().replace(**fields))
-        for name in controllers:
+    for label in chosen:
+        episodes = args.drone_episodes if VEHICLES[label]["plant"] in vehicles.DRONES else args.episodes
+        evaluator = vehicle_evaluator(label, controllers, EnvParams(), episodes)
+        for name in evaluator.controllers:
             for sigma in SIGMAS:
                 for window in WINDOWS:
                     condition = Condition("landing", sigma, window)
@@ -93,7 +94,7 @@ def main() -> int:
                     cells = {t: landing_summary(m) for t, m in evaluator.per_trajectory(metrics).items()}
                     success = [c["success_rate"] for c in cells.values()]
                     worst = min(cells.values(), key=lambda c: c["success_rate"])
-                    change = command_change(evaluator, name, condition)
+                    change = command_change(evaluator, name, condition) / evaluator.scale
                     rows.append(dict(policy=name, vehicle=label, sigma=sigma, window=window, episodes=episodes,
                                      cells=cells, command_change=change))
                     print(f"| {name} | {label} | {sigma:g} | {'L = 50' if window else 'none'} | "

@@ -18,9 +18,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from uavland_jax.control.base import Controller, HostController, WithParams
+from uavland_jax.control.scaled import scaled_controller
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, EpisodeParams, UAVLanding
 from uavland_jax.env.dynamics import gust_law
 from uavland_jax.env.params import LANDING, TASKS, TRACKING
+from uavland_jax.env.scaling import scaled_params
 from uavland_jax.env.sensors import window_start
 from uavland_jax.evaluation.intervals import mean_interval, wilson_interval
 from uavland_jax.evaluation.metrics import episode_metrics
@@ -91,11 +93,18 @@ class Evaluator:
     """Runs conditions for named controllers over `episodes` episodes per trajectory.
 
     `controllers` maps a name to `make(env) -> Controller` (or HostController); the envs take 3-D actions, so the
-    hybrid policy's rules and the PID's Table 2 both run outside the env."""
+    hybrid policy's rules and the PID's Table 2 both run outside the env. With `scale`, the task is
+    `env_params`' scaled (env/scaling.py), the controllers fly it through control/scaled.py, and a
+    condition's sigma and wind speed, in the paper's units, are scaled alike: its episodes are the
+    paper-scale condition's, scaled."""
 
     def __init__(self, controllers: dict[str, Callable], episodes: int, seed: int = 0,
-                 trajectories=PAPER_TRAJECTORIES, env_params: EnvParams | None = None, mesh=None, windy: bool = False):
-        self.controllers, self.episodes, self.seed = controllers, episodes, seed
+                 trajectories=PAPER_TRAJECTORIES, env_params: EnvParams | None = None, mesh=None, windy: bool = False,
+                 scale: float = 1.0):
+        if scale != 1.0:
+            controllers = {name: scaled_controller(make, scale) for name, make in controllers.items()}
+            env_params = scaled_params(env_params or EnvParams(), scale)
+        self.controllers, self.episodes, self.seed, self.scale = controllers, episodes, seed, scale
         # Split the episodes over the mesh's devices when they divide evenly (else one device).
         self.mesh = mesh if mesh is not None and (len(trajectories) * episodes) % mesh.size == 0 else None
         self.trajectories = tuple(trajectories)
@@ -112,10 +121,10 @@ class Evaluator:
         key_reset, key_window = jax.random.split(key)
         n = len(self.trajectories) * self.episodes
         heading = jax.random.uniform(jax.random.fold_in(key, 1), (n,))
+        trajectory = jnp.repeat(jnp.arange(len(self.trajectories)), self.episodes)
         return key_reset, episode_batch(
-            self.env.params, jnp.repeat(jnp.arange(len(self.trajectories)), self.episodes), condition.sigma,
-            TASKS.index(condition.task), condition.window_len, jax.random.uniform(key_window, (n,)),
-            condition.wind_speed, heading)
+            self.env.params, trajectory, condition.sigma * self.scale, TASKS.index(condition.task),
+            condition.window_len, jax.random.uniform(key_window, (n,)), condition.wind_speed * self.scale, heading)
 
     def _run(self, name: str, dump: bool):
         """run(key, episodes) for a controller; controllers of one WithParams program share its compilation."""

@@ -3,14 +3,18 @@ attitude plant with a command delay, and crazyflow's identified drones (the craz
 flown without retraining, at sigma 0 and 2, with the intermittent window and without.
 
 The vehicles' episodes are the same episodes (starts, platform motion, noise, window): only the
-vehicle differs, so a column's change is the vehicle's. results.json:
+vehicle differs, so a column's change is the vehicle's. A Crazyflie cannot fly the paper's task
+(5 m/s platforms from 5 m): its scaled column flies the task scaled by CRAZYFLIE_SCALE
+(env/scaling.py), every controller through control/scaled.py, its episodes the others' scaled
+(the row's sigma is in the paper's units, times the scale on it). results.json:
 vehicles[controller][trajectory][sigma][vehicle] (window on) and vehicles_no_window, each a
 landing_summary.
 """
 
 from __future__ import annotations
 
-from uavland_jax.env import EnvParams
+from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams
+from uavland_jax.env.scaling import CRAZYFLIE_SCALE
 from uavland_jax.env.vehicles import DRONES, require_available
 from uavland_jax.evaluation.cells import Cell, add, cells
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary
@@ -21,8 +25,11 @@ PLANTS = {  # vehicle label -> EnvParams fields: our own plants
     "point mass": dict(plant="point_mass", command_delay=0, vehicle_spread=0.0),
     "attitude, 1-step delay": dict(plant="attitude", command_delay=1, vehicle_spread=0.0),
 }
-# crazyflow's nominal drones (the extra)
-VEHICLES = PLANTS | {name: dict(plant=name, command_delay=0, vehicle_spread=0.0) for name in ("hb_x500", "cf2x_L250")}
+# crazyflow's nominal drones (the extra), the Crazyflie on the paper's task and on the task scaled for it
+SCALED = {f"cf2x_L250, scaled {CRAZYFLIE_SCALE:g}": CRAZYFLIE_SCALE}  # vehicle label -> the task's scale
+VEHICLES = PLANTS | {name: dict(plant=name, command_delay=0, vehicle_spread=0.0)
+                     for name in ("hb_x500", "cf2x_L250")} | {label: dict(plant="cf2x_L250", command_delay=0,
+                                                                         vehicle_spread=0.0) for label in SCALED}
 SECTIONS = ("vehicles", "vehicles_no_window")
 
 
@@ -33,14 +40,22 @@ def evaluate_vehicles(controllers: dict, env_params: EnvParams, episodes: int, s
     results = {section: {} for section in SECTIONS}
     results["vehicles_meta"] = dict(sigmas=list(SIGMAS), window_len=window_len,
                                     vehicles={label: vehicle_fields(env_params.replace(**fields))
+                                              | ({"scale": SCALED[label]} if label in SCALED else {})
                                               for label, fields in VEHICLES.items()})
-    for label, fields in VEHICLES.items():
-        vehicle = Evaluator(controllers, episodes, seed, trajectories, env_params.replace(**fields))
+    for label in VEHICLES:
+        vehicle = vehicle_evaluator(label, controllers, env_params, episodes, seed, trajectories)
         for name in controllers:
             for sigma in SIGMAS:
                 for section, window in (("vehicles", window_len), ("vehicles_no_window", 0)):
                     store(results, section, vehicle, name, Condition("landing", sigma, window), label)
     return results
+
+
+def vehicle_evaluator(label: str, controllers: dict, env_params: EnvParams, episodes: int, seed: int = 0,
+                      trajectories=PAPER_TRAJECTORIES) -> Evaluator:
+    """An Evaluator of VEHICLES[label] for `controllers`, on its task's scale."""
+    return Evaluator(controllers, episodes, seed, trajectories, env_params.replace(**VEHICLES[label]),
+                     scale=SCALED.get(label, 1.0))
 
 
 def require_vehicles() -> None:
