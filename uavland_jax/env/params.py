@@ -52,7 +52,7 @@ class EnvParams:
     # tilt follows its command with attitude_tau, bounded by tilt_max_deg, thrust by thrust_max_g.
     # Or one of crazyflow's identified drones (vehicles.py; the crazyflow extra), flown by its
     # Mellinger controller: "hb_x500" (Holybro X500, 2.3 kg) or a Crazyflie ("cf2x_L250", ...).
-    # A tuple mixes vehicles per episode (EpisodeParams.plant; under vmap every env computes
+    # A tuple mixes vehicles per episode (EpisodeParams.vehicle; under vmap every env computes
     # every plant of the mix).
     plant: str | tuple[str, ...] = "point_mass"
     attitude_tau: float = 0.15  # s, tilt time constant of the attitude loop

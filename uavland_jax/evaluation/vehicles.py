@@ -25,11 +25,12 @@ PLANTS = {  # vehicle label -> EnvParams fields: our own plants
     "point mass": dict(plant="point_mass", command_delay=0, vehicle_spread=0.0),
     "attitude, 1-step delay": dict(plant="attitude", command_delay=1, vehicle_spread=0.0),
 }
-# crazyflow's nominal drones (the extra), the Crazyflie on the paper's task and on the task scaled for it
-SCALED = {f"cf2x_L250, scaled {CRAZYFLIE_SCALE:g}": CRAZYFLIE_SCALE}  # vehicle label -> the task's scale
-VEHICLES = PLANTS | {name: dict(plant=name, command_delay=0, vehicle_spread=0.0)
-                     for name in ("hb_x500", "cf2x_L250")} | {label: dict(plant="cf2x_L250", command_delay=0,
-                                                                         vehicle_spread=0.0) for label in SCALED}
+# crazyflow's nominal drones (the extra): the X500 and a Crazyflie on the paper's task, the Crazyflie on the
+# task scaled for it (vehicle label -> the task's scale)
+SCALED = {f"cf2x_L250, scaled {CRAZYFLIE_SCALE:g}": CRAZYFLIE_SCALE}
+DRONE_LABELS = {"hb_x500": "hb_x500", "cf2x_L250": "cf2x_L250"} | {label: "cf2x_L250" for label in SCALED}
+VEHICLES = PLANTS | {label: dict(plant=drone, command_delay=0, vehicle_spread=0.0)
+                     for label, drone in DRONE_LABELS.items()}
 SECTIONS = ("vehicles", "vehicles_no_window")
 
 
