@@ -69,6 +69,7 @@ def main() -> int:
                         help="exported controllers or train.py runs (every agent)")
     parser.add_argument("--episodes", type=int, default=1000, help="per trajectory, on our own vehicles")
     parser.add_argument("--drone-episodes", type=int, default=200, help="per trajectory, on crazyflow's drones")
+    parser.add_argument("--ground-effect", action="store_true", help="crazyflow's drones with the ground effect")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/vehicle_robust.json"))
     args = parser.parse_args()
     try:
@@ -85,7 +86,7 @@ def main() -> int:
     print("|---|---|---:|---|---:|---:|---:|")
     for label in chosen:
         episodes = args.drone_episodes if VEHICLES[label]["plant"] in vehicles.DRONES else args.episodes
-        evaluator = vehicle_evaluator(label, controllers, EnvParams(), episodes)
+        evaluator = vehicle_evaluator(label, controllers, EnvParams(), episodes, ground_effect=args.ground_effect)
         for name in evaluator.controllers:
             for sigma in SIGMAS:
                 for window in WINDOWS:
@@ -103,7 +104,8 @@ def main() -> int:
     seconds = time.perf_counter() - started
     print(f"{seconds:.0f} s on {machine()['cpu']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(dict(machine=machine(), seconds=seconds, rows=rows), indent=1) + "\n")
+    summary = dict(machine=machine(), seconds=seconds, ground_effect=args.ground_effect, rows=rows)
+    args.out.write_text(json.dumps(summary, indent=1) + "\n")
     return 0
 
 

@@ -16,9 +16,10 @@ from uavland_jax.evaluation.protocols import Condition, Evaluator
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained" / "ddpg"
 # Fields a scale leaves: names, counts, rates (1/s), times, angles, ratios, and the drone interface's leash.
 UNSCALED = {"task", "action_dims", "dt", "max_steps", "tau", "plant", "attitude_tau", "tilt_max_deg", "thrust_max_g",
-            "setpoint_leash", "dynamics_hz", "crash_tilt_deg", "vehicle_spread", "command_delay", "trajectory",
-            "random1_rate", "random2_theta", "gust_intensity", "drag_coeff", "noise_on_uav", "window_len",
-            "landing_window_latest", "dropout_prob", "latency_steps", "camera_fov_deg", "camera_angle_std"}
+            "setpoint_leash", "dynamics_hz", "crash_tilt_deg", "ground_effect", "vehicle_spread", "command_delay",
+            "trajectory", "random1_rate", "random2_theta", "gust_intensity", "drag_coeff", "noise_on_uav",
+            "window_len", "landing_window_latest", "dropout_prob", "latency_steps", "camera_fov_deg",
+            "camera_angle_std"}
 
 
 def test_every_field_is_scaled_or_left_on_purpose():

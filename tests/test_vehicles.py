@@ -1,6 +1,7 @@
 """crazyflow's drones as plants: the same physics as crazyflow's own Sim, crashes, wind, the env
 without the extra unchanged, and one error line for a bad setting."""
 
+import itertools
 import os
 import subprocess
 import sys
@@ -152,6 +153,8 @@ def test_bad_vehicle_settings_get_one_line():
         EnvParams(setpoint_leash=-1.0)
     with pytest.raises(ValueError, match="vehicle_spread randomises a crazyflow drone"):
         EnvParams(vehicle_spread=0.2)
+    with pytest.raises(ValueError, match="ground_effect acts on a crazyflow drone; plant point_mass has none"):
+        EnvParams(ground_effect=True)
     if vehicles.available():
         with pytest.raises(ValueError, match="multiple of 1/100 s"):
             EnvParams(plant="hb_x500", dt=0.055)
@@ -200,3 +203,23 @@ def test_a_crazyflow_vehicle_without_the_extra_is_one_error_line(monkeypatch):
     with pytest.raises(ValueError, match=r"^vehicle 'hb_x500' needs crazyflow, which is not installed: "
                                          r"pip install 'uavland_jax\[crazyflow\]'$"):
         EnvParams(plant="hb_x500")
+
+
+@needs_crazyflow
+def test_the_ground_effect_lifts_a_drone_near_the_ground_only():
+    """Held at its hover thrust for one 50 ms step, hb_x500 climbs off a hover at 0.05 m with the
+    ground effect (the model's ratio 1.026 there, its rotors 0.2 m above the ground) where it sinks a
+    little without, and at 5 m the effect is nil; the ratio is Cheeseman and Bennett's, held below half
+    a rotor radius."""
+    vehicle = vehicles.load("hb_x500")
+    assert float(vehicles.ground_effect(0.127, 0.127)) == pytest.approx(1 / (1 - 1 / 16))
+    assert float(vehicles.ground_effect(0.0, 0.127)) == float(vehicles.ground_effect(0.0635, 0.127)) == \
+        pytest.approx(4 / 3)
+    rise = {}
+    for height, near in itertools.product((0.05, 5.0), (True, False)):
+        start = jnp.array([0.0, 0.0, height])
+        pos, _, _ = vehicles.vehicle_step(start, jnp.zeros(3), vehicles.initial_body(start, vehicle), jnp.zeros(3),
+                                          vehicle, 0.05, 0.1, near_ground=near)
+        rise[height, near] = float(pos[2]) - height
+    assert rise[0.05, True] > 1e-4 and rise[0.05, False] < -1e-4  # 0.13 mm up against 0.17 mm down
+    assert abs(rise[5.0, True] - rise[5.0, False]) < 1e-5

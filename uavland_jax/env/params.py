@@ -61,6 +61,7 @@ class EnvParams:
     setpoint_leash: float = 0.1  # m, a crazyflow drone's position setpoint stays this close (vehicles.py)
     dynamics_hz: int = 500  # a crazyflow drone's dynamics rate, a multiple of its controller's 100 Hz
     crash_tilt_deg: float = 80.0  # degrees, a crazyflow drone tilted further has lost control: a crash
+    ground_effect: bool = False  # a crazyflow drone's thrust grows near z = 0 (vehicles.ground_effect)
     # +- fraction: each episode scales a crazyflow drone's mass, thrust limit, attitude response rate
     # and drag by its own U(1 - s, 1 + s) draw; its controller keeps the nominal values (vehicles.py)
     vehicle_spread: float = 0.0
@@ -161,6 +162,8 @@ class EnvParams:
                 f"setpoint_leash must be finite and >= 0, got {self.setpoint_leash}")
         require(0 < self.crash_tilt_deg <= 180, f"crash_tilt_deg must be in (0, 180], got {self.crash_tilt_deg}")
         require(0 <= self.vehicle_spread < 1, f"vehicle_spread must be in [0, 1), got {self.vehicle_spread}")
+        require(not self.ground_effect or self.crazyflow,
+                f"ground_effect acts on a crazyflow drone; plant {', '.join(self.plant)} has none")
         require(self.vehicle_spread == 0 or self.crazyflow,
                 f"vehicle_spread randomises a crazyflow drone; plant {', '.join(self.plant)} has none")
         require(self.attitude_tau > 0, f"attitude_tau must be positive, got {self.attitude_tau}")

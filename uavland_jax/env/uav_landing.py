@@ -221,7 +221,7 @@ class UAVLanding(Env):
         elif plant in DRONES:
             pos, vel, body = vehicles.vehicle_step(pos, vel, body, jnp.clip(command, *velocity_limits(p)),
                                                    self._vehicles[plant], p.dt, p.setpoint_leash, air, factors,
-                                                   p.dynamics_hz)
+                                                   p.dynamics_hz, p.ground_effect)
         else:
             pos, vel = uav_step(pos, vel, command, p, push)
         return pos, vel, tilt, body

@@ -42,6 +42,12 @@ DRONES = ("hb_x500", "cf2x_L250", "cf2x_P250", "cf2x_T350", "cf21B_500")  # craz
 STATE_HZ, DYNAMICS_HZ = 100, 500  # crazyflow Sim's default rates: the state controller's, the dynamics'
 EXTRA = "pip install 'uavland_jax[crazyflow]'"
 SPREAD = ("mass", "thrust limit", "attitude rate", "drag")  # what EpisodeParams.vehicle.factors scale, in order
+# Each drone's rotor radius and its rotors' height above the ground when it stands on it (m), for the
+# ground effect, from crazyflow's drone models (crazyflow/drones/*.xml: prop_radius; the propeller
+# bodies' height above the centre of mass plus the collision box's depth below it) and, for the X500's
+# radius, its 10-inch (1045) propellers. z = 0 is the vehicle standing on the ground or the deck.
+ROTORS = {"hb_x500": (0.127, 0.069 + 0.08), "cf2x_L250": (0.02355, 0.012 + 0.02), "cf2x_P250": (0.0234, 0.012 + 0.02),
+          "cf2x_T350": (0.0254, 0.015 + 0.02), "cf21B_500": (0.0275, 0.012 + 0.02)}
 
 
 @struct.dataclass
@@ -64,6 +70,7 @@ class Vehicle:
     control: dict  # keyword parameters of crazyflow's mellinger.state2attitude
     thrust_range: tuple[float, float]  # N, collective
     hover_thrust: float  # N, the thrust state that holds the vehicle still
+    rotors: tuple[float, float]  # m: ROTORS' radius and height above the ground at z = 0
 
 
 def available() -> bool:
@@ -104,7 +111,7 @@ def load(name: str) -> Vehicle:
     low, high = 4 * float(every["thrust_min"]), 4 * float(every["thrust_max"])
     hover = float(every["mass"]) * 9.81 / float(every["cmd_f_coef"])
     return Vehicle(name, f32(dynamics_params(dynamics, name)), f32(control_params(state2attitude, name)),
-                   (low, high), hover)
+                   (low, high), hover, ROTORS[name])
 
 
 def initial_body(pos: jax.Array, vehicle: Vehicle) -> Body:
@@ -133,12 +140,22 @@ def _scaled(vehicle: Vehicle, factors):
     return params, high * thrust
 
 
+def ground_effect(height, radius):
+    """Cheeseman and Bennett's ratio of a rotor's thrust in ground effect to its thrust out of it,
+    1 / (1 - (R / 4h)^2), at `height` h above the ground; below h = R / 2, where the model no
+    longer holds, its value there (4/3)."""
+    h = jnp.maximum(height, 0.5 * radius)
+    return 1.0 / (1.0 - (radius / (4.0 * h)) ** 2)
+
+
 def vehicle_step(pos, vel, body: Body, command, vehicle: Vehicle, dt: float, leash: float, air=None, factors=None,
-                 rate: int = DYNAMICS_HZ):
+                 rate: int = DYNAMICS_HZ, near_ground: bool = False):
     """`dt` s of the vehicle flying velocity `command` (m/s, (3,)), its dynamics integrated at
     `rate` Hz (a multiple of STATE_HZ); `air` (m/s, (3,)) the air's velocity, None for still air;
-    `factors` (4,) the episode's SPREAD multipliers, None for the nominal vehicle. Returns (pos,
-    vel, body); the ground is z = 0 (a vehicle that reaches it stops there, as in crazyflow's Sim)."""
+    `factors` (4,) the episode's SPREAD multipliers, None for the nominal vehicle; `near_ground`:
+    the rotors' thrust grows by ground_effect near z = 0 (the deck and the ground are one plane).
+    Returns (pos, vel, body); the ground is z = 0 (a vehicle that reaches it stops there, as in
+    crazyflow's Sim)."""
     dynamics, state2attitude, *_ = _crazyflow()
     from jax.scipy.spatial.transform import Rotation
 
@@ -156,10 +173,14 @@ def vehicle_step(pos, vel, body: Body, command, vehicle: Vehicle, dt: float, lea
 
         def physics(_, state):
             pos, quat, vel, ang_vel, thrust = state
-            force = None
+            forces, rot = [], Rotation.from_quat(quat).as_matrix()
             if air is not None:  # the identified drag on the air-relative velocity (module docstring)
-                rot = Rotation.from_quat(quat).as_matrix()
-                force = -rot @ (params["drag_matrix"] @ (rot.T @ air))
+                forces.append(-rot @ (params["drag_matrix"] @ (rot.T @ air)))
+            if near_ground:  # the extra thrust, along the body's z axis
+                radius, above = vehicle.rotors
+                lift = params["acc_coef"] + params["cmd_f_coef"] * thrust[0]
+                forces.append((ground_effect(pos[2] + above, radius) - 1.0) * lift * rot[:, 2])
+            force = sum(forces[1:], forces[0]) if forces else None
             d_pos, _, d_vel, d_ang_vel, d_thrust = dynamics(pos, quat, vel, ang_vel, rpyt, thrust, force, **params)
             quat = (Rotation.from_quat(quat) * Rotation.from_rotvec(ang_vel * h)).as_quat()
             return pos + d_pos * h, quat, vel + d_vel * h, ang_vel + d_ang_vel * h, thrust + d_thrust * h

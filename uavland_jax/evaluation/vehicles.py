@@ -53,9 +53,11 @@ def evaluate_vehicles(controllers: dict, env_params: EnvParams, episodes: int, s
 
 
 def vehicle_evaluator(label: str, controllers: dict, env_params: EnvParams, episodes: int, seed: int = 0,
-                      trajectories=PAPER_TRAJECTORIES) -> Evaluator:
-    """An Evaluator of VEHICLES[label] for `controllers`, on its task's scale."""
-    return Evaluator(controllers, episodes, seed, trajectories, env_params.replace(**VEHICLES[label]),
+                      trajectories=PAPER_TRAJECTORIES, ground_effect: bool = False) -> Evaluator:
+    """An Evaluator of VEHICLES[label] for `controllers`, on its task's scale; `ground_effect` for a
+    crazyflow drone's label."""
+    fields = VEHICLES[label] | ({"ground_effect": True} if ground_effect and label in DRONE_LABELS else {})
+    return Evaluator(controllers, episodes, seed, trajectories, env_params.replace(**fields),
                      scale=SCALED.get(label, 1.0))
 
 
@@ -78,7 +80,8 @@ def vehicle_fields(p: EnvParams) -> dict:
     fields = ("plant", "command_delay")
     fields += ("tau", "accel_max") if len(p.drones) < len(p.plant) else ()
     fields += ("attitude_tau", "tilt_max_deg", "thrust_max_g") if "attitude" in p.plant else ()
-    fields += ("dynamics_hz", "setpoint_leash", "crash_tilt_deg", "vehicle_spread") if p.crazyflow else ()
+    drone = ("dynamics_hz", "setpoint_leash", "crash_tilt_deg", "vehicle_spread", "ground_effect")
+    fields += drone if p.crazyflow else ()
     values = {f: getattr(p, f) for f in fields}
     return values | {f: values[f][0] for f in ("plant", "command_delay") if len(values[f]) == 1}
 

@@ -65,6 +65,8 @@ class EnvMix:
     """steps between a velocity command and the vehicle acting on it, one drawn per episode"""
     vehicle_spread: float = 0.0
     """a crazyflow drone's mass, thrust limit, attitude rate and drag each scaled per episode by U(1 - s, 1 + s)"""
+    ground_effect: bool = False
+    """a crazyflow drone's thrust grows near the ground and the deck (Cheeseman and Bennett: docs/vehicles.md)"""
     dynamics_hz: int = EnvParams.dynamics_hz
     """a crazyflow drone's dynamics rate (Hz, a multiple of 100): 200 lands within 2 points of 500 at 2.5x the speed"""
     own_pos_std: float | None = None
@@ -91,7 +93,8 @@ class EnvMix:
         return EnvParams(task=self.task, action_dims=action_dims, trajectory=trajectory,
                          noise_std=self.noise_std, window_len=self.window_len, wind_speed=self.wind_speed,
                          gust_intensity=self.gust_intensity, plant=self.plant, command_delay=self.command_delay,
-                         vehicle_spread=self.vehicle_spread, dynamics_hz=self.dynamics_hz,
+                         vehicle_spread=self.vehicle_spread, ground_effect=self.ground_effect,
+                         dynamics_hz=self.dynamics_hz,
                          own_pos_std=self.own_pos_std, own_vel_std=self.own_vel_std,
                          camera_fov_deg=self.camera_fov_deg, camera_range=self.camera_range,
                          camera_angle_std=self.camera_angle_std)
