@@ -28,14 +28,16 @@ def _fly(env: UAVLanding, seeds, episodes=None):
     return final, np.asarray(positions)
 
 
-def _check_each_episode_flies_its_own_vehicle(mix: EnvParams, seeds):
+def _check_each_episode_flies_its_own_vehicle(mix: EnvParams, seeds, checked=None):
+    """Every (plant index, delay) of `mix` drawn, and the episodes of those `checked` (default: all)
+    flown as in an env of that vehicle alone."""
     env = UAVLanding(mix)
     final, mixed = _fly(env, seeds)
     episode = final.pipeline_state.episode
     plants, delays = np.asarray(episode.vehicle.plant), np.asarray(episode.vehicle.delay)
     combos = set(itertools.product(range(len(mix.plant)), mix.command_delay))
     assert set(zip(plants.tolist(), delays.tolist())) == combos  # every vehicle of the mix was drawn
-    for plant, delay in combos:
+    for plant, delay in sorted(combos if checked is None else checked):
         name = mix.plant[plant]
         spread = mix.vehicle_spread if name in vehicles.DRONES else 0.0
         alone = UAVLanding(mix.replace(plant=name, command_delay=delay, vehicle_spread=spread))
@@ -46,13 +48,17 @@ def _check_each_episode_flies_its_own_vehicle(mix: EnvParams, seeds):
     return mixed
 
 
+MIX = EnvParams(plant=("point_mass", "attitude"), command_delay=(0, 2), task="tracking")
+
+
 def test_a_mixed_batch_flies_each_episode_as_its_own_vehicle():
-    """Point mass and attitude plant, delays 0 and 2: each episode moves as in an env of its vehicle
-    alone (the plants differ: the mix is not one vehicle), the draws near the mix's shares."""
-    mix = EnvParams(plant=("point_mass", "attitude"), command_delay=(0, 2), task="tracking")
-    mixed = _check_each_episode_flies_its_own_vehicle(mix, np.arange(32))
+    """Point mass and attitude plant, delays 0 and 2: the point mass's episodes with the 2-step delay
+    and the attitude plant's without move as in an env of that vehicle alone (a delay or plant taken
+    from the other draw would fail one of them; the plants differ: the mix is not one vehicle), the
+    draws near the mix's shares. The slow tier checks all four."""
+    mixed = _check_each_episode_flies_its_own_vehicle(MIX, np.arange(32), checked={(0, 2), (1, 0)})
     assert np.ptp(mixed[-1, :, 0]) > 1.0
-    many = UAVLanding(mix.replace(command_delay=(0, 1, 2))).vreset_from_seed(jnp.arange(3000, dtype=jnp.uint32))
+    many = UAVLanding(MIX.replace(command_delay=(0, 1, 2))).vreset_from_seed(jnp.arange(3000, dtype=jnp.uint32))
     many = many.pipeline_state.episode.vehicle
     for draws, values in ((many.plant, 2), (many.delay, 3)):
         shares = np.bincount(np.asarray(draws), minlength=values) / 3000
@@ -72,6 +78,11 @@ def test_a_vehicle_mix_compiles_once():
     for _ in range(3):
         states = step(states, jnp.zeros((16, 2)))
     assert step._cache_size() == 1
+
+
+@pytest.mark.slow  # about 40 s on 2 cores (five batches compiled)
+def test_every_vehicle_and_delay_of_a_mix_flies_as_alone():
+    _check_each_episode_flies_its_own_vehicle(MIX, np.arange(32))
 
 
 @needs_crazyflow
