@@ -14,7 +14,8 @@ limits. With action_dims=2 the vertical speed comes from Table 2 applied to the 
 In a tracking episode the altitude is held (vz = 0) whatever the action. Reward, termination
 and every metric use the true state. Wind (a per-episode steady wind with gusts) and the vehicle
 (the point mass, the attitude plant, or one of crazyflow's identified drones, and a command
-delay) are EnvParams options (dynamics.py, vehicles.py); the observation does not carry them.
+delay, each a per-episode mix where given as a tuple) are EnvParams options (dynamics.py,
+vehicles.py); the observation does not carry them.
 """
 
 from __future__ import annotations

@@ -21,6 +21,9 @@ nominal values, as firmware tuned for the nominal vehicle would.
 
 Wind: the vehicle's own identified drag acts on its air-relative velocity, so the wind adds the
 force -R D R^T w (D the body drag matrix, R body to world, w the air's velocity).
+
+Ground effect (EnvParams.ground_effect): near z = 0 the rotors' thrust grows by ground_effect's
+ratio, from the drone's ROTORS (crazyflow's identified models have no ground term).
 """
 
 from __future__ import annotations
