@@ -90,6 +90,8 @@ class EvalArgs:
     """also landing on each vehicle (the point mass, the attitude plant with a 1-step delay, crazyflow's hb_x500
     and cf2x_L250: the crazyflow extra; the Crazyflie also on the task scaled for it, docs/vehicles.md), sigma 0 and
     2, window on and off, for the first policy, pid and pid-kf (results.json's vehicles and vehicles_no_window)"""
+    ground_effect: bool = False
+    """with --vehicles: crazyflow's drones with the ground effect (docs/vehicles.md)"""
     sensing: bool = False
     """also landing and tracking under the sensors per source (GPS, a downward camera: docs/sensing.md), one setting
     changed at a time around GPS 1 m / 0.1 m/s and a 60-degree camera, sigma 0, for the first policy, pid and pid-kf
@@ -170,7 +172,7 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
     if args.vehicles:
         results.update(evaluate_vehicles(disturbance_controllers(args, controllers, runs), env_params,
                                          args.spec.episodes, args.spec.seed, args.spec.trajectories,
-                                         args.spec.window_len))
+                                         args.spec.window_len, args.ground_effect))
         result_tables += vehicle_tables(results)
     if args.sensing:
         chosen = {name: make for name, make in controllers.items() if name == POLICY}
@@ -250,6 +252,8 @@ def main(argv=None) -> int:
                         ("--sensing", args.sensing)):
         if asked and args.compare:
             fail(f"{flag} adds tables to --checkpoint, --policy-file or --controller, not to --compare")
+    if args.ground_effect and not args.vehicles:
+        fail("--ground-effect flies the drones of --vehicles: give --vehicles too")
     if args.runtime and not args.policy_file:
         fail("--runtime flies an exported controller: give --policy-file DIR (export.py writes one from a run)")
     try:

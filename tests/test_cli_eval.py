@@ -180,6 +180,7 @@ def test_every_file_of_a_checkpoint_is_verified(tiny_run, tmp_path, capsys):
     (["--controller", "pid", "--animate-sigma", "nan"], "--animate-sigma"),
     (["--controller", "pid", "--animate-sigma", "inf"], "--animate-sigma"),
     (["--controller", "pid", "--animate-sigma", "-1"], "--animate-sigma"),
+    (["--controller", "pid", "--ground-effect"], "give --vehicles too"),
 ])
 def test_eval_argument_errors_are_one_line(argv, says, capsys):
     exits(2, eval_script.main, argv)

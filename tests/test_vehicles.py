@@ -165,6 +165,15 @@ def test_bad_vehicle_settings_get_one_line():
             EnvParams(plant="hb_x500")
 
 
+@needs_crazyflow
+def test_the_ground_effect_of_the_vehicles_section_reaches_the_drones_alone():
+    from uavland_jax.evaluation.vehicles import vehicle_params
+
+    asked = {label: vehicle_params(label, EnvParams(), ground_effect=True).ground_effect for label in VEHICLES}
+    assert asked == {label: label not in ("point mass", "attitude, 1-step delay") for label in VEHICLES}
+    assert not any(vehicle_params(label, EnvParams()).ground_effect for label in VEHICLES)
+
+
 def test_every_evaluated_vehicle_is_a_plant_the_env_knows():
     from uavland_jax.env.params import PLANTS
 

@@ -35,16 +35,17 @@ SECTIONS = ("vehicles", "vehicles_no_window")
 
 
 def evaluate_vehicles(controllers: dict, env_params: EnvParams, episodes: int, seed: int, trajectories,
-                      window_len: int) -> dict:
-    """Both sections for `controllers` (name -> make(env) -> Controller), every vehicle of VEHICLES."""
+                      window_len: int, ground_effect: bool = False) -> dict:
+    """Both sections for `controllers` (name -> make(env) -> Controller), every vehicle of VEHICLES
+    (its drones with the ground effect if asked)."""
     require_vehicles()
     results = {section: {} for section in SECTIONS}
     results["vehicles_meta"] = dict(sigmas=list(SIGMAS), window_len=window_len,
-                                    vehicles={label: vehicle_fields(env_params.replace(**fields))
+                                    vehicles={label: vehicle_fields(vehicle_params(label, env_params, ground_effect))
                                               | ({"scale": SCALED[label]} if label in SCALED else {})
-                                              for label, fields in VEHICLES.items()})
+                                              for label in VEHICLES})
     for label in VEHICLES:
-        vehicle = vehicle_evaluator(label, controllers, env_params, episodes, seed, trajectories)
+        vehicle = vehicle_evaluator(label, controllers, env_params, episodes, seed, trajectories, ground_effect)
         for name in controllers:
             for sigma in SIGMAS:
                 for section, window in (("vehicles", window_len), ("vehicles_no_window", 0)):
@@ -56,9 +57,14 @@ def vehicle_evaluator(label: str, controllers: dict, env_params: EnvParams, epis
                       trajectories=PAPER_TRAJECTORIES, ground_effect: bool = False) -> Evaluator:
     """An Evaluator of VEHICLES[label] for `controllers`, on its task's scale; `ground_effect` for a
     crazyflow drone's label."""
-    fields = VEHICLES[label] | ({"ground_effect": True} if ground_effect and label in DRONE_LABELS else {})
-    return Evaluator(controllers, episodes, seed, trajectories, env_params.replace(**fields),
+    return Evaluator(controllers, episodes, seed, trajectories, vehicle_params(label, env_params, ground_effect),
                      scale=SCALED.get(label, 1.0))
+
+
+def vehicle_params(label: str, env_params: EnvParams, ground_effect: bool = False) -> EnvParams:
+    """`env_params` flying VEHICLES[label] (at the paper's scale), a drone with the ground effect if asked."""
+    fields = VEHICLES[label] | ({"ground_effect": True} if ground_effect and label in DRONE_LABELS else {})
+    return env_params.replace(**fields)
 
 
 def require_vehicles() -> None:
