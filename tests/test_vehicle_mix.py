@@ -14,9 +14,9 @@ needs_crazyflow = pytest.mark.skipif(not vehicles.available(), reason="the crazy
 STEPS = 40
 
 
-def _fly(env: UAVLanding, seeds, episodes=None):
-    """UAV positions (STEPS, n, 3) of a batch flying a fixed, varied command sequence."""
-    states = env.vreset_from_seed(jnp.asarray(seeds, jnp.uint32), episodes)
+def _fly(env: UAVLanding, seeds):
+    """The final states and the UAV positions (STEPS, n, 3) of a batch flying a fixed, varied command sequence."""
+    states = env.vreset_from_seed(jnp.asarray(seeds, jnp.uint32))
 
     def body(states, t):
         action = jnp.stack([jnp.sin(0.3 * t), jnp.cos(0.2 * t)])
@@ -45,7 +45,7 @@ def _check_each_episode_flies_its_own_vehicle(mix: EnvParams, seeds, checked=Non
         _, own = _fly(alone, np.asarray(seeds)[index])
         np.testing.assert_allclose(mixed[:, index], own, atol=1e-4,
                                    err_msg=f"{name} with a {delay}-step delay")
-    return mixed
+    return mixed, plants, delays
 
 
 MIX = EnvParams(plant=("point_mass", "attitude"), command_delay=(0, 2), task="tracking")
@@ -54,10 +54,13 @@ MIX = EnvParams(plant=("point_mass", "attitude"), command_delay=(0, 2), task="tr
 def test_a_mixed_batch_flies_each_episode_as_its_own_vehicle():
     """Point mass and attitude plant, delays 0 and 2: the point mass's episodes with the 2-step delay
     and the attitude plant's without move as in an env of that vehicle alone (a delay or plant taken
-    from the other draw would fail one of them; the plants differ: the mix is not one vehicle), the
-    draws near the mix's shares. The slow tier checks all four."""
-    mixed = _check_each_episode_flies_its_own_vehicle(MIX, np.arange(32), checked={(0, 2), (1, 0)})
-    assert np.ptp(mixed[-1, :, 0]) > 1.0
+    from the other draw would fail one of them), and the attitude plant's more than 0.1 m away from
+    the point mass's; the draws near the mix's shares. The slow tier checks all four."""
+    seeds = np.arange(32)
+    mixed, plants, delays = _check_each_episode_flies_its_own_vehicle(MIX, seeds, checked={(0, 2), (1, 0)})
+    attitude = np.flatnonzero((plants == 1) & (delays == 0))
+    _, as_point_mass = _fly(UAVLanding(MIX.replace(plant="point_mass", command_delay=0)), seeds[attitude])
+    assert np.abs(mixed[:, attitude] - as_point_mass).max() > 0.1  # the check tells the vehicles apart
     many = UAVLanding(MIX.replace(command_delay=(0, 1, 2))).vreset_from_seed(jnp.arange(3000, dtype=jnp.uint32))
     many = many.pipeline_state.episode.vehicle
     for draws, values in ((many.plant, 2), (many.delay, 3)):
