@@ -86,8 +86,6 @@ class KalmanConfig:
             raise ValueError(f"noise_from must be one of {tuple(NOISE_CHANNELS)}, got {self.noise_from!r}")
 
 
-
-
 @struct.dataclass
 class KalmanState:
     mean: jax.Array  # (12,) estimate in Eq. 1 order (m, m/s, z up)

@@ -63,7 +63,8 @@ def vehicle_evaluator(label: str, controllers: dict, env_params: EnvParams, epis
 
 def vehicle_params(label: str, env_params: EnvParams, ground_effect: bool = False) -> EnvParams:
     """`env_params` flying VEHICLES[label] (at the paper's scale), a drone with the ground effect if asked."""
-    fields = VEHICLES[label] | ({"ground_effect": True} if ground_effect and label in DRONE_LABELS else {})
+    fields = VEHICLES[label]
+    fields = fields | ({"ground_effect": True} if ground_effect and fields["plant"] in DRONES else {})
     return env_params.replace(**fields)
 
 
