@@ -39,7 +39,13 @@ from uavland_jax.evaluation.compare import compare, comparison_table
 from uavland_jax.evaluation.disturbances import disturbance_tables, evaluate_disturbances
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.evaluation.report import all_tables, write_results
-from uavland_jax.evaluation.sensing import evaluate_sensing, sensing_controllers, sensing_tables
+from uavland_jax.evaluation.sensing import (
+    accelerometer_controllers,
+    evaluate_sensing,
+    sensing_controllers,
+    sensing_tables,
+    with_the_sensors_read,
+)
 from uavland_jax.evaluation.suite import EvalSpec, evaluate, write_figures
 from uavland_jax.evaluation.vehicles import evaluate_vehicles, require_vehicles, vehicle_tables
 from uavland_jax.parallel import make_mesh
@@ -85,7 +91,8 @@ class EvalArgs:
     """the sensor sigma of the animated episodes"""
     disturbances: bool = False
     """also landing under steady wind with gusts (0-6 m/s) and on the attitude plant with a command delay, sigma 0
-    and 2, window on, for the first policy, pid and pid-kf (results.json's landing_wind and landing_plant)"""
+    and 2, window on, for the first policy, pid and pid-kf, and both with an accelerometer (results.json's
+    landing_wind and landing_plant)"""
     vehicles: bool = False
     """also landing on each vehicle (the point mass, the attitude plant with a 1-step delay, crazyflow's hb_x500
     and cf2x_L250: the crazyflow extra; the Crazyflie also on the task scaled for it, docs/vehicles.md), sigma 0 and
@@ -93,9 +100,9 @@ class EvalArgs:
     ground_effect: bool = False
     """with --vehicles: crazyflow's drones with the ground effect (docs/vehicles.md)"""
     sensing: bool = False
-    """also landing and tracking under the sensors per source (GPS, a downward camera: docs/sensing.md), one setting
-    changed at a time around GPS 1 m / 0.1 m/s and a 60-degree camera, sigma 0, for the first policy, pid and pid-kf
-    (results.json's sensing and sensing_tracking)"""
+    """also landing and tracking under the sensors per source (GPS, a downward camera, an accelerometer:
+    docs/sensing.md), one setting changed at a time around GPS 1 m / 0.1 m/s and a 60-degree camera, sigma 0, for
+    the first policy, pid and pid-kf, and both with the accelerometer (results.json's sensing and sensing_tracking)"""
     spec: Annotated[EvalSpec, tyro.conf.OmitArgPrefixes] = EvalSpec()
     out: Path | None = None
     """write results.json, one CSV per table and PNG figures here"""
@@ -152,7 +159,8 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
     controllers, widths, env_params, run_dir = {}, {}, EnvParams(), None
     for i, (path, saved) in enumerate(zip(args.checkpoint + args.policy_file, runs)):
         if i == 0:
-            controllers[POLICY], env_params, run_dir = saved.controller, saved.env_params, saved.run_dir
+            controllers[POLICY], run_dir = saved.controller, saved.run_dir
+            env_params = with_the_sensors_read(saved.env_params, saved)
         widths[f"hidden {saved.settings.get('hidden', saved.algo)}: {path}"] = saved.controller
     for runtime, host in hosts.items():
         controllers[f"{POLICY} ({runtime})"] = lambda env, host=host: host
@@ -165,7 +173,8 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
     results = evaluate(controllers, widths if len(widths) > 1 else {}, env_params, args.spec, mesh, about)
     result_tables = all_tables(results)
     if args.disturbances:
-        results.update(evaluate_disturbances(disturbance_controllers(args, controllers, runs), env_params,
+        imu = accelerometer_controllers(runs[0] if runs else None)
+        results.update(evaluate_disturbances(disturbance_controllers(args, controllers, runs) | imu, env_params,
                                              args.spec.episodes, args.spec.seed, args.spec.trajectories,
                                              args.spec.window_len))
         result_tables += disturbance_tables(results)
@@ -176,8 +185,8 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
         result_tables += vehicle_tables(results)
     if args.sensing:
         chosen = {name: make for name, make in controllers.items() if name == POLICY}
-        results.update(evaluate_sensing(sensing_controllers(chosen, classical(args)), env_params, args.spec.episodes,
-                                        args.spec.seed, args.spec.trajectories))
+        results.update(evaluate_sensing(sensing_controllers(chosen, classical(args), runs[0] if runs else None),
+                                        env_params, args.spec.episodes, args.spec.seed, args.spec.trajectories))
         result_tables += sensing_tables(results)
     print(f"{', '.join(controllers)}: {args.spec.episodes} episodes per trajectory and condition, "
           f"seed {args.spec.seed}; "

@@ -44,6 +44,9 @@ class ExportArgs:
     """the checkpoint's best-evaluated policy or its last one"""
     onnx: bool = True
     """also write actor.onnx (jax2onnx and onnxruntime: pip install -e ".[export]")"""
+    accelerometer: bool = False
+    """the controller's filter measures its disturbance estimate with an accelerometer: it then reads 15 values, the
+    12 and the accelerometer's (docs/sensing.md); the actor as trained"""
 
 
 def main(argv=None) -> int:
@@ -63,6 +66,8 @@ def main(argv=None) -> int:
             files = export.controller_bytes(*export.controller_files(saved, source))
         else:
             files = numpy_controller.read_files(args.policy_file)
+            numpy_controller.parse(files, origin)  # what cannot be read is refused before it is rewritten
+        files = export.current_settings(files, args.accelerometer)
         # Read back as every reader will: an export that would be refused is not written.
         controller = numpy_controller.NumpyController(*numpy_controller.parse(files, origin))
         files.update(c_source.c_files(controller))

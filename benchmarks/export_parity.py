@@ -4,6 +4,10 @@
     python benchmarks/export_parity.py --policy-file DIR --episodes 200
     python benchmarks/export_parity.py --quick                  # 25 episodes a cell (a quick look)
     python benchmarks/export_parity.py --plant hb_x500          # flown on crazyflow's X500 (the crazyflow extra)
+    python benchmarks/export_parity.py --policy-file DIR --wind-speed 4   # in 4 m/s wind with gusts
+
+An exported controller that reads an accelerometer flies envs with sensing.ACCELEROMETER's (the
+Bosch BMI270's noise, a 5 mg offset).
 
 Landing with the intermittent window (L = 50) at sigma 0 and 2 on the four trajectories, the
 same seeded episodes for every controller:
@@ -40,6 +44,7 @@ from uavland_jax.deploy.export import exported_policy  # noqa: E402
 from uavland_jax.deploy.parity import command_gaps, record_jax, replay  # noqa: E402
 from uavland_jax.env.params import PLANTS  # noqa: E402
 from uavland_jax.evaluation.protocols import Condition, Evaluator  # noqa: E402
+from uavland_jax.evaluation.sensing import ACCELEROMETER  # noqa: E402
 from uavland_jax.evaluation.suite import DEFAULT_WINDOW  # noqa: E402
 from uavland_jax.files import write_atomically  # noqa: E402
 
@@ -55,7 +60,7 @@ def float64_twin(path: Path) -> HostController:
     spec.loader.exec_module(module)
     module.F = np.float64
     controller = module.load(path)
-    return HostController(controller.init, controller.step)
+    return HostController(controller.init, controller.step, controller.reading_size)
 
 
 def c_cost_ns(lib: c_source.CLibrary, recorded: dict) -> float:
@@ -77,6 +82,7 @@ def main(argv=None) -> int:
     parser.add_argument("--episodes", type=int, default=1000, help="episodes per trajectory and condition")
     parser.add_argument("--quick", action="store_true", help="25 episodes a cell")
     parser.add_argument("--plant", default="point_mass", choices=PLANTS, help="the vehicle every controller flies")
+    parser.add_argument("--wind-speed", type=float, default=0.0, help="steady wind (m/s) with the env's gusts")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/export_parity.json"))
     args = parser.parse_args(argv)
     episodes = 25 if args.quick else args.episodes
@@ -85,6 +91,8 @@ def main(argv=None) -> int:
     try:
         saved, controller = exported_policy(args.policy_file), numpy_controller.load(args.policy_file)
         env_params = saved.env_params.replace(plant=args.plant)
+        if controller.accelerometer:
+            env_params = env_params.replace(**ACCELEROMETER)
     except (numpy_controller.FormatError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -93,14 +101,15 @@ def main(argv=None) -> int:
         lib, size = c_source.CLibrary(Path(tmp)), c_source.object_size(Path(tmp))
         model = Path(tmp) / onnx_actor.ONNX_FILE
         model.write_bytes(onnx_actor.actor_onnx(controller))
-        hosts = {"numpy": HostController(controller.init, controller.step), "c": lib.host_controller()}
+        hosts = {"numpy": HostController(controller.init, controller.step, controller.reading_size),
+                 "c": lib.host_controller()}
         evaluator = Evaluator({"jax": saved.controller, **{k: (lambda env, h=h: h) for k, h in hosts.items()}},
-                              episodes, env_params=env_params)
+                              episodes, env_params=env_params, windy=args.wind_speed > 0)
         results = dict(machine=machine(), policy_file=str(args.policy_file), plant=args.plant, episodes=episodes,
-                       window_len=DEFAULT_WINDOW, open_loop={}, closed_loop={})
+                       window_len=DEFAULT_WINDOW, wind_speed=args.wind_speed, open_loop={}, closed_loop={})
         inputs = []
         for sigma in SIGMAS:
-            condition = Condition("landing", sigma, DEFAULT_WINDOW)
+            condition = Condition("landing", sigma, DEFAULT_WINDOW, args.wind_speed)
             recorded = record_jax(saved, evaluator, condition)
             inputs.append(recorded["actor_input"][recorded["alive"]])
             gaps = {name: command_gaps(replay(host, recorded), recorded, TOLERANCE) for name, host in hosts.items()}
@@ -135,8 +144,8 @@ def main(argv=None) -> int:
 
 
 def markdown(r: dict) -> str:
-    lines = [f"Exported controller {r['policy_file']} on {r['plant']}, {r['episodes']} episodes a cell, landing with "
-             "the window "
+    lines = [f"Exported controller {r['policy_file']} on {r['plant']}, wind {r.get('wind_speed', 0.0):g} m/s, "
+             f"{r['episodes']} episodes a cell, landing with the window "
              f"(L = {r['window_len']}); {r['machine']['cpu']}", "",
              "Open loop (the JAX episodes' readings replayed): command gap, m/s", "",
              "| sigma | controller | steps | max | 99.99th pct | within 1e-4 |", "|---:|---|---:|---:|---:|---:|"]

@@ -12,7 +12,9 @@ import pytest
 from exports import PRETRAINED, replay_jax, sealed, synthetic_readings
 
 from scripts import error_lines, eval_script, export_script, run
+from uavland_jax.control.base import HostController
 from uavland_jax.deploy import export, numpy_controller
+from uavland_jax.deploy.parity import replay
 from uavland_jax.training.load import SavedPolicy, load_policy
 
 pytestmark = pytest.mark.integration  # whole runs through the scripts
@@ -152,3 +154,38 @@ def test_export_refuses_the_current_folder(out, capsys):
         export_script.main(["--policy-file", str(PRETRAINED), "--out", out])
     (line,) = error_lines(capsys)
     assert exit_.value.code == 2 and "--out" in line
+
+
+def test_an_export_given_an_accelerometer_reads_fifteen_values(tmp_path, capsys):
+    """export.py --accelerometer: the same actor, its filter measuring the push with an accelerometer;
+    NumPy, C and JAX read the 12 values and the accelerometer's three, and an env without one is
+    refused in one line."""
+    out = tmp_path / "imu"
+    assert export_script.main(["--policy-file", str(PRETRAINED), "--out", str(out), "--no-onnx"]
+                              + ["--accelerometer"]) == 0
+    settings = json.loads((out / "controller.json").read_text())
+    assert settings["format_version"] == numpy_controller.FORMAT_VERSION == 4
+    assert settings["kalman"]["accelerometer"] and settings["kalman"]["disturbance_std"] == 1.0
+    assert numpy_controller.load(out).reading_size == 15 and numpy_controller.load(PRETRAINED).reading_size == 12
+    recorded = synthetic_readings(accelerometer=True)
+    commands = replay_jax(export.exported_policy(out), recorded)
+    plain = replay_jax(export.exported_policy(PRETRAINED), dict(recorded, reading=recorded["reading"][..., :12]))
+    assert np.abs(commands - plain).max() > 0.01  # the accelerometer's push estimate moves its commands
+    from uavland_jax.evaluation.protocols import Evaluator
+    from uavland_jax.rollout import HostRollout
+    with pytest.raises(ValueError, match="reads an accelerometer: the env needs one"):
+        HostRollout(Evaluator({}, 1).env, export.host_controller(out, "numpy"))
+
+
+def test_a_version_3_export_reads_as_before(tmp_path):
+    """Format 4 added the accelerometer; a version-3 file has none and flies the same commands."""
+    settings = json.loads((PRETRAINED / "controller.json").read_text())
+    settings["format_version"] = 3
+    for key in ("accelerometer", "accel_noise_std"):
+        del settings["kalman"][key]
+    weights = dict(np.load(PRETRAINED / "controller.npz"))
+    export.write_controller(tmp_path, export.controller_bytes(settings, weights))
+    recorded = synthetic_readings()
+    old, new = numpy_controller.load(tmp_path), numpy_controller.load(PRETRAINED)
+    np.testing.assert_array_equal(replay(HostController(old.init, old.step), recorded),
+                                  replay(HostController(new.init, new.step), recorded))

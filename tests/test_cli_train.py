@@ -54,6 +54,19 @@ def test_bad_flags_give_one_line_and_exit_2(argv, tmp_path, capsys):
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.parametrize("argv, says", [
+    (["--accelerometer", "--disturbance-std", "1"], "--accelerometer needs an accelerometer in the env"),
+    (["--accelerometer", "--accel-std", "0.01"], "--accelerometer measures the filter's disturbance"),
+    (["--accel-bias-std", "0.1"], "accel_bias_std needs an accelerometer"),
+    (["--algo", "brax-sac", "--accel-std", "0.01"], "reads the paper's 12 readings"),
+])
+def test_an_accelerometer_filter_without_its_parts_is_one_line(argv, says, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        train_script.main(argv + ["--run-dir", str(tmp_path / "run")])
+    assert exit_.value.code == 2 and says in one_error_line(capsys)
+    assert not (tmp_path / "run").exists()
+
+
 def test_run_dir_that_is_a_file(tmp_path, capsys):
     path = tmp_path / "file"
     path.write_text("keep me")

@@ -75,13 +75,14 @@ def test_the_exported_controllers_fly_the_jax_controllers_episodes():
 
 # What a slow or delayed vehicle's policy adds (command history and smoothing, the deck's noise
 # channels, the disturbance estimate): its own parity case, on both perceptions.
+IMU = {"kalman": {"accelerometer": True, "disturbance_std": 1.0}}  # the accelerometer measures the push
 VEHICLE_ROBUST = dict(policy=dict(command_history=2, command_smoothing=0.1),
                       kalman=dict(noise_from="deck", disturbance_std=1.0, disturbance_prior_std=1.0))
 
 
 @pytest.mark.parametrize("filter_, vertical, extras", [("kalman", "fixed", {}), ("kalman", "actor", {}),
                                                        ("none", "rules", {}), ("kalman", "rules", VEHICLE_ROBUST),
-                                                       ("none", "rules", VEHICLE_ROBUST)])
+                                                       ("none", "rules", VEHICLE_ROBUST), ("kalman", "rules", IMU)])
 def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter_, vertical, extras):
     """The branches the pretrained policy does not take, with a random actor of the right shape."""
     settings = json.loads((PRETRAINED / numpy_controller.SETTINGS_FILE).read_text())
@@ -99,7 +100,7 @@ def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter
                for layer in ("fc1", "fc2") for kind in ("kernel", "bias")}
     export.write_controller(tmp_path, export.controller_bytes(settings, weights))
     saved = export.exported_policy(tmp_path)
-    recorded = synthetic_readings()
+    recorded = synthetic_readings(accelerometer=extras is IMU)
     recorded["command"] = replay_jax(saved, recorded)
     for name, host in hosts(tmp_path).items():
         gaps = command_gaps(replay(host, recorded), recorded, 1e-4)

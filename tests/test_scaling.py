@@ -19,14 +19,15 @@ UNSCALED = {"task", "action_dims", "dt", "max_steps", "tau", "plant", "attitude_
             "setpoint_leash", "dynamics_hz", "crash_tilt_deg", "ground_effect", "vehicle_spread", "command_delay",
             "trajectory", "random1_rate", "random2_theta", "gust_intensity", "drag_coeff", "noise_on_uav",
             "window_len", "landing_window_latest", "dropout_prob", "latency_steps", "camera_fov_deg",
-            "camera_angle_std"}
+            "camera_angle_std", "bias_tau"}
 
 
 def test_every_field_is_scaled_or_left_on_purpose():
     """A new EnvParams field must say which it is; the scaled ones are multiplied, the others kept."""
     names = {f.name for f in dataclasses.fields(EnvParams)}
     assert names == set(SCALED_FIELDS) | UNSCALED and not set(SCALED_FIELDS) & UNSCALED
-    base = EnvParams(own_pos_std=1.0, own_vel_std=0.1, noise_std=(0.0, 2.0))
+    base = EnvParams(own_pos_std=1.0, own_vel_std=0.1, noise_std=(0.0, 2.0), accel_std=0.01, accel_bias_std=0.05,
+                     own_pos_bias_std=0.5)
     scaled = scaled_params(base, 0.25)
     for name in SCALED_FIELDS:
         assert np.allclose(np.asarray(getattr(scaled, name), float), 0.25 * np.asarray(getattr(base, name), float))

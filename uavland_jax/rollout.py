@@ -64,6 +64,8 @@ class HostRollout:
     jitted and vmapped, the controller called on NumPy batches in a Python loop over the steps."""
 
     def __init__(self, env: UAVLanding, controller: HostController, record: Callable = record_metrics):
+        if controller.reading_size > env.observation_size:
+            raise ValueError("the exported controller reads an accelerometer: the env needs one (accel_std)")
         self.env, self.controller = env, controller
 
         def reset(keys, episodes):
@@ -80,10 +82,11 @@ class HostRollout:
     def __call__(self, key: jax.Array, num_envs: int, num_steps: int, episodes: EpisodeParams):
         """Records stacked as (num_steps + 1, num_envs, ...), as `rollout` returns them."""
         states, first = self._reset(env_keys(key, num_envs), episodes)
-        carry = self.controller.init(np.asarray(states.obs), np.asarray(episodes.task))
+        size = self.controller.reading_size  # an accelerometer's values reach only a controller that reads them
+        carry = self.controller.init(np.asarray(states.obs[:, :size]), np.asarray(episodes.task))
         rows = [first]
         for _ in range(num_steps):
-            carry, command = self.controller.act(carry, np.asarray(states.obs))
+            carry, command = self.controller.act(carry, np.asarray(states.obs[:, :size]))
             states, row = self._step(states, jnp.asarray(command))
             rows.append(row)
         return jax.tree.map(lambda *r: jnp.stack(r), *rows)

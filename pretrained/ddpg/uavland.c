@@ -47,6 +47,9 @@ static const int KNOWN_START = 1;
 static const int ESTIMATES_DISTURBANCE = 0;
 static const float DISTURBANCE_VAR = 0.0f;             /* its random walk's variance per step */
 static const float DISTURBANCE_PRIOR_VAR = 0.0f; /* before any reading */
+/* The accelerometer measures the disturbance: the step's mean acceleration is the model's plus it. */
+static const int ACCELEROMETER = 0;
+static const float ACCEL_VAR = 0.0f; /* the design's trust in its readings (variance) */
 
 /* The actor (Table 1): input -> 30 relu -> 2 tanh. */
 #define HIDDEN 30
@@ -228,6 +231,8 @@ void uavland_init_task(uavland_state *s, const float first_reading[UAVLAND_READI
         s->disturbance[i] = s->disturbance_cov[i][0] = s->disturbance_cov[i][1] = 0.0f;
         s->disturbance_cov[i][2] = ESTIMATES_DISTURBANCE ? DISTURBANCE_PRIOR_VAR : 0.0f;
     }
+    for (int i = 2; i < 2; ++i) /* at rest, the accelerometer reads its own offset */
+        s->disturbance[i] = KNOWN_START ? first_reading[10 + i] : 0.0f;
     s->task = task;
     s->started = 0;
 }
@@ -252,18 +257,48 @@ static void set_uav_xy_cov(uavland_state *s, int j, float p[3][3]) { /* symmetri
     s->disturbance_cov[j][0] = sym[0][2]; s->disturbance_cov[j][1] = sym[1][2]; s->disturbance_cov[j][2] = sym[2][2];
 }
 
-/* The UAV's motion model: first-order velocity lag, acceleration norm bound, (the disturbance,) velocity limits. */
-static void predict(uavland_state *s) {
-    float *m = s->mean, accel[3], norm2 = 0.0f, prior[2][3][3];
-    for (int j = 0; j < 2; ++j) uav_xy_cov(s, j, prior[j]);
+/* The model's mean acceleration over the step for the command, from the velocity m[3..5]: the lag
+ * toward the clipped command, the norm bound, the disturbance (the first half of predict). */
+static void model_accel(const uavland_state *s, float out[3]) {
+    const float *m = s->mean;
+    float accel[3], norm2 = 0.0f;
     for (int i = 0; i < 3; ++i) {
         accel[i] = LAG_GAIN * (clipf(s->command[i], LOW[i], HIGH[i]) - m[3 + i]);
         norm2 += accel[i] * accel[i];
     }
     float scale = minf(1.0f, ACCEL_MAX / maxf(sqrtf(norm2), 1e-9f));
+    for (int i = 0; i < 3; ++i) out[i] = accel[i] * scale + (ESTIMATES_DISTURBANCE && i < 2 ? s->disturbance[i] : 0.0f);
+}
+
+/* The UAV's x and y before the step, corrected by the accelerometer's reading: H = [0, -LAG_GAIN, 1]. */
+static void correct_with_accel(uavland_state *s, const float accel[3]) {
+    float a[3];
+    model_accel(s, a);
+    for (int j = 0; j < 2; ++j) {
+        float p[3][3], ph[3], h[3] = {0.0f, -LAG_GAIN, 1.0f}, gain[3], next[3][3], sph = 0.0f;
+        /* the model's velocity change over dt, as predict makes it (velocity limits included) */
+        float v = clipf(s->mean[3 + j] + a[j] * DT, LOW[j], HIGH[j]);
+        float innov = accel[j] - s->disturbance[2 + j] - (v - s->mean[3 + j]) / DT;
+        uav_xy_cov(s, j, p);
+        for (int r = 0; r < 3; ++r) ph[r] = p[r][0] * h[0] + p[r][1] * h[1] + p[r][2] * h[2];
+        for (int r = 0; r < 3; ++r) sph += ph[r] * h[r];
+        for (int r = 0; r < 3; ++r) gain[r] = ph[r] / (sph + ACCEL_VAR);
+        s->mean[j] += gain[0] * innov;
+        s->mean[3 + j] += gain[1] * innov;
+        s->disturbance[j] += gain[2] * innov;
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) next[r][c] = p[r][c] - gain[r] * ph[c];
+        set_uav_xy_cov(s, j, next);
+    }
+}
+
+/* The UAV's motion model: first-order velocity lag, acceleration norm bound, (the disturbance,) velocity limits. */
+static void predict(uavland_state *s) {
+    float *m = s->mean, accel[3], prior[2][3][3];
+    for (int j = 0; j < 2; ++j) uav_xy_cov(s, j, prior[j]);
+    model_accel(s, accel);
     for (int i = 0; i < 3; ++i) {
-        float a = accel[i] * scale + (ESTIMATES_DISTURBANCE && i < 2 ? s->disturbance[i] : 0.0f);
-        m[3 + i] = clipf(m[3 + i] + a * DT, LOW[i], HIGH[i]);
+        m[3 + i] = clipf(m[3 + i] + accel[i] * DT, LOW[i], HIGH[i]);
         m[i] = m[i] + m[3 + i] * DT;
     }
     m[2] = maxf(m[2], 0.0f);
@@ -340,12 +375,13 @@ static void correct(uavland_state *s, const float obs[12]) {
     }
 }
 
-static void perceive(uavland_state *s, const float obs[12]) {
+static void perceive(uavland_state *s, const float obs[UAVLAND_READING_SIZE]) {
     int held = 1;
     if (!FILTER_KALMAN) {
         for (int i = 0; i < 12; ++i) s->mean[i] = s->last_obs[i] = obs[i];
         return;
     }
+    if (ACCELEROMETER) correct_with_accel(s, obs + 12);
     predict(s);
     for (int i = 0; i < 12; ++i) held = held && obs[i] == s->last_obs[i];
     if (!held) correct(s, obs);

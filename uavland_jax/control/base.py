@@ -41,11 +41,13 @@ class WithParams(NamedTuple):
 
 class HostController(NamedTuple):
     """A controller that runs outside JAX (an exported one: NumPy, or C through ctypes), on NumPy
-    batches: init(readings (n, 12), tasks (n,)) -> carry; act(carry, readings) -> (carry, velocity
-    commands (n, 3), m/s). It reads the task of the episode's protocol, nothing else."""
+    batches: init(readings (n, reading_size), tasks (n,)) -> carry; act(carry, readings) -> (carry,
+    velocity commands (n, 3), m/s). It reads the task of the episode's protocol, nothing else; its
+    readings are the observation's first reading_size values (12, or 15 with an accelerometer)."""
 
     init: Callable
     act: Callable
+    reading_size: int = 12
 
 
 def pid_controller(env: UAVLanding, derivative_tau: float = 2.0, feedforward: bool = True,

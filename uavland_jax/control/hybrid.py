@@ -24,10 +24,11 @@ import numpy as np
 from flax import struct
 
 from uavland_jax.control.base import Controller
-from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step
+from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step, push_estimate
 from uavland_jax.env.dynamics import lag_gain
 from uavland_jax.env.landing_rules import climb_back_vz, landing_vz
 from uavland_jax.env.params import TRACKING, EnvParams
+from uavland_jax.env.sensors import OBS_SIZE
 from uavland_jax.env.uav_landing import UAVLanding, observed_height_dist
 
 FILTERS = ("kalman", "none")
@@ -83,7 +84,7 @@ class HybridStrategy:
     def perceive_first(self, obs):
         """The belief from the first reading: a KalmanState, or a Recalling with command_history."""
         belief = kalman_init(obs, self.params, self.kalman)
-        belief = belief.replace(mean=obs) if self.filter == "none" else belief
+        belief = belief.replace(mean=obs[:OBS_SIZE]) if self.filter == "none" else belief
         if self.command_history:
             return Recalling(belief, jnp.zeros((self.command_history, 2), jnp.float32))
         return belief
@@ -92,7 +93,7 @@ class HybridStrategy:
         """The belief after `command` was flown and `obs` came back."""
         estimate = self.estimate(belief)
         if self.filter == "none":
-            estimate = estimate.replace(mean=obs, last_obs=obs)
+            estimate = estimate.replace(mean=obs[:OBS_SIZE], last_obs=obs[:OBS_SIZE])
         else:
             estimate = kalman_step(estimate, command, obs, self.params, self.kalman)
         if self.command_history:
@@ -140,7 +141,7 @@ class HybridStrategy:
         vz = jnp.where(task == TRACKING, 0.0, vz)
         vxy = action[:2] * p.uav_vxy_max
         if self.kalman.disturbance_std is not None and self.filter == "kalman":
-            vxy = vxy - belief.disturbance / lag_gain(p)  # cancels the estimated push (kalman.py)
+            vxy = vxy - push_estimate(belief) / lag_gain(p)  # cancels the estimated push (kalman.py)
         if last is not None:
             vxy = last + self.smoothing_gain * (vxy - last)
         if self.vertical_priority:

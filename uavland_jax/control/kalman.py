@@ -28,6 +28,14 @@ horizontal acceleration its commands do not explain (the wind's push, or a vehic
 not follow the model), a random walk added to the model's prediction. The hybrid controller
 then subtracts it from its commands (`HybridStrategy.command`), as a velocity loop's integrator
 would. It is never told the wind: it sees only the UAV's readings drift from its commands.
+
+With an accelerometer (KalmanConfig.accelerometer; the env's accel_std, obs[12:15]) the
+disturbance is measured, not only inferred: each step's mean acceleration is the model's for the
+command plus the disturbance (plus the accelerometer's offset, which it reads at rest at the start:
+left in, an offset of 0.05 m/s^2 read as a push cost 7-13 landing points at sigma 2), so the filter
+corrects its UAV x and y states (the velocity and the disturbance) with it before predicting. The
+prediction stays the command's model, which anchors the velocity (a lag forgets its errors;
+integrating the accelerometer alone would let them drift).
 """
 
 from __future__ import annotations
@@ -39,9 +47,9 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from uavland_jax.env.dynamics import uav_step
+from uavland_jax.env.dynamics import lag_gain, uav_step
 from uavland_jax.env.params import EnvParams
-from uavland_jax.env.sensors import noise_mask
+from uavland_jax.env.sensors import ACCEL_SIZE, OBS_SIZE, noise_mask
 
 # Eq. 1 indices of the six filters' (position, velocity): UAV x, y, z, then platform x, y, z.
 # (NumPy constants: a module's import must not start JAX's backend, see distributed.py.)
@@ -80,10 +88,27 @@ class KalmanConfig:
     # nearly exactly on the point mass; "deck", the platform's height and vertical speed alone, whose
     # truth the known deck fixes on any vehicle (a vehicle the model does not fit reads as noise in "model").
     noise_from: str = "model"
+    # Measure the disturbance with the accelerometer's readings (obs[12:15]); accel_noise_std is the
+    # design's trust in them (m/s^2 per axis: well above a MEMS sensor's noise, to cover its bias,
+    # the vehicle's vibration and the model's linearisation).
+    accelerometer: bool = False
+    accel_noise_std: float = 0.1
 
     def __post_init__(self):
+        if self.accelerometer and self.disturbance_std is None:
+            raise ValueError("the filter's accelerometer measures its disturbance state: set disturbance_std")
         if self.noise_from not in NOISE_CHANNELS:
             raise ValueError(f"noise_from must be one of {tuple(NOISE_CHANNELS)}, got {self.noise_from!r}")
+
+
+IMU_DISTURBANCE_STD = 1.0  # m/s^2 per sqrt(s): the disturbance's random walk where the accelerometer measures it
+
+
+def with_accelerometer(config: KalmanConfig) -> KalmanConfig:
+    """`config` measuring its disturbance with the accelerometer (its own disturbance rate, or
+    IMU_DISTURBANCE_STD)."""
+    disturbance_std = config.disturbance_std or IMU_DISTURBANCE_STD
+    return dataclasses.replace(config, accelerometer=True, disturbance_std=disturbance_std)
 
 
 @struct.dataclass
@@ -93,7 +118,9 @@ class KalmanState:
     last_obs: jax.Array  # (12,) the last observation, to recognise a held one
     noise_sum: jax.Array  # sum of the noise samples (innovation^2 - predicted variance), m^2
     noise_count: jax.Array  # how many samples, the prior's included
-    disturbance: jax.Array  # (2,) m/s^2, the estimated unexplained acceleration (0 unless estimated)
+    # (2,) m/s^2, the estimated unexplained acceleration (0 unless estimated); with an accelerometer (4,):
+    # then the accelerometer's horizontal offset, read at rest at the start (push_estimate reads the first two)
+    disturbance: jax.Array
     disturbance_cov: jax.Array  # (2, 3): its covariance with the UAV's x and y (position, velocity) and its variance
 
 
@@ -101,6 +128,11 @@ def platform_z_process_std(config: KalmanConfig) -> float:
     """m/s^2: a known deck height is not a state to wander (as a small process noise, it drifted
     by 0.1-0.3 m in long episodes and Table 2 hovered above the deck or sank beside it)."""
     return 0.0 if config.platform_top is not None else config.platform_z_accel_std
+
+
+def push_estimate(state: KalmanState) -> jax.Array:
+    """(2,) m/s^2: the estimated unexplained horizontal acceleration (the wind's push)."""
+    return state.disturbance[:2]
 
 
 def noise_std_estimate(state: KalmanState) -> jax.Array:
@@ -118,10 +150,17 @@ def _measurement_var(state: KalmanState, params: EnvParams, config: KalmanConfig
 def kalman_init(obs, params: EnvParams, config: KalmanConfig = KalmanConfig()) -> KalmanState:
     """The first observation, with the prior noise estimate's variance; the platform, a ground
     vehicle, is known not to move vertically."""
+    if config.accelerometer and obs.shape[-1] < OBS_SIZE + ACCEL_SIZE:
+        raise ValueError("a filter with an accelerometer needs one in the observation (EnvParams.accel_std)")
+    disturbance = jnp.zeros(2, jnp.float32)
+    if config.accelerometer:  # at rest, it reads its own offset (a flight stack calibrates it before takeoff)
+        offset = obs[OBS_SIZE:OBS_SIZE + 2] if config.known_start else jnp.zeros(2, jnp.float32)
+        disturbance = jnp.concatenate([disturbance, offset])
+    obs = obs[:OBS_SIZE]
     count = jnp.float32(config.noise_prior_count)
     prior = KalmanState(mean=obs, cov=jnp.zeros((6, 3)), last_obs=obs,
                         noise_sum=count * config.noise_prior_std**2, noise_count=count,
-                        disturbance=jnp.zeros(2, jnp.float32), disturbance_cov=jnp.zeros((2, 3), jnp.float32))
+                        disturbance=disturbance, disturbance_cov=jnp.zeros((2, 3), jnp.float32))
     r_pos, r_vel = _measurement_var(prior, params, config)
     r_vel = r_vel.at[5].set(config.floor_std**2)
     mean = obs.at[11].set(0.0)
@@ -136,11 +175,15 @@ def kalman_init(obs, params: EnvParams, config: KalmanConfig = KalmanConfig()) -
     return prior.replace(disturbance_cov=prior.disturbance_cov.at[:, 2].set(config.disturbance_prior_std**2))
 
 
-def kalman_predict(state: KalmanState, command, params: EnvParams, config: KalmanConfig = KalmanConfig()):
-    """One dt ahead, given the velocity command (m/s, our frame) the UAV was sent."""
+def kalman_predict(state: KalmanState, command, params: EnvParams, config: KalmanConfig = KalmanConfig(),
+                   accel=None):
+    """One dt ahead, given the velocity command (m/s, our frame) the UAV was sent (and, with an
+    accelerometer, its reading over that dt, m/s^2)."""
+    if config.accelerometer:
+        state = _correct_with_accel(state, command, accel, params, config)
     m, dt = state.mean, params.dt
     estimated = config.disturbance_std is not None
-    push = jnp.concatenate([state.disturbance, jnp.zeros(1, jnp.float32)]) if estimated else None
+    push = jnp.concatenate([push_estimate(state), jnp.zeros(1, jnp.float32)]) if estimated else None
     uav_pos, uav_vel = uav_step(m[0:3], m[3:6], command, params, push)
     plat_vel = m[9:12]
     plat_pos = m[6:9] + dt * plat_vel
@@ -165,6 +208,25 @@ def kalman_predict(state: KalmanState, command, params: EnvParams, config: Kalma
     return _with_uav_xy_cov(state, full)
 
 
+def _correct_with_accel(state: KalmanState, command, accel, params: EnvParams, config: KalmanConfig):
+    """The UAV's x and y (position, velocity, disturbance) before the step, corrected by the
+    accelerometer's mean acceleration over it: the model's acceleration for the command from that
+    velocity, plus the disturbance (H = [0, -lag_gain, 1], the model linearised)."""
+    m = state.mean
+    push = jnp.concatenate([push_estimate(state), jnp.zeros(1, jnp.float32)])
+    _, model_vel = uav_step(m[0:3], m[3:6], command, params, push)
+    innov = accel[:2] - state.disturbance[2:] - (model_vel[:2] - m[3:5]) / params.dt
+    full = _uav_xy_cov(state.cov, state.disturbance_cov)  # (2, 3, 3)
+    h = jnp.array([0.0, -lag_gain(params), 1.0], jnp.float32)
+    ph = full @ h  # (2, 3)
+    gain = ph / (ph @ h + config.accel_noise_std**2)[:, None]
+    step = gain * innov[:, None]
+    mean = m.at[0:2].add(step[:, 0]).at[3:5].add(step[:, 1])
+    full = full - gain[:, :, None] * ph[:, None, :]  # (I - K h) P
+    disturbance = state.disturbance.at[:2].add(step[:, 2])
+    return _with_uav_xy_cov(state.replace(mean=mean, disturbance=disturbance), full)
+
+
 def _uav_xy_cov(cov, disturbance_cov):
     """The UAV's x and y (position, velocity, disturbance) covariances, (2, 3, 3)."""
     a, b, d = cov[:2, 0], cov[:2, 1], cov[:2, 2]
@@ -181,7 +243,8 @@ def _with_uav_xy_cov(state: KalmanState, full):
 
 def kalman_correct(state: KalmanState, obs, params: EnvParams, config: KalmanConfig = KalmanConfig()):
     """Fuses a new observation, unless the sensor held the previous one, and adds its noise
-    samples to the noise estimate."""
+    samples to the noise estimate (an accelerometer's values, obs[12:15], are the prediction's)."""
+    obs = obs[:OBS_SIZE]
     r_pos, r_vel = _measurement_var(state, params, config)
     a, b, d = state.cov[:, 0], state.cov[:, 1], state.cov[:, 2]
     det = (a + r_pos) * (d + r_vel) - b * b
@@ -237,9 +300,12 @@ def _correct_uav_xy(corrected: KalmanState, prior: KalmanState, innov_p, innov_v
     mean = corrected.mean.at[0:2].set(prior.mean[0:2] + step[:, 0, 0])
     mean = mean.at[3:5].set(prior.mean[3:5] + step[:, 1, 0])
     full = full - gain @ full[:, :2, :]  # (I - K H) P
-    return _with_uav_xy_cov(corrected.replace(mean=mean, disturbance=prior.disturbance + step[:, 2, 0]), full)
+    disturbance = prior.disturbance.at[:2].add(step[:, 2, 0])
+    return _with_uav_xy_cov(corrected.replace(mean=mean, disturbance=disturbance), full)
 
 
 def kalman_step(state: KalmanState, command, obs, params: EnvParams, config: KalmanConfig = KalmanConfig()):
-    """Predict with the command, then correct with the observation that followed it."""
-    return kalman_correct(kalman_predict(state, command, params, config), obs, params, config)
+    """Predict with the command (and the accelerometer's reading), then correct with the
+    observation that followed it."""
+    accel = obs[OBS_SIZE:OBS_SIZE + ACCEL_SIZE] if config.accelerometer else None
+    return kalman_correct(kalman_predict(state, command, params, config, accel), obs, params, config)

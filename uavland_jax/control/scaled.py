@@ -20,7 +20,8 @@ def scaled_controller(make: Callable, scale: float) -> Callable:
         controller = inner(UAVLanding(scaled_params(env.params, 1.0 / scale)))  # the env as it believes it
         if isinstance(controller, HostController):  # NumPy batches, velocity commands in m/s
             return HostController(lambda obs, tasks: controller.init(obs / scale, tasks),
-                                  lambda carry, obs: _times(controller.act(carry, obs / scale), scale))
+                                  lambda carry, obs: _times(controller.act(carry, obs / scale), scale),
+                                  controller.reading_size)
         # A [-1, 1] action scales through the env's own action bounds, themselves scaled.
         return Controller(lambda obs, episode: controller.init(obs / scale, episode),
                           lambda carry, obs: controller.act(carry, obs / scale))

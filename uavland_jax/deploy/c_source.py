@@ -25,11 +25,12 @@ VERTICALS = ("rules", "fixed", "actor")  # VERTICAL's values in uavland.c
 _BATCH = """#include "uavland.h"
 int uavland_state_bytes(void) { return (int)sizeof(uavland_state); }
 int uavland_actor_outputs(void) { return UAVLAND_ACTOR_OUTPUTS; }
+int uavland_reading_size(void) { return UAVLAND_READING_SIZE; }
 void uavland_init_many(uavland_state *s, int n, const float *readings, const int *tasks) {
-    for (int i = 0; i < n; ++i) uavland_init_task(&s[i], readings + 12 * i, tasks[i]);
+    for (int i = 0; i < n; ++i) uavland_init_task(&s[i], readings + UAVLAND_READING_SIZE * i, tasks[i]);
 }
 void uavland_step_many(uavland_state *s, int n, const float *readings, float *commands) {
-    for (int i = 0; i < n; ++i) uavland_step(&s[i], readings + 12 * i, commands + 3 * i);
+    for (int i = 0; i < n; ++i) uavland_step(&s[i], readings + UAVLAND_READING_SIZE * i, commands + 3 * i);
 }
 void uavland_actor_many(int n, const float *inputs, float *actions) {
     for (int i = 0; i < n; ++i) uavland_actor(inputs + UAVLAND_ACTOR_INPUTS * i, actions + UAVLAND_ACTOR_OUTPUTS * i);
@@ -83,7 +84,9 @@ def c_files(controller: NumpyController) -> dict[str, str]:
         prior_count=c_float(c.prior_count), prior_sum=c_float(c.prior_sum),
         has_platform_top=int(k["platform_top"] is not None), platform_top=c_float(k["platform_top"] or 0.0),
         known_start=int(k["known_start"]), history=c.history, smoothing_gain=c_float(c.smoothing_gain),
-        estimates_disturbance=int(c.estimates_disturbance),
+        estimates_disturbance=int(c.estimates_disturbance), accelerometer=int(c.accelerometer),
+        accel_var=c_float(c.accel_var if c.accelerometer else 0.0), reading_size=c.reading_size,
+        disturbance_size=4 if c.accelerometer else 2,
         disturbance_var=c_float(c.disturbance_var if c.estimates_disturbance else 0.0),
         disturbance_prior_var=c_float(c.disturbance_prior_var if c.estimates_disturbance else 0.0),
         fc1_kernel=_rows(fc1_kernel), fc1_bias=_floats(fc1_bias), fc2_kernel=_rows(fc2_kernel),
@@ -138,9 +141,10 @@ class CLibrary:
         for name in ("uavland_init_many", "uavland_step_many", "uavland_actor_many"):
             getattr(lib, name).restype = None
         self.lib, self.state_bytes, self.actor_outputs = lib, lib.uavland_state_bytes(), lib.uavland_actor_outputs()
+        self.reading_size = lib.uavland_reading_size()
 
     def init(self, readings, tasks) -> np.ndarray:
-        """States (one uint8 row each) after the first readings (n, 12) for tasks `tasks` (n,)."""
+        """States (one uint8 row each) after the first readings (n, UAVLAND_READING_SIZE) for tasks `tasks` (n,)."""
         readings = np.ascontiguousarray(readings, np.float32)
         n = readings.shape[0]
         states = np.zeros((n, self.state_bytes), np.uint8)
@@ -161,4 +165,4 @@ class CLibrary:
         return outputs
 
     def host_controller(self) -> HostController:
-        return HostController(self.init, self.step)
+        return HostController(self.init, self.step, self.reading_size)

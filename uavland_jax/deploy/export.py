@@ -24,7 +24,7 @@ from uavland_jax.agents import registry
 from uavland_jax.agents.ddpg.networks import Actor
 from uavland_jax.control.base import HostController
 from uavland_jax.control.hybrid import FIXED_DESCENT, INPUT_SCALE, HybridStrategy, hybrid_controller
-from uavland_jax.control.kalman import KalmanConfig
+from uavland_jax.control.kalman import KalmanConfig, with_accelerometer
 from uavland_jax.deploy import numpy_controller as fmt
 from uavland_jax.deploy.c_source import CLibrary, write_c_files
 from uavland_jax.env.dynamics import lag_gain
@@ -42,6 +42,10 @@ ACTOR_LAYERS = (("fc1", "relu"), ("fc2", "tanh"))  # Table 1's actor (agents/ddp
 
 class ExportError(ValueError):
     """A run this code cannot export."""
+
+
+# KalmanConfig's fields that an exported controller does not take (export refuses a run that sets them).
+UNEXPORTED_KALMAN = ("hold_per_source",)
 
 
 def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, np.ndarray]]:
@@ -66,7 +70,7 @@ def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, 
         "policy": dict(filter=hybrid.filter, vertical=hybrid.vertical, vertical_priority=hybrid.vertical_priority,
                        command_history=hybrid.command_history, command_smoothing=hybrid.command_smoothing),
         "env": {name: _plain(getattr(p, name)) for name in ENV_FIELDS},
-        "kalman": {k: v for k, v in dataclasses.asdict(hybrid.kalman).items() if k != "hold_per_source"},
+        "kalman": exported_kalman(hybrid.kalman),
         # float32 values as the JAX code computes them, so that NumPy and C use the same bits.
         "constants": dict(lag_gain=float(jnp.float32(lag_gain(p))), lag_keep=float(jnp.exp(jnp.float32(-p.dt / p.tau))),
                           input_scale=INPUT_SCALE, fixed_descent=FIXED_DESCENT,
@@ -75,6 +79,21 @@ def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, 
                       output_size=hybrid.action_size, layers=layers),
     }
     return settings, weights
+
+
+def current_settings(files: dict[str, str | bytes], accelerometer: bool = False) -> dict[str, str | bytes]:
+    """An exported controller's files with its settings in today's format version (the fields an older
+    version lacks at the defaults it flew with); with `accelerometer`, its filter measuring the
+    disturbance with one (control/kalman.py's with_accelerometer): the controller then reads 15 values."""
+    settings = json.loads(files[fmt.SETTINGS_FILE])
+    kalman = KalmanConfig(**settings["kalman"])
+    kalman = with_accelerometer(kalman) if accelerometer else kalman
+    settings = dict(settings, format_version=fmt.FORMAT_VERSION, kalman=exported_kalman(kalman))
+    return dict(files, **{fmt.SETTINGS_FILE: json.dumps(settings, indent=1) + "\n"})
+
+
+def exported_kalman(kalman: KalmanConfig) -> dict:
+    return {k: v for k, v in dataclasses.asdict(kalman).items() if k not in UNEXPORTED_KALMAN}
 
 
 def controller_bytes(settings: dict, weights: dict[str, np.ndarray]) -> dict[str, str | bytes]:
@@ -116,7 +135,7 @@ def exported_policy(path: Path) -> SavedPolicy:
         raise fmt.FormatError(f"{path}: the actor is not Table 1's network for this policy")
     actor, params = Actor(hidden=hidden, action_size=policy.action_size), flax_params(layers)
     return SavedPolicy(settings["algo"], lambda env: hybrid_controller(env, policy, lambda x: actor.apply(params, x)),
-                       dict(hidden=hidden), env_params, None, settings, params, policy)
+                       dict(hidden=hidden), env_params, None, settings, params, policy, actor.apply)
 
 
 def _plain(value):
@@ -131,7 +150,7 @@ def host_controller(path: Path, runtime: str) -> HostController:
     here (c_source.CompileError if the system's cc is missing or refuses it)."""
     controller = fmt.load(path)
     if runtime == "numpy":
-        return HostController(controller.init, controller.step)
+        return HostController(controller.init, controller.step, controller.reading_size)
     with tempfile.TemporaryDirectory() as tmp:
         write_c_files(Path(tmp), controller)
         return CLibrary(Path(tmp)).host_controller()

@@ -1,6 +1,7 @@
 """The whole exported controller in NumPy: noise estimator and Kalman filter (with the disturbance
-estimate where the run has one), actor (with its command history), Table 2 (or the run's other
-vertical), the command's low-pass, vertical priority and the held-reading rule, for a batch of UAVs.
+estimate where the run has one, measured with the accelerometer where it reads one), actor (with
+its command history), Table 2 (or the run's other vertical), the command's low-pass, vertical
+priority and the held-reading rule, for a batch of UAVs.
 
 This file imports NumPy and the standard library only (no JAX, nothing else of uavland_jax), so
 it can be copied onto a companion computer beside an exported controller's two files:
@@ -12,6 +13,7 @@ it can be copied onto a companion computer beside an exported controller's two f
 
     ctrl = load("pretrained/ddpg")
     state = ctrl.init(first_reading)               # readings: (n, 12), Eq. 1 order, m and m/s
+                                                   # (n, 15) with an accelerometer: then its m/s^2
     state, command = ctrl.step(state, reading)     # every dt; command: (n, 3) velocity, m/s
 
 Frame of readings and commands: world frame, x east, y north, z up, m and m/s. The first step
@@ -34,9 +36,10 @@ from typing import NamedTuple
 import numpy as np
 
 FORMAT = "uavland_jax controller"
-FORMAT_VERSION = 3  # 2: a known deck height is held exactly; 3: command history and smoothing, the
-# deck's noise channels, the disturbance estimate (a version-2 file has none of them, and reads as before)
-READABLE_VERSIONS = (2, 3)
+FORMAT_VERSION = 4  # 2: a known deck height is held exactly; 3: command history and smoothing, the
+# deck's noise channels, the disturbance estimate (a version-2 file has none of them, and reads as before);
+# 4: the accelerometer (15 readings; a version-3 file has none, and reads as before)
+READABLE_VERSIONS = (2, 3, 4)
 SETTINGS_FILE, WEIGHTS_FILE, DIGEST_FILE = "controller.json", "controller.npz", "digest.json"
 LANDING, TRACKING = 0, 1  # the task, as the env's TASKS index it
 F = np.float32
@@ -71,7 +74,9 @@ class State(NamedTuple):
     task: np.ndarray  # (n,) int32 task: LANDING or TRACKING (altitude held)
     started: np.ndarray  # (n,) bool: a step has been taken since init
     commands: np.ndarray  # (n, command_history, 2) the last horizontal commands, newest first, m/s
-    disturbance: np.ndarray  # (n, 2) the estimated unexplained horizontal acceleration, m/s^2 (0 unless estimated)
+    # (n, 2) the estimated unexplained horizontal acceleration, m/s^2 (0 unless estimated); with an
+    # accelerometer (n, 4): then the accelerometer's horizontal offset, read at rest at the start
+    disturbance: np.ndarray
     disturbance_cov: np.ndarray  # (n, 2, 3) its covariance with the UAV's x and y (position, velocity), its variance
 
 
@@ -201,7 +206,7 @@ class NumpyController:
         env, k, c = settings["env"], settings["kalman"], settings["constants"]
         # A version-2 file has no history, smoothing, deck channels or disturbance estimate.
         self.policy = dict(dict(command_history=0, command_smoothing=0.0), **settings["policy"])
-        k = dict(dict(noise_from="model", disturbance_std=None), **k)
+        k = dict(dict(noise_from="model", disturbance_std=None, accelerometer=False), **k)
         self.dt, self.accel_max, self.vxy_max = F(env["dt"]), F(env["accel_max"]), F(env["uav_vxy_max"])
         self.accel_max2 = F(env["accel_max"] ** 2)  # squared in float64 first, as JAX's Python float is
         climb_paper, descend_paper = env["uav_vz_paper"]
@@ -225,6 +230,10 @@ class NumpyController:
         self.w_pos, self.w_vel = positions * noisy, velocities * noisy
         self.history, self.smoothing_gain = int(self.policy["command_history"]), F(c.get("smoothing_gain", 1.0))
         self.estimates_disturbance = k["disturbance_std"] is not None
+        self.accelerometer = bool(k["accelerometer"])
+        self.reading_size = 15 if self.accelerometer else 12  # the accelerometer's x, y, z after the 12
+        if self.accelerometer:
+            self.accel_var = F(k["accel_noise_std"] ** 2)
         if self.estimates_disturbance:
             self.disturbance_var = F(k["disturbance_std"] ** 2 * env["dt"])
             self.disturbance_prior_var = F(k["disturbance_prior_std"] ** 2)
@@ -259,9 +268,14 @@ class NumpyController:
         return var[:, POSITION_INDEX], var[:, VELOCITY_INDEX]
 
     def init(self, first_reading, task=LANDING) -> State:
-        """The state after the first reading (n, 12), for the task `task` (LANDING or TRACKING; scalar or (n,))."""
-        obs = np.asarray(first_reading, F).reshape(-1, 12)
+        """The state after the first reading (n, reading_size), for the task `task` (LANDING or TRACKING; scalar
+        or (n,))."""
+        obs = np.asarray(first_reading, F).reshape(-1, self.reading_size)
         n, k = obs.shape[0], self.kalman
+        disturbance = np.zeros((n, 2), F)
+        if self.accelerometer:  # at rest, it reads its own offset
+            disturbance = np.concatenate([disturbance, obs[:, 12:14] if k["known_start"] else disturbance], 1)
+        obs = obs[:, :12]
         floor = self.floor_var
         count, noise_sum = np.full(n, self.prior_count), np.full(n, self.prior_sum)
         r_pos, r_vel = self._measurement_var(noise_sum, count)
@@ -281,7 +295,7 @@ class NumpyController:
             disturbance_cov[:, :, 2] = self.disturbance_prior_var
         return State(mean, cov, obs.copy(), noise_sum, count, np.zeros((n, 3), F),
                      np.broadcast_to(np.asarray(task, np.int32), (n,)).copy(), np.zeros(n, bool),
-                     np.zeros((n, self.history, 2), F), np.zeros((n, 2), F), disturbance_cov)
+                     np.zeros((n, self.history, 2), F), disturbance, disturbance_cov)
 
     def _uav_step(self, pos, vel, command, push):
         command = np.clip(command, self.low, self.high)
@@ -295,9 +309,29 @@ class NumpyController:
         pos[:, 2] = np.maximum(pos[:, 2], F(0))
         return pos, vel
 
+    def _correct_with_accel(self, s: State, accel) -> State:
+        """The UAV's x and y before the step corrected by the accelerometer: H = [0, -lag_gain, 1]."""
+        m = s.mean
+        push = np.concatenate([s.disturbance[:, :2], np.zeros((len(m), 1), F)], 1)
+        _, model_vel = self._uav_step(m[:, 0:3], m[:, 3:6], s.command, push)
+        innov = accel[:, :2] - s.disturbance[:, 2:4] - (model_vel[:, :2] - m[:, 3:5]) / self.dt
+        full = _uav_xy_cov(s.cov, s.disturbance_cov)  # (n, 2, 3, 3)
+        h = np.array([0.0, -self.lag_gain, 1.0], F)
+        ph = full @ h  # (n, 2, 3)
+        gain = ph / (ph @ h + self.accel_var)[..., None]
+        step = gain * innov[..., None]
+        mean, disturbance = m.copy(), s.disturbance.copy()
+        mean[:, 0:2] += step[..., 0]
+        mean[:, 3:5] += step[..., 1]
+        disturbance[:, :2] += step[..., 2]
+        full = full - gain[..., :, None] * ph[..., None, :]  # (I - K h) P
+        return _with_uav_xy_cov(s._replace(mean=mean, disturbance=disturbance), full)
+
     def _predict(self, s: State):
         m, dt = s.mean, self.dt
-        push = np.concatenate([s.disturbance, np.zeros((len(m), 1), F)], 1) if self.estimates_disturbance else None
+        push = None
+        if self.estimates_disturbance:
+            push = np.concatenate([s.disturbance[:, :2], np.zeros((len(m), 1), F)], 1)
         uav_pos, uav_vel = self._uav_step(m[:, 0:3], m[:, 3:6], s.command, push)
         plat_vel = m[:, 9:12]
         mean = np.concatenate([uav_pos, uav_vel, m[:, 6:9] + dt * plat_vel, plat_vel], 1)
@@ -353,11 +387,15 @@ class NumpyController:
         mean[:, 0:2] = prior.mean[:, 0:2] + step[..., 0, 0]
         mean[:, 3:5] = prior.mean[:, 3:5] + step[..., 1, 0]
         full = full - gain @ full[..., :2, :]  # (I - K H) P
-        return _with_uav_xy_cov(corrected._replace(mean=mean, disturbance=prior.disturbance + step[..., 2, 0]), full)
+        disturbance = prior.disturbance.copy()
+        disturbance[:, :2] += step[..., 2, 0]
+        return _with_uav_xy_cov(corrected._replace(mean=mean, disturbance=disturbance), full)
 
-    def _perceive(self, s: State, obs):
+    def _perceive(self, s: State, obs, accel):
         if self.policy["filter"] == "none":
             return s._replace(mean=obs, last_obs=obs)
+        if self.accelerometer:
+            s = self._correct_with_accel(s, accel)
         return self._correct(self._predict(s), obs)
 
     # The command.
@@ -374,7 +412,7 @@ class NumpyController:
 
     def command(self, action, state: State):
         """Velocity command (n, 3), m/s, from the actor's action in [-1, 1] and the state's estimate."""
-        mean, task, disturbance, commands = state.mean, state.task, state.disturbance, state.commands
+        mean, task, disturbance, commands = state.mean, state.task, state.disturbance[:, :2], state.commands
         action = np.clip(np.nan_to_num(action), F(-1), F(1))
         height = mean[:, 2] - mean[:, 8]
         dist = np.sqrt(np.sum((mean[:, 0:2] - mean[:, 6:8]) ** 2, -1))
@@ -408,9 +446,9 @@ class NumpyController:
         return velocity[:, :2] + accel_xy / gain
 
     def step(self, state: State, reading) -> tuple[State, np.ndarray]:
-        """Fuses `reading` (n, 12) (after the first step) and returns the next command (n, 3), m/s."""
-        obs = np.asarray(reading, F).reshape(-1, 12)
-        updated = self._perceive(state, obs)
+        """Fuses `reading` (n, reading_size) (after the first step) and returns the next command (n, 3), m/s."""
+        obs = np.asarray(reading, F).reshape(-1, self.reading_size)
+        updated = self._perceive(state, obs[:, :12], obs[:, 12:])
         started = state.started
         pick = lambda new, old: np.where(started.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)  # noqa: E731
         state = state._replace(**{f: pick(getattr(updated, f), getattr(state, f)) for f in FILTER_FIELDS})

@@ -49,8 +49,9 @@ def record_jax(saved: SavedPolicy, evaluator: Evaluator, condition: Condition) -
 
 
 def replay(controller: HostController, recorded: dict) -> np.ndarray:
-    """The commands (max_steps, episodes, 3) `controller` gives for the recorded readings."""
-    readings = recorded["reading"]
+    """The commands (max_steps, episodes, 3) `controller` gives for the recorded readings (their
+    first reading_size values: an accelerometer's reach only a controller that reads them)."""
+    readings = recorded["reading"][..., :controller.reading_size]
     carry = controller.init(readings[0], recorded["tasks"])
     commands = []
     for reading in readings:

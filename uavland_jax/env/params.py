@@ -113,6 +113,15 @@ class EnvParams:
     camera_fov_deg: float | None = None  # degrees, the cone's full angle
     camera_range: float = 30.0  # m, the farthest detection
     camera_angle_std: float = 0.003  # rad: 1 px at a 320 px focal length (640 px across 90 degrees)
+    # An accelerometer (IMU): the UAV's mean acceleration over each step (its delta-velocity over dt,
+    # gravity removed, world frame) with noise of this sigma per axis; the observation gains its three
+    # values (OBS_SIZE + 3). None: none (the paper's model).
+    accel_std: float | None = None  # m/s^2
+    # Slow sensor biases, stationary first-order Gauss-Markov processes of correlation time bias_tau
+    # (sensors.sensor_bias): on the UAV's position reading (GPS) and on the accelerometer's. 0: none.
+    own_pos_bias_std: float = 0.0  # m per axis, stationary
+    accel_bias_std: float = 0.0  # m/s^2 per axis, stationary
+    bias_tau: float = 300.0  # s
 
     # Reward (Eq. 3) and task thresholds.
     lost_dist: float = 6.0  # m, beyond this the reward is -10 and the UAV climbs back
@@ -218,6 +227,14 @@ class EnvParams:
         require(0 <= self.camera_angle_std < float("inf"),
                 f"camera_angle_std must be finite and >= 0, got {self.camera_angle_std}")
         require(fov is None or self.latency_steps == 0, "a camera (camera_fov_deg) needs latency_steps = 0")
+        for name in ("accel_std", "own_pos_bias_std", "accel_bias_std"):
+            std = getattr(self, name)
+            require(std is None or 0 <= std < float("inf"), f"{name} must be finite and >= 0, got {std}")
+        require(0 < self.bias_tau < float("inf"), f"bias_tau must be positive and finite, got {self.bias_tau}")
+        require(self.accel_std is not None or self.accel_bias_std == 0,
+                "accel_bias_std needs an accelerometer (accel_std)")
+        require(self.accel_std is None or self.latency_steps == 0,
+                "an accelerometer (accel_std) needs latency_steps = 0")
         require(0 < self.land_dist < self.track_dist <= self.lost_dist, "need 0 < land_dist < track_dist <= lost_dist")
         require(self.land_height > 0, "land_height must be positive")
 
@@ -243,7 +260,18 @@ class EnvParams:
     @property
     def per_source_sensing(self) -> bool:
         """Whether any source has a sensor of its own (else every value reads with the paper's noise_std)."""
-        return (self.own_pos_std, self.own_vel_std, self.camera_fov_deg) != (None, None, None)
+        return (self.own_pos_std, self.own_vel_std, self.camera_fov_deg, self.accel_std) != (None,) * 4 \
+            or self.biased
+
+    @property
+    def biased(self) -> bool:
+        """Whether a sensor has a slow bias (sensors.sensor_bias)."""
+        return self.own_pos_bias_std > 0 or self.accel_bias_std > 0
+
+    @property
+    def observation_size(self) -> int:
+        """The observation's values: the 12 of Eq. 1, and the accelerometer's 3 where there is one."""
+        return 12 if self.accel_std is None else 15
 
     @property
     def windy(self) -> bool:

@@ -6,7 +6,9 @@ The paper's model adds one sigma to all 12 values. Per source (EnvParams.per_sou
 UAV's own position and velocity read with sigmas of their own (GPS), and the platform is seen by a
 downward camera: its position relative to the UAV, with noise that grows with range, is added to
 the UAV's own reading (as a flight stack places a detection in its world frame), and outside the
-camera's cone or range the platform's six values are held while the UAV's keep coming."""
+camera's cone or range the platform's six values are held while the UAV's keep coming. An
+accelerometer (EnvParams.accel_std) adds three values, never held: the UAV's mean acceleration over
+the step. GPS position and accelerometer biases wander slowly (first-order Gauss-Markov)."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -15,6 +17,10 @@ from uavland_jax.env.params import LANDING, EnvParams
 
 OBS_SIZE = 12
 PLATFORM_VALUES = np.arange(OBS_SIZE) >= 6  # the platform's x, y, z, vx, vy, vz in Eq. 1 order
+ACCEL_SIZE = 3  # an accelerometer's x, y, z, after the 12 (EnvParams.accel_std)
+BIAS_SIZE = 6  # the GPS position bias's x, y, z, then the accelerometer's (sensor_bias)
+BIAS_TERMS = 16  # cosines per bias (sensor_bias)
+BIAS_RANDOMS = 2 * BIAS_SIZE * BIAS_TERMS  # an episode's draws for its biases
 
 
 def true_observation(uav_pos, uav_vel, plat_pos, plat_vel):
@@ -74,14 +80,41 @@ def camera_relative(true_obs, gauss, params: EnvParams):
     return rel + std * gauss
 
 
-def noisy_reading(true_obs, gauss, noise_std, params: EnvParams):
+def bias_std(params: EnvParams) -> np.ndarray:
+    """The biases' stationary sigmas, (BIAS_SIZE,): the GPS position's, then the accelerometer's."""
+    return np.repeat(np.float32([params.own_pos_bias_std, params.accel_bias_std]), 3)
+
+
+def sensor_bias(u, t, params: EnvParams):
+    """The biases (BIAS_SIZE,) at time t (s) of the episode whose BIAS_RANDOMS U(0, 1) draws are `u`:
+    first-order Gauss-Markov processes (stationary sigma bias_std, autocorrelation exp(-|lag| / bias_tau))
+    by the spectral method, a sum of BIAS_TERMS cosines of random phase whose frequencies are drawn
+    from the process's Lorentzian spectrum (E[cos(w lag)] = exp(-|lag| / tau) for w Cauchy of scale
+    1 / tau). A function of the episode's draws and the time, it needs no state of its own."""
+    u = u.reshape(2, BIAS_SIZE, BIAS_TERMS)
+    omega = jnp.tan(np.pi * (u[0] - 0.5)) / params.bias_tau
+    waves = jnp.cos(omega * t + 2 * np.pi * u[1]).sum(axis=-1)
+    return bias_std(params) * np.sqrt(2.0 / BIAS_TERMS) * waves
+
+
+def accel_reading(accel, gauss, bias, params: EnvParams):
+    """The accelerometer's (ACCEL_SIZE,) reading of the true mean acceleration `accel` (m/s^2)."""
+    reading = accel + params.accel_std * gauss
+    return reading if bias is None else reading + bias[3:6]
+
+
+def noisy_reading(true_obs, gauss, noise_std, params: EnvParams, bias=None):
     """The sensor's reading: the truth plus noise_std times standard normal draws (the paper's), or
-    per source: the UAV's own values with own_pos_std and own_vel_std, the platform's from the camera."""
+    per source: the UAV's own values with own_pos_std and own_vel_std, the platform's from the camera.
+    `bias` (sensor_bias, or None) adds the GPS's to the UAV's position (with a camera, to the
+    platform's too: the camera's fix is placed from the UAV's own reading)."""
     reading = true_obs + noise_std * noise_mask(params) * gauss
     if not params.per_source_sensing:
         return reading
     if params.own_pos_std is not None:
         reading = reading.at[0:3].set(true_obs[0:3] + params.own_pos_std * gauss[0:3])
+    if bias is not None:
+        reading = reading.at[0:3].add(bias[0:3])
     if params.own_vel_std is not None:
         reading = reading.at[3:6].set(true_obs[3:6] + params.own_vel_std * gauss[3:6])
     if params.camera_fov_deg is not None:  # the same draws, so the stream is the paper model's
@@ -89,14 +122,16 @@ def noisy_reading(true_obs, gauss, noise_std, params: EnvParams):
     return reading
 
 
-def sense(queue, held, true_obs, gauss, noise_std, hold, params: EnvParams):
+def sense(queue, held, true_obs, gauss, noise_std, hold, params: EnvParams, bias=None, accel=None):
     """One observation. `queue` holds the latency_steps noisy readings not yet released (shape
     (max(latency_steps, 1), 12), unused without latency); `held` is the previous observation,
-    repeated where `hold` is true (one flag for all 12, or one per value). Returns (queue, obs)."""
-    reading = noisy_reading(true_obs, gauss, noise_std, params)
+    whose 12 values are repeated where `hold` is true (one flag for all 12, or one per value).
+    With an accelerometer, `accel` is its reading, appended and never held. Returns (queue, obs)."""
+    reading = noisy_reading(true_obs, gauss, noise_std, params, bias)
     if params.latency_steps:
         released = queue[0]
         queue = jnp.concatenate([queue[1:], reading[None]], axis=0)
     else:
         released = reading
-    return queue, jnp.where(hold, held, released)
+    obs = jnp.where(hold, held[:OBS_SIZE], released)
+    return queue, obs if accel is None else jnp.concatenate([obs, accel])

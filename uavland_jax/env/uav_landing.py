@@ -1,12 +1,13 @@
 """The UAV tracking-and-landing POMDP as a Brax `Env`, registered as "uav_landing".
 
-Observation (`state.obs`, shape (12,), Eq. 2 in the order of Eq. 1, world frame, z up):
+Observation (`state.obs`, shape (12,) or (15,), Eq. 2 in the order of Eq. 1, world frame, z up):
 
     | index | value                         | unit |
     | 0-2   | UAV x, y, z                   | m    |
     | 3-5   | UAV vx, vy, vz                | m/s  |
     | 6-8   | platform x, y, z (z = 0)      | m    |
     | 9-11  | platform vx, vy, vz (vz = 0)  | m/s  |
+    | 12-14 | UAV ax, ay, az (accelerometer, EnvParams.accel_std; absent without) | m/s^2 |
 
 every value as the sensors give it: with noise, latency and held steps. Action: in [-1, 1],
 (vx, vy) scaled by uav_vxy_max; with action_dims=3 a third value mapped onto the vertical
@@ -43,12 +44,16 @@ from uavland_jax.env.landing_rules import landing_vz
 from uavland_jax.env.params import LANDING, TASKS, TRACKING, EnvParams
 from uavland_jax.env.reward import crashed, horizontal_dist, landed, tracking_reward
 from uavland_jax.env.sensors import (
+    ACCEL_SIZE,
+    BIAS_RANDOMS,
     OBS_SIZE,
     PLATFORM_VALUES,
+    accel_reading,
     in_view,
     in_window,
     noisy_reading,
     sense,
+    sensor_bias,
     true_observation,
     window_start,
 )
@@ -60,10 +65,12 @@ with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional GPU backend
 
 _RESET_COUNTER = 0xFFFFFFFF  # step counters never reach it, so reset draws are their own stream
 _VEHICLE_COUNTER = 0xFFFFFFFE  # a randomised vehicle's draws: a stream of their own, the others unchanged
-# A step's draws: observation noise, the trajectory's, dropout, then the gusts' (drawn only in a
-# windy env; a draw's value does not depend on how many follow it).
+_BIAS_COUNTER = 0xFFFFFFFD  # the sensors' biases' draws (sensors.sensor_bias): the same at every step
+# A step's draws: observation noise, the trajectory's, dropout, then the gusts' and the accelerometer's
+# noise (each drawn only in an env that has it; a draw's value does not depend on how many follow it).
 _DROPOUT = OBS_SIZE + STEP_RANDOMS
 _GUSTS = _DROPOUT + 1
+_ACCEL = _GUSTS + 2
 # A reset's draws: 4 for the episode mix, 2 for the spawn point, the trajectory's, 2 for the UAV
 # offset, the task's, then the wind's speed and direction and the gusts' start.
 _RESET_RANDOMS = 4 + 2 + INIT_RANDOMS + 2 + 1
@@ -138,7 +145,7 @@ class UAVLanding(Env):
     # Brax Env interface.
     @property
     def observation_size(self) -> int:
-        return OBS_SIZE
+        return self.params.observation_size
 
     @property
     def action_size(self) -> int:
@@ -164,11 +171,11 @@ class UAVLanding(Env):
             commands = queued[1:]
 
         step = sim.step + 1
-        u = random.uniforms(sim.seed, step, _GUSTS + 2 if p.windy else _GUSTS)
+        u = random.uniforms(sim.seed, step, _step_randoms(p))
         push, gust = None, sim.gust
         if p.windy:  # the air's velocity over this step is the wind plus the gusts at its start
             push = wind_push(ep.wind, gust, p)
-            gust = gust_step(gust, ep.gust_std, ep.gust_tau, random.normal(u[_GUSTS:]), p)
+            gust = gust_step(gust, ep.gust_std, ep.gust_tau, random.normal(u[_GUSTS:_ACCEL]), p)
         # The air's velocity is what the wind's push on a crazyflow drone is made of (vehicles.py).
         air = jnp.concatenate([ep.wind + sim.gust, jnp.zeros(1, jnp.float32)]) if p.windy else None
         factors = drawn.factors if p.vehicle_spread > 0 else None
@@ -190,7 +197,12 @@ class UAVLanding(Env):
             view = in_view(uav_pos, plat_pos, p)
             hold = hold | (~view & PLATFORM_VALUES)
         truth = true_observation(uav_pos, uav_vel, plat_pos, plat_vel)
-        queue, obs = sense(sim.queue, state.obs, truth, random.normal(u[:OBS_SIZE]), ep.noise_std, hold, p)
+        bias = _bias(sim.seed, step, p)
+        accel = None
+        if p.accel_std is not None:  # the step's delta-velocity over dt, as an IMU integrates it
+            accel = accel_reading((uav_vel - sim.uav_vel) / p.dt, random.normal(u[_ACCEL:]), bias, p)
+        queue, obs = sense(sim.queue, state.obs, truth, random.normal(u[:OBS_SIZE]), ep.noise_std, hold, p,
+                           bias, accel)
 
         sim = sim.replace(
             uav_pos=uav_pos, uav_vel=uav_vel, plat_pos=plat_pos, plat_vel=plat_vel,
@@ -259,9 +271,13 @@ class UAVLanding(Env):
 
         truth = true_observation(uav_pos, uav_vel, plat_pos, plat_vel)
         gauss = random.normal(random.uniforms(seed, 0, OBS_SIZE))
-        reading = noisy_reading(truth, gauss, episode.noise_std, p)
+        bias = _bias(seed, 0, p)
+        reading = noisy_reading(truth, gauss, episode.noise_std, p, bias)
         # The sensor's past readings; one row even without latency, since checkpoints cannot hold empty arrays.
         queue = jnp.broadcast_to(reading, (max(p.latency_steps, 1), OBS_SIZE))
+        if p.accel_std is not None:  # at rest
+            noise = random.normal(random.uniforms(seed, 0, ACCEL_SIZE, start=_ACCEL))
+            reading = jnp.concatenate([reading, accel_reading(jnp.zeros(3, jnp.float32), noise, bias, p)])
         sim = SimState(
             uav_pos=uav_pos, uav_vel=uav_vel, plat_pos=plat_pos, plat_vel=plat_vel, traj_aux=traj_aux,
             episode=episode, seed=jnp.asarray(seed, jnp.uint32), step=jnp.zeros((), jnp.int32), queue=queue,
@@ -384,6 +400,20 @@ class UAVLanding(Env):
 def observed_height_dist(obs: jax.Array):
     """Height (Zu - Zt) and horizontal distance as the observation gives them."""
     return obs[..., 2] - obs[..., 8], horizontal_dist(obs[..., 0:3], obs[..., 6:9])
+
+
+def _step_randoms(params) -> int:
+    """How many of a step's draws the env uses (see _DROPOUT)."""
+    if params.accel_std is not None:
+        return _ACCEL + ACCEL_SIZE
+    return _GUSTS + 2 if params.windy else _GUSTS
+
+
+def _bias(seed, step, params):
+    """The sensors' biases at observation `step` (sensors.sensor_bias), None in an env without."""
+    if not params.biased:
+        return None
+    return sensor_bias(random.uniforms(seed, _BIAS_COUNTER, BIAS_RANDOMS), step * params.dt, params)
 
 
 def _reset_uniforms(seed) -> jax.Array:

@@ -13,19 +13,27 @@ fields.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
+import numpy as np
+
 from uavland_jax.control import pid_kf_controller
-from uavland_jax.control.kalman import KalmanConfig
+from uavland_jax.control.kalman import KalmanConfig, with_accelerometer
 from uavland_jax.env import EnvParams
 from uavland_jax.evaluation.cells import Cell, add, cells
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary, tracking_summary
 from uavland_jax.evaluation.report import SUCCESS, Table, _outcomes
 
-# Every sensor field set, so that a run trained with sensors of its own is flown on these alone.
-PAPER = dict(own_pos_std=None, own_vel_std=None, camera_fov_deg=None)
+# An accelerometer after the Bosch BMI270 data sheet's noise density, 160 ug/sqrt(Hz) (typical): the mean
+# over one step has that over sqrt(dt) (0.0070 m/s^2); its slow bias, 5 mg, is what a calibration leaves (ours).
+ACCELEROMETER = dict(accel_std=float(160e-6 * 9.80665 / np.sqrt(EnvParams.dt)), accel_bias_std=0.05)
+# Every sensor field set, so that a run trained with sensors of its own is flown on these alone. Every
+# column carries the accelerometer (its three values come after the 12: a controller without one reads
+# the same 12 values as in an env without it).
+PAPER = dict(own_pos_std=None, own_vel_std=None, camera_fov_deg=None, **ACCELEROMETER)
 NOMINAL = dict(own_pos_std=1.0, own_vel_std=0.1, camera_fov_deg=60.0,
-               camera_range=EnvParams.camera_range, camera_angle_std=0.003)
+               camera_range=EnvParams.camera_range, camera_angle_std=0.003, **ACCELEROMETER)
 SETTINGS = {  # label -> (EnvParams fields, wind speed m/s)
     "the paper's sensor": (PAPER, 0.0),
     "nominal": (NOMINAL, 0.0),
@@ -37,10 +45,31 @@ SETTINGS = {  # label -> (EnvParams fields, wind speed m/s)
 SECTIONS = {"sensing": ("landing", landing_summary), "sensing_tracking": ("tracking", tracking_summary)}
 
 
-def sensing_controllers(controllers: dict, pids: dict) -> dict:
-    """The policy and pid as given; pid-kf judging each source's hold apart."""
-    return controllers | {"pid": pids["pid"],
-                          "pid-kf": functools.partial(pid_kf_controller, kalman=KalmanConfig(hold_per_source=True))}
+def with_the_sensors_read(env_params: EnvParams, saved) -> EnvParams:
+    """`env_params` with ACCELEROMETER's accelerometer where the policy `saved` (a SavedPolicy, or None)
+    reads one and the env has none (an export given one: export.py --accelerometer)."""
+    hybrid = None if saved is None else saved.hybrid
+    reads = hybrid is not None and hybrid.filter == "kalman" and hybrid.kalman.accelerometer
+    return env_params.replace(**ACCELEROMETER) if reads and env_params.accel_std is None else env_params
+
+
+def accelerometer_controllers(saved, **kalman) -> dict:
+    """The policy `saved` (a SavedPolicy, or None) re-filtered with the accelerometer where its filter
+    is ours and does not read one yet, and pid-kf with it; `kalman`: KalmanConfig fields for both."""
+    chosen = {}
+    hybrid = None if saved is None else saved.hybrid
+    if hybrid is not None and hybrid.filter == "kalman" and not hybrid.kalman.accelerometer:
+        chosen["policy, accelerometer"] = saved.refiltered(with_accelerometer(dataclasses.replace(hybrid.kalman,
+                                                                                                  **kalman)))
+    pid_kf = functools.partial(pid_kf_controller, kalman=with_accelerometer(KalmanConfig(**kalman)))
+    return chosen | {"pid-kf, accelerometer": pid_kf}
+
+
+def sensing_controllers(controllers: dict, pids: dict, saved=None) -> dict:
+    """The policy and pid as given, pid-kf judging each source's hold apart; and with the accelerometer
+    (each source's hold judged apart) the policy `saved` re-filtered and pid-kf."""
+    apart = functools.partial(pid_kf_controller, kalman=KalmanConfig(hold_per_source=True))
+    return controllers | {"pid": pids["pid"], "pid-kf": apart} | accelerometer_controllers(saved, hold_per_source=True)
 
 
 def evaluate_sensing(controllers: dict, env_params: EnvParams, episodes: int, seed: int, trajectories,

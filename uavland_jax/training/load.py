@@ -13,7 +13,8 @@ import jax
 from uavland_jax.agents import brax_peers
 from uavland_jax.agents.off_policy import OffPolicyTrainer, TrainState
 from uavland_jax.control.base import WithParams
-from uavland_jax.control.hybrid import HybridStrategy
+from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
+from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env import EnvParams
 from uavland_jax.training.checkpoint import CheckpointError, load_state, read_meta, verified_step
 from uavland_jax.training.settings import TrainArgs, abstract_state, args_from_meta, build, experiment
@@ -31,6 +32,15 @@ class SavedPolicy(NamedTuple):
     meta: dict  # the checkpoint's record (args, env, in-training evaluation, best)
     params: object = None  # the greedy policy's parameters (an off-policy run's; deploy/export.py reads them)
     hybrid: HybridStrategy | None = None  # its perception and command (the same)
+    actor: Callable | None = None  # actor(params, input) -> action in [-1, 1], the greedy network (the same)
+
+    def refiltered(self, kalman: KalmanConfig) -> Callable:
+        """make(env) -> Controller: the same policy, its filter configured by `kalman` instead (an
+        off-policy run's or an exported controller's)."""
+        if self.actor is None:
+            raise ValueError(f"a {self.algo} policy has no filter of ours to configure")
+        hybrid = dataclasses.replace(self.hybrid, kalman=kalman)
+        return lambda env: hybrid_controller(env, hybrid, lambda x: self.actor(self.params, x))
 
 
 def resolve(path: Path) -> tuple[Path, int | None]:
@@ -128,5 +138,5 @@ def _policies(directory: Path, step: int, meta: dict, args: TrainArgs, agents, w
         params = jax.tree.map(lambda x: x[agent], batched)
         controller = WithParams(trainer.controller, params, program=program)
         policies.append(SavedPolicy(args.algo, controller, dataclasses.asdict(args.agent_config), trainer.env.params,
-                                    directory.parent, meta, params, trainer.policy))
+                                    directory.parent, meta, params, trainer.policy, trainer.agent.greedy))
     return policies

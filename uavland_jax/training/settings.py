@@ -80,6 +80,15 @@ class EnvMix:
     """the camera's farthest detection (m)"""
     camera_angle_std: float = EnvParams.camera_angle_std
     """the camera's detection error over its focal length (rad): its noise is this times the range"""
+    accel_std: float | None = None
+    """an accelerometer: the observation gains the UAV's mean acceleration over each step with this sigma (m/s^2 per
+    axis; docs/sensing.md); None: none"""
+    accel_bias_std: float = EnvParams.accel_bias_std
+    """the accelerometer's slow bias, its stationary sigma (m/s^2 per axis)"""
+    own_pos_bias_std: float = EnvParams.own_pos_bias_std
+    """a slow bias on the UAV's own position reading (as GPS's), its stationary sigma (m per axis)"""
+    bias_tau: float = EnvParams.bias_tau
+    """the biases' correlation time (s)"""
 
     def __post_init__(self):  # files by absolute path, so eval.py and --resume find them from any folder
         object.__setattr__(self, "trajectory_module", tuple(map(trajectory_module_name, self.trajectory_module)))
@@ -97,7 +106,9 @@ class EnvMix:
                          dynamics_hz=self.dynamics_hz,
                          own_pos_std=self.own_pos_std, own_vel_std=self.own_vel_std,
                          camera_fov_deg=self.camera_fov_deg, camera_range=self.camera_range,
-                         camera_angle_std=self.camera_angle_std)
+                         camera_angle_std=self.camera_angle_std, accel_std=self.accel_std,
+                         accel_bias_std=self.accel_bias_std, own_pos_bias_std=self.own_pos_bias_std,
+                         bias_tau=self.bias_tau)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,16 +129,26 @@ class FilterSettings:
     """which innovations estimate the sensor noise: model (the channels the point-mass model predicts nearly exactly)
     or deck (the platform's height and vertical speed alone, fixed by its known deck: a vehicle the model does not
     fit is not read as noise; docs/vehicles.md)"""
+    accelerometer: bool = False
+    """the filter measures its disturbance estimate with the accelerometer's readings (--accel-std; needs
+    --disturbance-std)"""
+    accel_noise_std: float = KalmanConfig.accel_noise_std
+    """how far the filter trusts the accelerometer: its design sigma (m/s^2 per axis)"""
 
     def config(self) -> KalmanConfig:
         kalman = KalmanConfig(noise_inflation=self.noise_inflation, disturbance_std=self.disturbance_std,
-                              hold_per_source=self.hold_per_source, noise_from=self.noise_from)
+                              hold_per_source=self.hold_per_source, noise_from=self.noise_from,
+                              accelerometer=self.accelerometer, accel_noise_std=self.accel_noise_std)
         return kalman if self.filter_priors else dataclasses.replace(kalman, known_start=False, platform_top=None)
 
     def validate(self) -> None:
         require(self.noise_inflation > 0, f"--noise-inflation must be positive, got {self.noise_inflation}")
         require(self.disturbance_std is None or 0 < self.disturbance_std < float("inf"),
                 f"--disturbance-std must be positive, got {self.disturbance_std}")
+        require(not self.accelerometer or self.disturbance_std is not None,
+                "--accelerometer measures the filter's disturbance estimate: add --disturbance-std")
+        require(0 < self.accel_noise_std < float("inf"),
+                f"--accel-noise-std must be positive, got {self.accel_noise_std}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -240,6 +261,8 @@ def build(args: TrainArgs) -> tuple[OffPolicyTrainer, UAVLanding]:
     registry and its family's config."""
     args.validate()
     params = args.env.params()
+    require(not args.kalman.accelerometer or params.accel_std is not None,
+            "--accelerometer needs an accelerometer in the env: add --accel-std")
     agent = registry.make_agent(args.algo, params, args.family_configs, args.kalman.config(), args.total_steps)
     trainer = OffPolicyTrainer(UAVLanding(params), agent, args.num_envs, args.steps_per_epoch, args.replay,
                                make_mesh(args.devices), args.trajectory_groups)
@@ -250,6 +273,8 @@ def check_brax(args: TrainArgs) -> None:
     """A Brax algorithm's settings, checked as `build` checks an off-policy one's (loop.fit_brax then
     builds its env from the same mix and runs Brax's own loop)."""
     args.validate()
+    require(args.env.accel_std is None and not args.kalman.accelerometer,
+            f"--algo {args.algo} reads the paper's 12 readings: no --accel-std or --accelerometer")
     args.env.params()
     registry.run_config(args.algo, args.family_configs)
     require(args.num_seeds == 1 and args.time_budget is None,

@@ -18,13 +18,14 @@
  * through it.
  *
  * Frame and units of readings and commands: world frame, x east, y north, z up; m and m/s.
- * reading[12]: UAV x, y, z, vx, vy, vz, then platform x, y, z, vx, vy, vz.
+ * reading[UAVLAND_READING_SIZE]: UAV x, y, z, vx, vy, vz, then platform x, y, z, vx, vy, vz; with an
+ * accelerometer (a reading size of 15), then its x, y, z (m/s^2): the step's mean acceleration.
  * command[3]:  the UAV's velocity command vx, vy, vz (m/s, z up: positive climbs).
  */
 #ifndef UAVLAND_H
 #define UAVLAND_H
 
-#define UAVLAND_READING_SIZE 12
+#define UAVLAND_READING_SIZE $reading_size
 #define UAVLAND_ACTOR_INPUTS $actor_inputs
 #define UAVLAND_ACTOR_OUTPUTS $actor_outputs
 #define UAVLAND_HISTORY $history /* the last horizontal commands the actor sees */
@@ -41,7 +42,8 @@ typedef struct {
     int task;            /* UAVLAND_LANDING or UAVLAND_TRACKING */
     int started;         /* a step has been taken since init */
     float commands[UAVLAND_HISTORY > 0 ? UAVLAND_HISTORY : 1][2]; /* the last horizontal commands, newest first */
-    float disturbance[2];        /* the estimated unexplained horizontal acceleration (m/s^2), 0 unless estimated */
+    float disturbance[$disturbance_size]; /* the estimated unexplained horizontal acceleration (m/s^2), 0 unless
+                                             estimated; with an accelerometer, then its offset, read at rest */
     float disturbance_cov[2][3]; /* its covariance with the UAV's x and y (position, velocity), and its variance */
 } uavland_state;
 
