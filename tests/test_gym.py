@@ -17,6 +17,13 @@ def test_gymnasiums_env_checker_passes(noise_std):
     check_env(UAVLandingEnv(trajectory="circular", noise_std=noise_std, window_len=20), skip_render_check=True)
 
 
+def test_an_accelerometer_adds_its_three_values_to_the_space():
+    env = UAVLandingEnv(trajectory="circular", accel_std=0.01)
+    assert env.observation_space.shape == (15,)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+
+
 def test_make_runs_1000_steps_with_the_spaces_it_declares():
     env = gymnasium.make(ENV_ID, trajectory="circular", noise_std=2.0)
     assert env.observation_space.shape == (12,) and env.observation_space.dtype == np.float32

@@ -49,6 +49,9 @@ def observation_space(params: EnvParams) -> spaces.Box:
     high = np.array([hx + reach, hy + reach, top, v, v, high_vz, hx, hy, 0.0, w, w, 0.0], np.float32)
     noisy = noisy_values(params)
     low, high = np.where(noisy, -np.inf, low).astype(np.float32), np.where(noisy, np.inf, high).astype(np.float32)
+    if params.accel_std is not None:  # an accelerometer's three values, its noise Gaussian
+        extra = np.full(params.observation_size - len(low), np.inf, np.float32)
+        low, high = np.concatenate([low, -extra]), np.concatenate([high, extra])
     return spaces.Box(low, high, dtype=np.float32)
 
 
