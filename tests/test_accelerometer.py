@@ -11,6 +11,8 @@ from uavland_jax import EnvParams, UAVLanding
 from uavland_jax.control import KalmanConfig, pid_controller, pid_kf_controller
 from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
 from uavland_jax.control.kalman import kalman_init, kalman_step, push_estimate
+from uavland_jax.env import random
+from uavland_jax.env.sensors import bias_randoms, sensor_bias
 from uavland_jax.rollout import rollout
 
 IMU = KalmanConfig(disturbance_std=1.0, accelerometer=True)
@@ -46,17 +48,17 @@ def test_the_accelerometer_reads_the_steps_mean_acceleration():
 
 
 def test_the_accelerometers_noise_and_the_biases_statistics():
-    """The noise's sigma, and each bias's stationary sigma (within 10 %) and autocorrelation
-    exp(-lag / tau) over 4000 episodes."""
+    """The noise's sigma (within 10 % over 28 500 readings), and each bias's stationary sigma (within
+    10 %) and autocorrelation exp(-lag / tau) over 4000 episodes' draws."""
     params = EnvParams(accel_std=0.05)
-    noisy, exact = flown(params, 500, 20), flown(params.replace(accel_std=0.0), 500, 20)
-    noise = np.asarray(noisy.obs[..., 12:] - exact.obs[..., 12:]).reshape(-1, 3)
+    states = flown(params, 500, 20)
+    truth = np.diff(np.asarray(states.pipeline_state.uav_vel), axis=1) / params.dt
+    noise = (np.asarray(states.obs[:, 1:, 12:]) - truth).reshape(-1, 3)
     np.testing.assert_allclose(noise.std(axis=0), 0.05, rtol=0.1)
     tau = 0.5  # s, short enough to see it decay within an episode
-    biased = EnvParams(accel_std=0.0, accel_bias_std=0.2, own_pos_std=0.0, own_pos_bias_std=0.5, bias_tau=tau)
-    states = flown(biased, 4000, 21)
-    unbiased = flown(biased.replace(accel_bias_std=0.0, own_pos_bias_std=0.0), 4000, 21)
-    bias = np.asarray(states.obs[..., [0, 1, 2, 12, 13, 14]] - unbiased.obs[..., [0, 1, 2, 12, 13, 14]])
+    biased = EnvParams(accel_std=0.0, accel_bias_std=0.2, own_pos_bias_std=0.5, bias_tau=tau)
+    draws = jax.vmap(lambda seed: random.uniforms(seed, 0, bias_randoms(biased)))(jnp.arange(4000, dtype=jnp.uint32))
+    bias = np.asarray(jax.vmap(lambda u: jax.vmap(lambda k: sensor_bias(u, k, biased))(jnp.arange(21)))(draws))
     sigma = np.repeat([0.5, 0.2], 3)
     for t in (0, 10, 20):
         np.testing.assert_allclose(bias[:, t].std(axis=0), sigma, rtol=0.1)
@@ -71,7 +73,7 @@ def test_the_gps_bias_moves_both_positions_with_a_camera():
     camera = EnvParams(own_pos_std=0.5, own_vel_std=0.1, camera_fov_deg=170.0)
     biased, plain = flown(camera.replace(own_pos_bias_std=2.0), 8, 20), flown(camera, 8, 20)
     shift = np.asarray(biased.obs[..., 0:3] - plain.obs[..., 0:3])
-    assert np.abs(shift).max() > 0.5
+    assert np.abs(shift).max() > 0.5 and np.abs(np.diff(shift, axis=1)).max() < 0.05  # slow: 1 s knots of 300 s
     np.testing.assert_allclose(np.asarray(biased.obs[..., 6:9] - plain.obs[..., 6:9]), shift, atol=1e-5)
 
 
@@ -110,7 +112,7 @@ def imu_readings():
     """One noisy, windy landing episode's 15 readings, flown by the PID."""
     env = UAVLanding(EnvParams(action_dims=3, accel_std=0.007, accel_bias_std=0.05, wind_speed=4.0))
     ep = episode(trajectory=1, noise_std=2.0, window_len=30, window_start=20, wind=(2.0, 3.0), gust_std=0.8)
-    records = rollout(env, pid_controller(env), jax.random.key(0), 1, 200, jax.tree.map(lambda x: x[None], ep),
+    records = rollout(env, pid_controller(env), jax.random.key(0), 1, 100, jax.tree.map(lambda x: x[None], ep),
                       record=lambda s, a: dict(obs=s.obs))
     return records["obs"][:, 0]
 

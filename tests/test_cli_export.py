@@ -189,3 +189,11 @@ def test_a_version_3_export_reads_as_before(tmp_path):
     old, new = numpy_controller.load(tmp_path), numpy_controller.load(PRETRAINED)
     np.testing.assert_array_equal(replay(HostController(old.init, old.step), recorded),
                                   replay(HostController(new.init, new.step), recorded))
+
+
+def test_an_accelerometer_needs_the_kalman_filter():
+    files = numpy_controller.read_files(PRETRAINED)
+    settings = json.loads(files["controller.json"])
+    settings["policy"]["filter"] = "none"
+    with pytest.raises(export.ExportError, match="feeds the Kalman filter"):
+        export.current_settings(dict(files, **{"controller.json": json.dumps(settings)}), accelerometer=True)

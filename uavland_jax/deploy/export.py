@@ -86,6 +86,8 @@ def current_settings(files: dict[str, str | bytes], accelerometer: bool = False)
     version lacks at the defaults it flew with); with `accelerometer`, its filter measuring the
     disturbance with one (control/kalman.py's with_accelerometer): the controller then reads 15 values."""
     settings = json.loads(files[fmt.SETTINGS_FILE])
+    if accelerometer and settings["policy"]["filter"] != "kalman":
+        raise ExportError("--accelerometer feeds the Kalman filter: this policy reads the raw readings")
     kalman = KalmanConfig(**settings["kalman"])
     kalman = with_accelerometer(kalman) if accelerometer else kalman
     settings = dict(settings, format_version=fmt.FORMAT_VERSION, kalman=exported_kalman(kalman))

@@ -14,13 +14,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from uavland_jax.env.params import LANDING, EnvParams
+from uavland_jax.env.random import normal
 
 OBS_SIZE = 12
 PLATFORM_VALUES = np.arange(OBS_SIZE) >= 6  # the platform's x, y, z, vx, vy, vz in Eq. 1 order
 ACCEL_SIZE = 3  # an accelerometer's x, y, z, after the 12 (EnvParams.accel_std)
 BIAS_SIZE = 6  # the GPS position bias's x, y, z, then the accelerometer's (sensor_bias)
-BIAS_TERMS = 16  # cosines per bias (sensor_bias)
-BIAS_RANDOMS = 2 * BIAS_SIZE * BIAS_TERMS  # an episode's draws for its biases
 
 
 def true_observation(uav_pos, uav_vel, plat_pos, plat_vel):
@@ -85,16 +84,36 @@ def bias_std(params: EnvParams) -> np.ndarray:
     return np.repeat(np.float32([params.own_pos_bias_std, params.accel_bias_std]), 3)
 
 
-def sensor_bias(u, t, params: EnvParams):
-    """The biases (BIAS_SIZE,) at time t (s) of the episode whose BIAS_RANDOMS U(0, 1) draws are `u`:
-    first-order Gauss-Markov processes (stationary sigma bias_std, autocorrelation exp(-|lag| / bias_tau))
-    by the spectral method, a sum of BIAS_TERMS cosines of random phase whose frequencies are drawn
-    from the process's Lorentzian spectrum (E[cos(w lag)] = exp(-|lag| / tau) for w Cauchy of scale
-    1 / tau). A function of the episode's draws and the time, it needs no state of its own."""
-    u = u.reshape(2, BIAS_SIZE, BIAS_TERMS)
-    omega = jnp.tan(np.pi * (u[0] - 0.5)) / params.bias_tau
-    waves = jnp.cos(omega * t + 2 * np.pi * u[1]).sum(axis=-1)
-    return bias_std(params) * np.sqrt(2.0 / BIAS_TERMS) * waves
+def bias_knot_steps(params: EnvParams) -> int:
+    """Steps between the biases' knots: 1 s, or a tenth of bias_tau where that is shorter (at least a step)."""
+    return max(1, min(round(1.0 / params.dt), int(params.bias_tau / (10 * params.dt))))
+
+
+def bias_randoms(params: EnvParams) -> int:
+    """An episode's U(0, 1) draws for its biases: BIAS_SIZE per knot, over the episode and one knot past it."""
+    return BIAS_SIZE * (params.max_steps // bias_knot_steps(params) + 2)
+
+
+def sensor_bias(u, step, params: EnvParams):
+    """The biases (BIAS_SIZE,) at observation `step` of the episode whose bias_randoms draws are `u`:
+    stationary first-order Gauss-Markov processes (sigma bias_std, correlation time bias_tau), exact
+    at knots every bias_knot_steps (each knot's value written out from the episode's normal draws,
+    b_K = phi^K z_0 + sqrt(1 - phi^2) sum_J phi^(K-J) z_J), linear between them (the variance they lose
+    there is under 0.2 % at the default 1 s of 300 s). A function of the episode's draws and the step,
+    it needs no state of its own."""
+    z = normal(u).reshape(-1, BIAS_SIZE)
+    knots = np.arange(z.shape[0])
+    gap = bias_knot_steps(params)
+    phi = np.exp(-gap * params.dt / params.bias_tau)
+
+    def knot(k):
+        weights = jnp.where(knots == 0, phi ** k.astype(jnp.float32),
+                            np.sqrt(1.0 - phi * phi) * phi ** (k - knots).astype(jnp.float32))
+        return jnp.where(knots <= k, weights, 0.0) @ z
+
+    step = jnp.asarray(step, jnp.int32)
+    k, frac = step // gap, (step % gap) / gap
+    return bias_std(params) * ((1.0 - frac) * knot(k) + frac * knot(k + 1))
 
 
 def accel_reading(accel, gauss, bias, params: EnvParams):

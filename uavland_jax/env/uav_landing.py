@@ -45,10 +45,10 @@ from uavland_jax.env.params import LANDING, TASKS, TRACKING, EnvParams
 from uavland_jax.env.reward import crashed, horizontal_dist, landed, tracking_reward
 from uavland_jax.env.sensors import (
     ACCEL_SIZE,
-    BIAS_RANDOMS,
     OBS_SIZE,
     PLATFORM_VALUES,
     accel_reading,
+    bias_randoms,
     in_view,
     in_window,
     noisy_reading,
@@ -413,7 +413,7 @@ def _bias(seed, step, params):
     """The sensors' biases at observation `step` (sensors.sensor_bias), None in an env without."""
     if not params.biased:
         return None
-    return sensor_bias(random.uniforms(seed, _BIAS_COUNTER, BIAS_RANDOMS), step * params.dt, params)
+    return sensor_bias(random.uniforms(seed, _BIAS_COUNTER, bias_randoms(params)), step, params)
 
 
 def _reset_uniforms(seed) -> jax.Array:
