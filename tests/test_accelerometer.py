@@ -13,18 +13,20 @@ from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
 from uavland_jax.control.kalman import kalman_init, kalman_step, push_estimate
 from uavland_jax.env import random
 from uavland_jax.env.sensors import bias_randoms, sensor_bias
+from uavland_jax.env.uav_landing import _bias
 from uavland_jax.rollout import rollout
 
 IMU = KalmanConfig(disturbance_std=1.0, accelerometer=True)
 
 
 def flown(params, n, steps, seed=0, command=(0.6, -0.4, 0.0), **ep):
-    """(states before, states after) of n envs stepping `command` (m/s) for `steps` steps, stacked."""
+    """The states of n envs after each of `steps` steps of `command` (m/s), stacked (n, steps, ...)."""
     env = UAVLanding(params.replace(action_dims=3))
     action = env.velocity_to_action(jnp.asarray(command, jnp.float32))
 
     def one(key):
         first = env.reset_with(key, episode(**ep))
+
         def body(state, _):
             state = env.step(state, action)
             return state, state
@@ -65,6 +67,15 @@ def test_the_accelerometers_noise_and_the_biases_statistics():
     for lag in (1, 10, 20):  # steps of 0.05 s
         corr = (bias[:, 0] * bias[:, lag]).mean(axis=0) / sigma**2
         np.testing.assert_allclose(corr, np.exp(-lag * params.dt / tau), atol=0.06)
+    # and these are the biases the env's readings carry: the GPS's on the UAV's position, the accelerometer's
+    exact_gps = biased.replace(own_pos_std=0.0)
+    states = flown(exact_gps, 64, 5)
+    sim = states.pipeline_state
+    truth = np.concatenate([np.asarray(sim.uav_pos[:, 1:]), np.diff(np.asarray(sim.uav_vel), axis=1) / params.dt], -1)
+    carried = np.asarray(states.obs[:, 1:, [0, 1, 2, 12, 13, 14]]) - truth
+    drawn = jax.vmap(jax.vmap(lambda seed, step: _bias(seed, step, exact_gps)))(sim.seed, sim.step)
+    np.testing.assert_allclose(carried, np.asarray(drawn)[:, 1:], atol=1e-4)
+    assert np.abs(carried).max() > 0.1
 
 
 def test_the_gps_bias_moves_both_positions_with_a_camera():
