@@ -225,6 +225,22 @@ def test_windy_run_on_the_attitude_plant_trains_and_evaluates_under_disturbances
 
 
 @pytest.mark.slow
+def test_a_run_with_an_accelerometer_trains_evaluates_and_exports_fifteen_readings(tmp_path, capsys):
+    """The sensor and filter flags reach the run; eval.py flies its tables; export.py writes a
+    controller that reads the accelerometer."""
+    run = tmp_path / "run"
+    flags = ["--accel-std", "0.007", "--accel-bias-std", "0.05", "--accelerometer", "--disturbance-std", "1"]
+    assert train_script.main(TINY + flags + ["--run-dir", str(run)]) == 0
+    saved = load_policy(run)
+    assert (saved.env_params.accel_std, saved.env_params.accel_bias_std) == (0.007, 0.05)
+    assert saved.hybrid.kalman.accelerometer and saved.hybrid.kalman.disturbance_std == 1.0
+    assert eval_script.main(["--checkpoint", str(run), "--episodes", "2", "--sigmas", "2"]) == 0
+    assert "Table 5" in capsys.readouterr().out
+    assert export_script.main(["--checkpoint", str(run), "--out", str(tmp_path / "export"), "--no-onnx"]) == 0
+    assert numpy_controller.load(tmp_path / "export").reading_size == 15
+
+
+@pytest.mark.slow
 def test_resume_falls_back_to_the_newest_intact_checkpoint_and_keeps_history(tiny_run, tmp_path, capsys):
     """The newest checkpoint damaged: --resume says it skipped it, continues from the one before,
     ends where an uninterrupted run ends, and metrics.jsonl holds each epoch once, its wall time
