@@ -21,9 +21,10 @@ import numpy as np
 from uavland_jax.control import pid_kf_controller
 from uavland_jax.control.kalman import KalmanConfig, with_accelerometer
 from uavland_jax.env import EnvParams
-from uavland_jax.evaluation.cells import Cell, add, cells
+from uavland_jax.evaluation.cells import Cell, add
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary, tracking_summary
 from uavland_jax.evaluation.report import SUCCESS, Table, _outcomes
+from uavland_jax.evaluation.vehicles import columns_table
 
 # An accelerometer after the Bosch BMI270 data sheet's noise density, 160 ug/sqrt(Hz) (typical): the mean
 # over one step has that over sqrt(dt) (0.0070 m/s^2); its slow bias, 5 mg, is what a calibration leaves (ours).
@@ -91,23 +92,14 @@ def evaluate_sensing(controllers: dict, env_params: EnvParams, episodes: int, se
 
 def sensing_tables(results: dict) -> list[Table]:
     labels = list(results["sensing_meta"])
-    return [_table(results, "sensing", labels, lambda s: _outcomes(s) + _seen(s),
-                   f"Beyond the paper: landing under each sensor suite (docs/sensing.md), {SUCCESS} / crashes / "
-                   "timeouts [the camera's in-view share of the steps]"),
-            _table(results, "sensing_tracking", labels, lambda s: f"{s['tsr']:.1f}" + _seen(s),
-                   "Beyond the paper: tracking TSR (%) under each sensor suite [the camera's in-view share]")]
+    return [columns_table(results, "sensing", labels,
+                          f"Beyond the paper: landing under each sensor suite (docs/sensing.md), {SUCCESS} / crashes / "
+                          "timeouts [the camera's in-view share of the steps]",
+                          lambda s: _outcomes(s) + _seen(s), sigma=False),
+            columns_table(results, "sensing_tracking", labels,
+                          "Beyond the paper: tracking TSR (%) under each sensor suite [the camera's in-view share]",
+                          lambda s: f"{s['tsr']:.1f}" + _seen(s), sigma=False)]
 
 
 def _seen(summary: dict) -> str:
     return f" [{summary['in_view']:.0f}]" if "in_view" in summary else ""
-
-
-def _table(results: dict, section: str, columns: list, cell_text, title: str) -> Table:
-    """One row per (trajectory, controller), one column per sensor setting."""
-    rows, episodes = {}, {}
-    for cell in cells(results, section):
-        key = (cell.controller, cell.trajectory)
-        rows.setdefault(key, [cell.trajectory, cell.controller]).append(cell_text(cell.summary))
-        episodes.setdefault(key, cell.summary["episodes"])
-    return Table(section, title, ["trajectory", "controller"] + columns + ["episodes"],
-                 [row + [episodes[key]] for key, row in rows.items()])

@@ -102,12 +102,16 @@ def vehicle_tables(results: dict) -> list[Table]:
             for section in SECTIONS]
 
 
-def columns_table(results: dict, name: str, columns: list, title: str) -> Table:
-    """One row per (trajectory, controller, sigma), one column per `columns` (a wind speed or a vehicle)."""
+def columns_table(results: dict, name: str, columns: list, title: str, cell_text=_outcomes,
+                  sigma: bool = True) -> Table:
+    """One row per (trajectory, controller, sigma), one column per `columns` (a wind speed, a vehicle, a
+    sensor setting), each cell `cell_text(summary)`; without `sigma`, no sigma column (one sigma)."""
     rows, episodes = {}, {}
     for cell in cells(results, name):
         key = (cell.controller, cell.trajectory, cell.sigma)
-        rows.setdefault(key, [cell.trajectory, cell.controller, f"{cell.sigma:g}"]).append(_outcomes(cell.summary))
+        first = [cell.trajectory, cell.controller] + ([f"{cell.sigma:g}"] if sigma else [])
+        rows.setdefault(key, first).append(cell_text(cell.summary))
         episodes.setdefault(key, cell.summary["episodes"])
     rows = [row + [episodes[key]] for key, row in rows.items()]
-    return Table(name, title, ["trajectory", "controller", "sigma"] + columns + ["episodes"], rows)
+    header = ["trajectory", "controller"] + (["sigma"] if sigma else []) + columns + ["episodes"]
+    return Table(name, title, header, rows)
