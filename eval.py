@@ -172,8 +172,9 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
                  runtimes=list(args.runtime), agent=args.agent, policy=args.policy)
     results = evaluate(controllers, widths if len(widths) > 1 else {}, env_params, args.spec, mesh, about)
     result_tables = all_tables(results)
+    first = runs[0] if runs else None
     if args.disturbances:
-        imu = accelerometer_controllers(runs[0] if runs else None)
+        imu = accelerometer_controllers(first)
         results.update(evaluate_disturbances(disturbance_controllers(args, controllers, runs) | imu, env_params,
                                              args.spec.episodes, args.spec.seed, args.spec.trajectories,
                                              args.spec.window_len))
@@ -185,7 +186,7 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
         result_tables += vehicle_tables(results)
     if args.sensing:
         chosen = {name: make for name, make in controllers.items() if name == POLICY}
-        results.update(evaluate_sensing(sensing_controllers(chosen, classical(args), runs[0] if runs else None),
+        results.update(evaluate_sensing(sensing_controllers(chosen, classical(args), first),
                                         env_params, args.spec.episodes, args.spec.seed, args.spec.trajectories))
         result_tables += sensing_tables(results)
     print(f"{', '.join(controllers)}: {args.spec.episodes} episodes per trajectory and condition, "

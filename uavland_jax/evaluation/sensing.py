@@ -49,19 +49,23 @@ SECTIONS = {"sensing": ("landing", landing_summary), "sensing_tracking": ("track
 def with_the_sensors_read(env_params: EnvParams, saved) -> EnvParams:
     """`env_params` with ACCELEROMETER's accelerometer where the policy `saved` (a SavedPolicy, or None)
     reads one and the env has none (an export given one: export.py --accelerometer)."""
-    hybrid = None if saved is None else saved.hybrid
-    reads = hybrid is not None and hybrid.filter == "kalman" and hybrid.kalman.accelerometer
+    kalman = _our_filter(saved)
+    reads = kalman is not None and kalman.accelerometer
     return env_params.replace(**ACCELEROMETER) if reads and env_params.accel_std is None else env_params
+
+
+def _our_filter(saved) -> KalmanConfig | None:
+    """The KalmanConfig of the policy `saved` (a SavedPolicy, or None) where it flies our Kalman filter."""
+    hybrid = None if saved is None else saved.hybrid
+    return hybrid.kalman if hybrid is not None and hybrid.filter == "kalman" else None
 
 
 def accelerometer_controllers(saved, **kalman) -> dict:
     """The policy `saved` (a SavedPolicy, or None) re-filtered with the accelerometer where its filter
     is ours and does not read one yet, and pid-kf with it; `kalman`: KalmanConfig fields for both."""
-    chosen = {}
-    hybrid = None if saved is None else saved.hybrid
-    if hybrid is not None and hybrid.filter == "kalman" and not hybrid.kalman.accelerometer:
-        chosen["policy, accelerometer"] = saved.refiltered(with_accelerometer(dataclasses.replace(hybrid.kalman,
-                                                                                                  **kalman)))
+    chosen, own = {}, _our_filter(saved)
+    if own is not None and not own.accelerometer:
+        chosen["policy, accelerometer"] = saved.refiltered(with_accelerometer(dataclasses.replace(own, **kalman)))
     pid_kf = functools.partial(pid_kf_controller, kalman=with_accelerometer(KalmanConfig(**kalman)))
     return chosen | {"pid-kf, accelerometer": pid_kf}
 
