@@ -8,7 +8,10 @@ The vertical can also come from elsewhere, for the paper's comparisons (`VERTICA
 - "rules": Table 2 (the paper's method),
 - "fixed": a fixed-rate descent while the estimate is aligned over the platform, altitude held
   otherwise (DDPG two-dimensional, Rodriguez-Ramos et al.),
-- "actor": the actor's third output (the paper's future work: vz in the action space).
+- "actor": the actor's third output (the paper's future work: vz in the action space),
+- "camera": Table 2 for a downward camera whose view narrows as the UAV descends
+  (`landing_rules.camera_vz`): it descends only while the platform is seen and centred, searches
+  by climbing when it is lost, and flies the last metre on the estimate.
 
 The actor's input is made here too, so training and evaluation feed it the same numbers.
 """
@@ -26,13 +29,13 @@ from flax import struct
 from uavland_jax.control.base import Controller
 from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step, push_estimate
 from uavland_jax.env.dynamics import lag_gain
-from uavland_jax.env.landing_rules import climb_back_vz, landing_vz
+from uavland_jax.env.landing_rules import COMMIT_GAIN, camera_commit, camera_vz, climb_back_vz, landing_vz
 from uavland_jax.env.params import TRACKING, EnvParams
 from uavland_jax.env.sensors import OBS_SIZE
 from uavland_jax.env.uav_landing import UAVLanding, observed_height_dist
 
 FILTERS = ("kalman", "none")
-VERTICALS = ("rules", "fixed", "actor")
+VERTICALS = ("rules", "fixed", "actor", "camera")
 FIXED_DESCENT = 1.0  # m/s, the "fixed" vertical's descent while aligned (within land_dist)
 INPUT_SCALE = 5.0  # m and m/s: typical relative distances and speeds, to keep network inputs near 1
 
@@ -43,6 +46,15 @@ class Recalling:
 
     filter: KalmanState
     commands: jax.Array  # (command_history, 2) m/s, the last horizontal commands sent, newest first
+
+
+@struct.dataclass
+class Sighting:
+    """The belief of a strategy with the "camera" vertical: the rest of its belief, and how long ago
+    the platform was last seen (its readings changed; held, they repeat bit for bit)."""
+
+    belief: KalmanState | Recalling
+    unseen: jax.Array  # int32, steps since the platform's readings last changed (0: this step)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,6 +72,10 @@ class HybridStrategy:
     # s: the horizontal command follows the actor's through a first-order low-pass of this time
     # constant (0: off), so that a vehicle is not asked to jump; it needs command_history >= 1.
     command_smoothing: float = 0.0
+    # 1/s: the horizontal command gains this times the estimated offset to the platform, a proportional
+    # loop under the actor (0: off). An actor trained on Eq. 3, paid alike anywhere within land_dist,
+    # trails the platform by up to that, which a camera's view, narrowing near the ground, does not forgive.
+    centring_gain: float = 0.0
 
     def __post_init__(self):
         if self.command_history < 0:
@@ -71,6 +87,8 @@ class HybridStrategy:
             raise ValueError(f"filter must be one of {FILTERS}, got {self.filter!r}")
         if self.vertical not in VERTICALS:
             raise ValueError(f"vertical must be one of {VERTICALS}, got {self.vertical!r}")
+        if self.centring_gain < 0:
+            raise ValueError(f"centring_gain must be >= 0, got {self.centring_gain}")
 
     @property
     def action_size(self) -> int:
@@ -82,27 +100,35 @@ class HybridStrategy:
         return (8 if self.filter == "kalman" else 12) + 2 * self.command_history
 
     def perceive_first(self, obs):
-        """The belief from the first reading: a KalmanState, or a Recalling with command_history."""
+        """The belief from the first reading: a KalmanState, or a Recalling with command_history, inside
+        a Sighting with the "camera" vertical."""
         belief = kalman_init(obs, self.params, self.kalman)
         belief = belief.replace(mean=obs[:OBS_SIZE]) if self.filter == "none" else belief
         if self.command_history:
-            return Recalling(belief, jnp.zeros((self.command_history, 2), jnp.float32))
-        return belief
+            belief = Recalling(belief, jnp.zeros((self.command_history, 2), jnp.float32))
+        return Sighting(belief, jnp.int32(0)) if self.vertical == "camera" else belief
 
     def perceive(self, belief, command, obs):
         """The belief after `command` was flown and `obs` came back."""
+        recalled = belief.belief if self.vertical == "camera" else belief
         estimate = self.estimate(belief)
+        seen = jnp.any(obs[6:OBS_SIZE] != estimate.last_obs[6:])
         if self.filter == "none":
             estimate = estimate.replace(mean=obs[:OBS_SIZE], last_obs=obs[:OBS_SIZE])
         else:
             estimate = kalman_step(estimate, command, obs, self.params, self.kalman)
         if self.command_history:
-            return Recalling(estimate, jnp.concatenate([command[None, :2], belief.commands[:-1]]))
-        return estimate
+            estimate = Recalling(estimate, jnp.concatenate([command[None, :2], recalled.commands[:-1]]))
+        return Sighting(estimate, jnp.where(seen, 0, belief.unseen + 1)) if self.vertical == "camera" else estimate
 
     def estimate(self, belief) -> KalmanState:
         """The filter's part of a belief."""
+        belief = belief.belief if self.vertical == "camera" else belief
         return belief.filter if self.command_history else belief
+
+    def _recalled(self, belief):
+        """The part of a belief that holds the recent commands (a Recalling)."""
+        return belief.belief if self.vertical == "camera" else belief
 
     def actor_input(self, belief) -> jax.Array:
         m = self.estimate(belief).mean
@@ -115,7 +141,7 @@ class HybridStrategy:
             # from a platform it could not see (docs/modelling.md).
             seen = jnp.concatenate([m[6:8] - m[0:2], m[2:3] - m[8:9], m[3:6], m[9:11]]) / INPUT_SCALE
         if self.command_history:
-            return jnp.concatenate([seen, belief.commands.reshape(-1) / INPUT_SCALE])
+            return jnp.concatenate([seen, self._recalled(belief).commands.reshape(-1) / INPUT_SCALE])
         return seen
 
     @property
@@ -127,11 +153,14 @@ class HybridStrategy:
         """Velocity command (m/s, our frame): actor's (vx, vy) in [-1, 1], vz from `vertical`,
         or 0 in a tracking episode (`task`: params.TASKS's index; altitude held)."""
         p = self.params
-        last = belief.commands[0] if self.command_smoothing else None
+        last = self._recalled(belief).commands[0] if self.command_smoothing else None
+        unseen = belief.unseen if self.vertical == "camera" else None
         belief = self.estimate(belief)
         action = jnp.clip(jnp.nan_to_num(action), -1.0, 1.0)
         height, dist = observed_height_dist(belief.mean)
-        if self.vertical == "actor":
+        if self.vertical == "camera":
+            vz = camera_vz(height, dist, unseen, p)
+        elif self.vertical == "actor":
             vz = actor_to_vz(action[2], p)
         elif self.vertical == "fixed":  # climbs back when lost, as Table 2 does
             held = jnp.where(dist > p.lost_dist, climb_back_vz(height, p), 0.0)
@@ -139,7 +168,11 @@ class HybridStrategy:
         else:
             vz = landing_vz(height, dist, p)
         vz = jnp.where(task == TRACKING, 0.0, vz)
-        vxy = action[:2] * p.uav_vxy_max
+        offset = belief.mean[6:8] - belief.mean[0:2]
+        vxy = action[:2] * p.uav_vxy_max + self.centring_gain * offset
+        if self.vertical == "camera":  # the committed descent flies the estimate (landing_rules.camera_commit)
+            on_estimate = belief.mean[9:11] + COMMIT_GAIN * offset
+            vxy = jnp.where(camera_commit(height, dist, unseen, p) & (task != TRACKING), on_estimate, vxy)
         if self.kalman.disturbance_std is not None and self.filter == "kalman":
             vxy = vxy - push_estimate(belief) / lag_gain(p)  # cancels the estimated push (kalman.py)
         if last is not None:
@@ -163,12 +196,16 @@ class HybridStrategy:
 
     def executed_action(self, command, belief) -> jax.Array:
         """The actor's action in [-1, 1] that `command` flies from `belief` (what the replay buffer
-        stores; with smoothing, the action whose smoothed step is `command`)."""
+        stores; with smoothing, the action whose smoothed step is `command`; with a centring gain, less
+        its term)."""
         p = self.params
         vxy = command[:2]
         if self.command_smoothing:
-            last = belief.commands[0]
+            last = self._recalled(belief).commands[0]
             vxy = last + (vxy - last) / self.smoothing_gain
+        if self.centring_gain:
+            m = self.estimate(belief).mean
+            vxy = vxy - self.centring_gain * (m[6:8] - m[0:2])
         action = vxy / p.uav_vxy_max
         if self.vertical == "actor":
             action = jnp.concatenate([action, vz_to_actor(command[2], p)[None]])

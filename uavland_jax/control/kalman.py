@@ -36,6 +36,17 @@ left in, an offset of 0.05 m/s^2 read as a push cost 7-13 landing points at sigm
 corrects its UAV x and y states (the velocity and the disturbance) with it before predicting. The
 prediction stays the command's model, which anchors the velocity (a lag forgets its errors;
 integrating the accelerometer alone would let them drift).
+
+With a camera (KalmanConfig.relative) the platform is seen relative to the UAV: its reading is the
+UAV's own plus the camera's relative fix, so an error of the UAV's own (the GPS's) is in both and
+cancels in their difference. The platform's position filters then run on that difference: the
+innovation is the relative reading minus the relative estimate, and the platform's position is
+placed back from the UAV's estimate (a flight stack places a detection with its own estimate, not
+with the raw GPS fix). The height above the deck is then the camera's, not the GPS's. Each source
+has its own sigma estimate (SOURCES), each from the channels it predicts nearly exactly: the UAV's
+height and velocities for its own position and velocity, the platform's height and vertical speed
+(the deck's, known not to move vertically) for the camera's, whose errors are per metre of range
+(a pixel's error seen from that far). Holds are judged per source, as with hold_per_source.
 """
 
 from __future__ import annotations
@@ -62,6 +73,17 @@ VELOCITY_INDEX = np.array([3, 4, 5, 9, 10, 11])
 # velocities of the UAV's three and the platform's z; "deck", the platform's z position and velocity.
 NOISE_CHANNELS = {"model": (np.array([0, 0, 1, 0, 0, 1], np.float32), np.array([1, 1, 1, 0, 0, 1], np.float32)),
                   "deck": (np.array([0, 0, 0, 0, 0, 1], np.float32), np.array([0, 0, 0, 0, 0, 1], np.float32))}
+
+# KalmanConfig.relative's sources, each with its own sigma: the UAV's position (m) and velocity (m/s), the
+# camera's relative position and the platform's velocity through it (both per metre of range); and each
+# one's channels, as NOISE_CHANNELS' (positions, velocities) weights per filter, (4, 6) each.
+SOURCES = ("own position", "own velocity", "camera position", "camera velocity")
+_UAV_Z, _UAV_XYZ, _DECK_Z = [0, 0, 1, 0, 0, 0], [1, 1, 1, 0, 0, 0], [0, 0, 0, 0, 0, 1]
+_NONE = [0] * 6
+SOURCE_CHANNELS = (np.array([_UAV_Z, _NONE, _DECK_Z, _NONE], np.float32),
+                   np.array([_NONE, _UAV_XYZ, _NONE, _DECK_Z], np.float32))
+_PER_RANGE = np.array([0, 0, 1, 1], bool)  # the sources whose sigma is per metre of range
+_MIN_RANGE = 0.1  # m: a range below this is taken as this (the camera's error does not vanish at contact)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,6 +115,8 @@ class KalmanConfig:
     # the vehicle's vibration and the model's linearisation).
     accelerometer: bool = False
     accel_noise_std: float = 0.1
+    # The platform seen relative to the UAV by a camera: a relative filter, each source's own sigma (above).
+    relative: bool = False
 
     def __post_init__(self):
         if self.accelerometer and self.disturbance_std is None:
@@ -116,17 +140,21 @@ class KalmanState:
     mean: jax.Array  # (12,) estimate in Eq. 1 order (m, m/s, z up)
     cov: jax.Array  # (6, 3): each filter's covariance [[a, b], [b, d]] as (a, b, d)
     last_obs: jax.Array  # (12,) the last observation, to recognise a held one
-    noise_sum: jax.Array  # sum of the noise samples (innovation^2 - predicted variance), m^2
-    noise_count: jax.Array  # how many samples, the prior's included
+    # sum of the noise samples (innovation^2 - predicted variance), m^2; relative: one per source, (4,)
+    noise_sum: jax.Array
+    noise_count: jax.Array  # how many samples, the prior's included (relative: per source)
     # (2,) m/s^2, the estimated unexplained acceleration (0 unless estimated); with an accelerometer (4,):
     # then the accelerometer's horizontal offset, read at rest at the start (push_estimate reads the first two)
     disturbance: jax.Array
     disturbance_cov: jax.Array  # (2, 3): its covariance with the UAV's x and y (position, velocity) and its variance
 
 
-def platform_z_process_std(config: KalmanConfig) -> float:
+def platform_z_process_std(config: KalmanConfig, params: EnvParams) -> float:
     """m/s^2: a known deck height is not a state to wander (as a small process noise, it drifted
-    by 0.1-0.3 m in long episodes and Table 2 hovered above the deck or sank beside it)."""
+    by 0.1-0.3 m in long episodes and Table 2 hovered above the deck or sank beside it). Relative, the
+    height above the deck moves as the UAV's model errs (uav_vel_std a step)."""
+    if config.relative:
+        return config.uav_vel_std / params.dt
     return 0.0 if config.platform_top is not None else config.platform_z_accel_std
 
 
@@ -136,15 +164,34 @@ def push_estimate(state: KalmanState) -> jax.Array:
 
 
 def noise_std_estimate(state: KalmanState) -> jax.Array:
-    """The filter's current estimate of the sensor's sigma (m, m/s)."""
+    """The filter's current estimate of the sensor's sigma (m, m/s); relative: each source's (SOURCES)."""
     return jnp.sqrt(jnp.maximum(state.noise_sum / state.noise_count, 0.0))
+
+
+def camera_range(mean) -> jax.Array:
+    """m: the estimated distance from the UAV to the platform (at least _MIN_RANGE)."""
+    return jnp.maximum(jnp.linalg.norm(mean[6:9] - mean[0:3]), _MIN_RANGE)
 
 
 def _measurement_var(state: KalmanState, params: EnvParams, config: KalmanConfig):
     """(position, velocity) measurement variances of the six filters, shape (2, 6)."""
     sigma = config.noise_inflation * noise_std_estimate(state)
+    if config.relative:  # each source's, the camera's times the range
+        sigma = jnp.where(_PER_RANGE, sigma * camera_range(state.mean), sigma)
+        pos, vel = jnp.repeat(sigma[0::2], 3), jnp.repeat(sigma[1::2], 3)
+        sigma = jnp.concatenate([pos[:3], vel[:3], pos[3:], vel[3:]])
     var = (sigma * noise_mask(params)) ** 2 + config.floor_std**2
     return var[POSITION_INDEX], var[VELOCITY_INDEX]
+
+
+def _noise_prior(params: EnvParams, config: KalmanConfig):
+    """The noise sums' and counts' prior: noise_prior_std weighted as noise_prior_count samples; relative,
+    per source, the camera's per metre of the start altitude."""
+    count = jnp.float32(config.noise_prior_count)
+    if not config.relative:
+        return count * config.noise_prior_std**2, count
+    std = np.where(_PER_RANGE, config.noise_prior_std / params.start_altitude, config.noise_prior_std)
+    return jnp.asarray(config.noise_prior_count * std**2, jnp.float32), jnp.full(len(SOURCES), count)
 
 
 def kalman_init(obs, params: EnvParams, config: KalmanConfig = KalmanConfig()) -> KalmanState:
@@ -157,18 +204,19 @@ def kalman_init(obs, params: EnvParams, config: KalmanConfig = KalmanConfig()) -
         offset = obs[OBS_SIZE:OBS_SIZE + 2] if config.known_start else jnp.zeros(2, jnp.float32)
         disturbance = jnp.concatenate([disturbance, offset])
     obs = obs[:OBS_SIZE]
-    count = jnp.float32(config.noise_prior_count)
-    prior = KalmanState(mean=obs, cov=jnp.zeros((6, 3)), last_obs=obs,
-                        noise_sum=count * config.noise_prior_std**2, noise_count=count,
+    noise_sum, count = _noise_prior(params, config)
+    prior = KalmanState(mean=obs, cov=jnp.zeros((6, 3)), last_obs=obs, noise_sum=noise_sum, noise_count=count,
                         disturbance=disturbance, disturbance_cov=jnp.zeros((2, 3), jnp.float32))
     r_pos, r_vel = _measurement_var(prior, params, config)
     r_vel = r_vel.at[5].set(config.floor_std**2)
     mean = obs.at[11].set(0.0)
-    if config.platform_top is not None:  # known exactly, and it stays there (platform_z_process_std)
+    if config.platform_top is not None and not config.relative:  # known exactly, and it stays there
         r_pos, r_vel, mean = r_pos.at[5].set(0.0), r_vel.at[5].set(0.0), mean.at[8].set(config.platform_top)
     if config.known_start:
         r_pos, mean = r_pos.at[2].set(config.floor_std**2), mean.at[2].set(params.start_altitude)
         r_vel, mean = r_vel.at[0:3].set(config.floor_std**2), mean.at[3:6].set(0.0)
+    if config.relative:  # the platform placed from the UAV's estimate by the camera's relative fix
+        mean = mean.at[6:9].set(mean[0:3] + obs[6:9] - obs[0:3])
     prior = prior.replace(mean=mean, cov=jnp.stack([r_pos, jnp.zeros(6), r_vel], axis=-1))
     if config.disturbance_std is None:
         return prior
@@ -193,7 +241,7 @@ def kalman_predict(state: KalmanState, command, params: EnvParams, config: Kalma
     # Q = q^2 [[dt^2, dt], [dt, 1]]: velocity noise, integrated semi-implicitly into the position.
     e = jnp.array([jnp.exp(-dt / params.tau)] * 3 + [1.0] * 3, jnp.float32)
     q = jnp.array([config.uav_vel_std] * 3 + [config.platform_accel_std * dt] * 2
-                  + [platform_z_process_std(config) * dt], jnp.float32) ** 2
+                  + [platform_z_process_std(config, params) * dt], jnp.float32) ** 2
     a, b, d = state.cov[:, 0], state.cov[:, 1], state.cov[:, 2]
     c = dt * e
     cov = jnp.stack([a + 2 * c * b + c * c * d + q * dt * dt, e * b + c * e * d + q * dt, e * e * d + q], axis=-1)
@@ -222,6 +270,8 @@ def _correct_with_accel(state: KalmanState, command, accel, params: EnvParams, c
     gain = ph / (ph @ h + config.accel_noise_std**2)[:, None]
     step = gain * innov[:, None]
     mean = m.at[0:2].add(step[:, 0]).at[3:5].add(step[:, 1])
+    if config.relative:  # the platform relative to the UAV is not what the accelerometer measures
+        mean = mean.at[6:8].add(step[:, 0])
     full = full - gain[:, :, None] * ph[:, None, :]  # (I - K h) P
     disturbance = state.disturbance.at[:2].add(step[:, 2])
     return _with_uav_xy_cov(state.replace(mean=mean, disturbance=disturbance), full)
@@ -252,6 +302,8 @@ def kalman_correct(state: KalmanState, obs, params: EnvParams, config: KalmanCon
     k11, k12 = (a * (d + r_vel) - b * b) / det, b * r_pos / det
     k21, k22 = b * r_vel / det, (d * (a + r_pos) - b * b) / det
     innov_p = obs[POSITION_INDEX] - state.mean[POSITION_INDEX]
+    if config.relative:  # the platform's relative reading against its relative estimate
+        innov_p = innov_p.at[3:].set(obs[6:9] - obs[0:3] - (state.mean[6:9] - state.mean[0:3]))
     innov_v = obs[VELOCITY_INDEX] - state.mean[VELOCITY_INDEX]
     mean = state.mean.at[POSITION_INDEX].add(k11 * innov_p + k12 * innov_v)
     mean = mean.at[VELOCITY_INDEX].add(k21 * innov_p + k22 * innov_v)
@@ -261,15 +313,20 @@ def kalman_correct(state: KalmanState, obs, params: EnvParams, config: KalmanCon
     new_d = -k21 * b + (1 - k22) * d
     # Noise samples of the trusted, noisy channels, with the prediction's own variance taken out.
     noisy = noise_mask(params)[POSITION_INDEX]
-    positions, velocities = NOISE_CHANNELS[config.noise_from]
+    positions, velocities = SOURCE_CHANNELS if config.relative else NOISE_CHANNELS[config.noise_from]
     w_pos, w_vel = positions * noisy, velocities * noisy
     samples = w_pos * (innov_p**2 - a) + w_vel * (innov_v**2 - d)
+    if config.relative:  # per source, the camera's per square metre of range
+        samples = samples / jnp.where(_PER_RANGE, camera_range(state.mean) ** 2, 1.0)[:, None]
     corrected = KalmanState(mean=mean, cov=jnp.stack([new_a, new_b, new_d], axis=-1), last_obs=obs,
-                            noise_sum=state.noise_sum + samples.sum(),
-                            noise_count=state.noise_count + w_pos.sum() + w_vel.sum(),
+                            noise_sum=state.noise_sum + samples.sum(-1),
+                            noise_count=state.noise_count + w_pos.sum(-1) + w_vel.sum(-1),
                             disturbance=state.disturbance, disturbance_cov=state.disturbance_cov)
     if config.disturbance_std is not None:
         corrected = _correct_uav_xy(corrected, state, innov_p[:2], innov_v[:2], r_pos[:2], r_vel[:2])
+    if config.relative:  # the platform placed back from the UAV's estimate, fresh or held
+        fused = _fused_where_fresh(state, corrected, obs, w_pos + w_vel, samples)
+        return fused.replace(mean=fused.mean.at[6:9].set(fused.mean[0:3] + fused.mean[6:9] - state.mean[0:3]))
     if config.hold_per_source:
         return _fused_where_fresh(state, corrected, obs, w_pos + w_vel, samples)
     held = jnp.all(obs == state.last_obs)
@@ -278,13 +335,14 @@ def kalman_correct(state: KalmanState, obs, params: EnvParams, config: KalmanCon
 
 def _fused_where_fresh(prior: KalmanState, corrected: KalmanState, obs, weights, samples) -> KalmanState:
     """The correction for the sources whose values changed, the prior for those held; only fresh
-    sources' innovations feed the noise estimate."""
+    sources' innovations feed the noise estimate (`weights` and `samples` per filter, (6,), or per
+    source and filter, (4, 6))."""
     fresh = jnp.stack([jnp.any(obs[:6] != prior.last_obs[:6]), jnp.any(obs[6:] != prior.last_obs[6:])])
     value, per_filter = jnp.repeat(fresh, 6), jnp.repeat(fresh, 3)  # Eq. 1 order; the six filters
     return corrected.replace(
         mean=jnp.where(value, corrected.mean, prior.mean), cov=jnp.where(per_filter[:, None], corrected.cov, prior.cov),
-        noise_sum=prior.noise_sum + (per_filter * samples).sum(),
-        noise_count=prior.noise_count + (per_filter * weights).sum(),
+        noise_sum=prior.noise_sum + (per_filter * samples).sum(-1),
+        noise_count=prior.noise_count + (per_filter * weights).sum(-1),
         disturbance=jnp.where(fresh[0], corrected.disturbance, prior.disturbance),
         disturbance_cov=jnp.where(fresh[0], corrected.disturbance_cov, prior.disturbance_cov))
 

@@ -45,7 +45,7 @@ class ExportError(ValueError):
 
 
 # KalmanConfig's fields that an exported controller does not take (export refuses a run that sets them).
-UNEXPORTED_KALMAN = ("hold_per_source",)
+UNEXPORTED_KALMAN = ("hold_per_source", "relative")
 
 
 def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, np.ndarray]]:
@@ -55,9 +55,12 @@ def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, 
         raise ExportError(f"cannot export a {saved.algo} run: export.py exports the DDPG family's runs "
                           f"({', '.join(EXPORTABLE)})")
     hybrid, params = saved.hybrid, saved.params["params"]
-    if hybrid.kalman.hold_per_source:
-        raise ExportError("cannot export a run whose filter judges each source's hold apart (--hold-per-source): the "
-                          "NumPy and C controllers know only the paper's sensor")
+    if hybrid.kalman.hold_per_source or hybrid.kalman.relative:
+        raise ExportError("cannot export a run whose filter judges each source's hold apart (--hold-per-source, "
+                          "--relative): the NumPy and C controllers know only the paper's sensor")
+    if hybrid.vertical == "camera" or hybrid.centring_gain:
+        raise ExportError("cannot export a run with the camera's vertical or a centring gain: the NumPy and C "
+                          "controllers fly Table 2, the fixed descent or the actor's vz, on the actor alone")
     weights, layers = {}, []
     for name, activation in ACTOR_LAYERS:
         weights[f"{name}_kernel"] = np.asarray(params[name]["kernel"], np.float32)

@@ -32,3 +32,37 @@ def landing_vz(height, dist, params: EnvParams):
     vz = jnp.where(dist > params.lost_dist, climb_back_vz(height, params), vz)
     low, high = params.vz_up_limits
     return jnp.clip(vz, low, high)
+
+
+
+# The "camera" vertical's design (a controller is never told the camera's field of view): it descends
+# while the platform lies within CENTRED times the height (a 44-degree cone, inside a 60-degree camera's
+# 0.58) and was seen within SEEN_STEPS; unseen longer, it climbs at its climb limit up to CEILING times
+# the start altitude (a camera's view widens with height). Below COMMIT_HEIGHT, within land_dist and
+# seen within COMMIT_SEEN_STEPS (the descent's second), it commits: down at COMMIT_SPEED to contact, the
+# horizontal command the estimated platform velocity plus COMMIT_GAIN times the estimated offset.
+CENTRED = 0.4
+SEEN_STEPS = 5
+CEILING = 2.0
+COMMIT_HEIGHT = 1.6  # m
+COMMIT_SPEED = 2.5  # m/s
+COMMIT_SEEN_STEPS = 20
+COMMIT_GAIN = 2.0  # 1/s
+
+
+def camera_commit(height, dist, unseen, params: EnvParams):
+    """Whether the "camera" vertical commits to the final descent (`unseen`: steps since the platform
+    was last seen)."""
+    return (height < COMMIT_HEIGHT) & (dist < params.land_dist) & (unseen <= COMMIT_SEEN_STEPS)
+
+
+def camera_vz(height, dist, unseen, params: EnvParams):
+    """Table 2 (our frame, m/s) for a downward camera, whose view narrows as the UAV descends: its
+    descent only while the platform is centred and seen, the altitude held while it is seen
+    off-centre, a climb while it is lost, and a committed final descent (camera_commit), which a view
+    narrower near the ground than the offset a landing allows would otherwise end blind and slow."""
+    low, high = params.vz_up_limits
+    centred = dist < CENTRED * height
+    searching = jnp.where(height < CEILING * params.start_altitude, high, 0.0)
+    vz = jnp.where(unseen <= SEEN_STEPS, jnp.where(centred, landing_vz(height, dist, params), 0.0), searching)
+    return jnp.clip(jnp.where(camera_commit(height, dist, unseen, params), -COMMIT_SPEED, vz), low, high)

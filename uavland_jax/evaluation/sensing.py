@@ -43,6 +43,9 @@ SETTINGS = {  # label -> (EnvParams fields, wind speed m/s)
     "pixel error 0.01 rad": (NOMINAL | dict(camera_angle_std=0.01), 0.0),
     "wind 4 m/s": (NOMINAL, 4.0),
 }
+# 1/s: the centring gain under a policy's actor flying the camera's strategy (measured over 0, 2, 4, 6 and 8:
+# an actor trained on Eq. 3 trails the platform by up to land_dist, which the camera's view does not forgive).
+CAMERA_CENTRING = 4.0
 SECTIONS = {"sensing": ("landing", landing_summary), "sensing_tracking": ("tracking", tracking_summary)}
 
 
@@ -65,16 +68,32 @@ def accelerometer_controllers(saved, **kalman) -> dict:
     is ours and does not read one yet, and pid-kf with it; `kalman`: KalmanConfig fields for both."""
     chosen, own = {}, _our_filter(saved)
     if own is not None and not own.accelerometer:
-        chosen["policy, accelerometer"] = saved.refiltered(with_accelerometer(dataclasses.replace(own, **kalman)))
+        imu = with_accelerometer(dataclasses.replace(own, **kalman))
+        chosen["policy, accelerometer"] = saved.flown_with(kalman=imu)
     pid_kf = functools.partial(pid_kf_controller, kalman=with_accelerometer(KalmanConfig(**kalman)))
     return chosen | {"pid-kf, accelerometer": pid_kf}
 
 
+def camera_controllers(saved) -> dict:
+    """The policy `saved` (a SavedPolicy, or None) where its filter is ours, and pid-kf, each flying the
+    camera's strategy: the filter reading the platform relative to the UAV, with the accelerometer, and
+    Table 2's camera form (`landing_rules.camera_vz`); the policy with CAMERA_CENTRING under its actor."""
+    chosen, own = {}, _our_filter(saved)
+    camera = lambda kalman: with_accelerometer(dataclasses.replace(kalman, relative=True))  # noqa: E731
+    if own is not None:
+        chosen["policy, camera"] = saved.flown_with(kalman=camera(own), vertical="camera",
+                                                    centring_gain=CAMERA_CENTRING)
+    return chosen | {"pid-kf, camera": functools.partial(pid_kf_controller, kalman=camera(KalmanConfig()),
+                                                          vertical="camera")}
+
+
 def sensing_controllers(controllers: dict, pids: dict, saved=None) -> dict:
-    """The policy and pid as given, pid-kf judging each source's hold apart; and with the accelerometer
-    (each source's hold judged apart) the policy `saved` re-filtered and pid-kf."""
+    """The policy and pid as given, pid-kf judging each source's hold apart; with the accelerometer
+    (each source's hold judged apart) the policy `saved` re-filtered and pid-kf; and both with the
+    camera's strategy."""
     apart = functools.partial(pid_kf_controller, kalman=KalmanConfig(hold_per_source=True))
-    return controllers | {"pid": pids["pid"], "pid-kf": apart} | accelerometer_controllers(saved, hold_per_source=True)
+    return (controllers | {"pid": pids["pid"], "pid-kf": apart} | accelerometer_controllers(saved, hold_per_source=True)
+            | camera_controllers(saved))
 
 
 def evaluate_sensing(controllers: dict, env_params: EnvParams, episodes: int, seed: int, trajectories,

@@ -14,7 +14,6 @@ from uavland_jax.agents import brax_peers
 from uavland_jax.agents.off_policy import OffPolicyTrainer, TrainState
 from uavland_jax.control.base import WithParams
 from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
-from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env import EnvParams
 from uavland_jax.training.checkpoint import CheckpointError, load_state, read_meta, verified_step
 from uavland_jax.training.settings import TrainArgs, abstract_state, args_from_meta, build, experiment
@@ -34,12 +33,12 @@ class SavedPolicy(NamedTuple):
     hybrid: HybridStrategy | None = None  # its perception and command (the same)
     actor: Callable | None = None  # actor(params, input) -> action in [-1, 1], the greedy network (the same)
 
-    def refiltered(self, kalman: KalmanConfig) -> Callable:
-        """make(env) -> Controller: the same policy, its filter configured by `kalman` instead (an
-        off-policy run's or an exported controller's)."""
+    def flown_with(self, **strategy) -> Callable:
+        """make(env) -> Controller: the same actor, its HybridStrategy's fields `strategy` changed (its
+        filter's configuration `kalman`, its vertical, ...; an off-policy run's or an exported controller's)."""
         if self.actor is None:
-            raise ValueError(f"a {self.algo} policy has no filter of ours to configure")
-        hybrid = dataclasses.replace(self.hybrid, kalman=kalman)
+            raise ValueError(f"a {self.algo} policy has no strategy of ours to configure")
+        hybrid = dataclasses.replace(self.hybrid, **strategy)
         return lambda env: hybrid_controller(env, hybrid, lambda x: self.actor(self.params, x))
 
 

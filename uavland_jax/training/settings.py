@@ -134,11 +134,15 @@ class FilterSettings:
     --disturbance-std)"""
     accel_noise_std: float = KalmanConfig.accel_noise_std
     """how far the filter trusts the accelerometer: its design sigma (m/s^2 per axis)"""
+    relative: bool = False
+    """the filter reads the platform relative to the UAV, as a camera sees it (--camera-fov-deg): the GPS's error,
+    in both readings, cancels; each source has its own sigma estimate; holds are judged per source"""
 
     def config(self) -> KalmanConfig:
         kalman = KalmanConfig(noise_inflation=self.noise_inflation, disturbance_std=self.disturbance_std,
                               hold_per_source=self.hold_per_source, noise_from=self.noise_from,
-                              accelerometer=self.accelerometer, accel_noise_std=self.accel_noise_std)
+                              accelerometer=self.accelerometer, accel_noise_std=self.accel_noise_std,
+                              relative=self.relative)
         return kalman if self.filter_priors else dataclasses.replace(kalman, known_start=False, platform_top=None)
 
     def validate(self) -> None:

@@ -58,7 +58,11 @@ class DDPGConfig(RewardSettings):
     terminal: Literal[TERMINALS] = "crash"
     """episode ends that stop bootstrapping: none, crash or both (docs/modelling.md)"""
     vertical: Literal[VERTICALS] = "rules"
-    """who flies vz: Table 2 (rules), a fixed descent when aligned (fixed), or the actor"""
+    """who flies vz: Table 2 (rules), a fixed descent when aligned (fixed), the actor, or Table 2 for a downward
+    camera (camera: descends while the platform is seen and centred, climbs to search, commits the last 1.6 m)"""
+    centring_gain: float = 0.0
+    """1/s: the horizontal command gains this times the estimated offset to the platform (a proportional loop under
+    the actor; 0: off)"""
     reward: Literal[REWARDS] = "env"
     """env (Eq. 3) or landing (Eq. 3 with descent shaping, landing bonus, crash penalty)"""
     twin_critics: bool = False
@@ -91,6 +95,7 @@ class DDPGConfig(RewardSettings):
         require(self.target_noise >= 0 and self.target_noise_clip >= 0, "target noise must be >= 0")
         require(not self.guide or self.vertical == "actor", "guide is a curriculum for the actor's vz: it needs"
                 " vertical 'actor'")
+        require(self.centring_gain >= 0, f"centring_gain must be >= 0, got {self.centring_gain}")
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
         require(self.smoothness >= 0 and (self.smoothness == 0 or self.command_history >= 1),
                 f"smoothness must be >= 0 and needs command_history >= 1 (the critic must see the last command), "
@@ -126,7 +131,7 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
     c = config
     policy = HybridStrategy(env_params, filter=c.filter, kalman=kalman, vertical_priority=c.vertical_priority,
                           vertical=c.vertical, command_history=c.command_history,
-                          command_smoothing=c.command_smoothing)
+                          command_smoothing=c.command_smoothing, centring_gain=c.centring_gain)
     actor, critic = Actor(hidden=c.hidden, action_size=policy.action_size), Critic(hidden=c.hidden)
     actor_opt, critic_opt = optax.adam(c.actor_lr), optax.adam(c.critic_lr)
     critic_size = critic_input_size(policy, c.asymmetric)
