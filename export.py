@@ -47,6 +47,10 @@ class ExportArgs:
     accelerometer: bool = False
     """the controller's filter measures its disturbance estimate with an accelerometer: it then reads 15 values, the
     12 and the accelerometer's (docs/sensing.md); the actor as trained"""
+    camera: bool = False
+    """the controller flies the camera's strategy: its filter reads the platform relative to the UAV, as a downward
+    camera sees it, Table 2's camera form flies the vertical, a centring gain sits under the actor (docs/sensing.md);
+    the actor as trained"""
 
 
 def main(argv=None) -> int:
@@ -67,7 +71,7 @@ def main(argv=None) -> int:
         else:
             files = numpy_controller.read_files(args.policy_file)
             numpy_controller.parse(files, origin)  # what cannot be read is refused before it is rewritten
-        files = export.current_settings(files, args.accelerometer)
+        files = export.current_settings(files, args.accelerometer, args.camera)
         # Read back as every reader will: an export that would be refused is not written.
         controller = numpy_controller.NumpyController(*numpy_controller.parse(files, origin))
         files.update(c_source.c_files(controller))

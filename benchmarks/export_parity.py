@@ -5,9 +5,11 @@
     python benchmarks/export_parity.py --quick                  # 25 episodes a cell (a quick look)
     python benchmarks/export_parity.py --plant hb_x500          # flown on crazyflow's X500 (the crazyflow extra)
     python benchmarks/export_parity.py --policy-file DIR --wind-speed 4   # in 4 m/s wind with gusts
+    python benchmarks/export_parity.py --policy-file DIR --sensing        # GPS, a 60-degree camera (export.py --camera)
 
 An exported controller that reads an accelerometer flies envs with sensing.ACCELEROMETER's (the
-Bosch BMI270's noise, a 5 mg offset).
+Bosch BMI270's noise, a 5 mg offset). With --sensing, the envs carry sensing.NOMINAL's sensors (GPS of
+1 m and 0.1 m/s, a 60-degree camera, the accelerometer), which no sigma reaches: sigma 0 alone.
 
 Landing with the intermittent window (L = 50) at sigma 0 and 2 on the four trajectories, the
 same seeded episodes for every controller:
@@ -44,7 +46,7 @@ from uavland_jax.deploy.export import exported_policy  # noqa: E402
 from uavland_jax.deploy.parity import command_gaps, record_jax, replay  # noqa: E402
 from uavland_jax.env.params import PLANTS  # noqa: E402
 from uavland_jax.evaluation.protocols import Condition, Evaluator  # noqa: E402
-from uavland_jax.evaluation.sensing import ACCELEROMETER  # noqa: E402
+from uavland_jax.evaluation.sensing import ACCELEROMETER, NOMINAL  # noqa: E402
 from uavland_jax.evaluation.suite import DEFAULT_WINDOW  # noqa: E402
 from uavland_jax.files import write_atomically  # noqa: E402
 
@@ -83,6 +85,7 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="25 episodes a cell")
     parser.add_argument("--plant", default="point_mass", choices=PLANTS, help="the vehicle every controller flies")
     parser.add_argument("--wind-speed", type=float, default=0.0, help="steady wind (m/s) with the env's gusts")
+    parser.add_argument("--sensing", action="store_true", help="GPS, a 60-degree camera and an accelerometer")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/export_parity.json"))
     args = parser.parse_args(argv)
     episodes = 25 if args.quick else args.episodes
@@ -93,6 +96,8 @@ def main(argv=None) -> int:
         env_params = saved.env_params.replace(plant=args.plant)
         if controller.accelerometer:
             env_params = env_params.replace(**ACCELEROMETER)
+        if args.sensing:
+            env_params = env_params.replace(**NOMINAL)
     except (numpy_controller.FormatError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -106,9 +111,10 @@ def main(argv=None) -> int:
         evaluator = Evaluator({"jax": saved.controller, **{k: (lambda env, h=h: h) for k, h in hosts.items()}},
                               episodes, env_params=env_params, windy=args.wind_speed > 0)
         results = dict(machine=machine(), policy_file=str(args.policy_file), plant=args.plant, episodes=episodes,
-                       window_len=DEFAULT_WINDOW, wind_speed=args.wind_speed, open_loop={}, closed_loop={})
+                       window_len=DEFAULT_WINDOW, wind_speed=args.wind_speed, sensing=args.sensing, open_loop={},
+                       closed_loop={})
         inputs = []
-        for sigma in SIGMAS:
+        for sigma in (0.0,) if args.sensing else SIGMAS:
             condition = Condition("landing", sigma, DEFAULT_WINDOW, args.wind_speed)
             recorded = record_jax(saved, evaluator, condition)
             inputs.append(recorded["actor_input"][recorded["alive"]])
@@ -144,7 +150,8 @@ def main(argv=None) -> int:
 
 
 def markdown(r: dict) -> str:
-    lines = [f"Exported controller {r['policy_file']} on {r['plant']}, wind {r.get('wind_speed', 0.0):g} m/s, "
+    sensors = ", the nominal sensor suite (GPS, a 60-degree camera)" if r.get("sensing") else ""
+    lines = [f"Exported controller {r['policy_file']} on {r['plant']}{sensors}, wind {r.get('wind_speed', 0.0):g} m/s, "
              f"{r['episodes']} episodes a cell, landing with the window "
              f"(L = {r['window_len']}); {r['machine']['cpu']}", "",
              "Open loop (the JAX episodes' readings replayed): command gap, m/s", "",

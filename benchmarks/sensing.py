@@ -2,23 +2,36 @@
 pretrained/ddpg, or a run's), pid and the filtered PID at the tables' sigma 0, from the paper's
 sensor through GPS alone to exact GPS with ever narrower cameras; the same tables as eval.py
 --sensing (success / crash / timeout, the camera's in-view share), on this ladder of settings.
+With --ablation, which part of the camera's strategy wins them back: the policy's actor flown with
+one more piece of it a row, on the nominal suite, calm and in 4 m/s wind.
 
     python benchmarks/sensing.py                        # 200 episodes a cell
     python benchmarks/sensing.py --checkpoint runs/mine --episodes 1000
+    python benchmarks/sensing.py --ablation --episodes 1000
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
 
 from uavland_jax.control import pid_controller
+from uavland_jax.control.hybrid import CAMERA_STRATEGY, camera_strategy
+from uavland_jax.control.kalman import with_accelerometer
 from uavland_jax.deploy.export import exported_policy
 from uavland_jax.env import PAPER_TRAJECTORIES
 from uavland_jax.evaluation.cells import POLICY
-from uavland_jax.evaluation.sensing import NOMINAL, PAPER, evaluate_sensing, sensing_controllers, sensing_tables
+from uavland_jax.evaluation.sensing import (
+    NOMINAL,
+    PAPER,
+    SETTINGS,
+    evaluate_sensing,
+    sensing_controllers,
+    sensing_tables,
+)
 from uavland_jax.training import CheckpointError, load_policy
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained" / "ddpg"
@@ -34,10 +47,24 @@ LADDER = {  # label -> (EnvParams fields, wind speed)
 }
 
 
+ABLATION_SETTINGS = {label: SETTINGS[label] for label in ("nominal", "wind 4 m/s")}
+
+
+def strategy_ladder(saved) -> dict:
+    """The policy `saved`'s actor with the camera's strategy built up one piece a row (make(env) -> Controller)."""
+    held_apart = with_accelerometer(dataclasses.replace(saved.hybrid.kalman, hold_per_source=True))
+    relative = camera_strategy(held_apart)
+    return {"Table 2; holds per source, the accelerometer": saved.flown_with(kalman=held_apart),
+            "+ the relative filter": saved.flown_with(kalman=relative),
+            "+ the camera's vertical": saved.flown_with(kalman=relative, vertical=CAMERA_STRATEGY["vertical"]),
+            "+ the centring gain: the camera's strategy": saved.flown_with(kalman=relative, **CAMERA_STRATEGY)}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoint", type=Path, help="a run to fly (default: the shipped pretrained/ddpg)")
     parser.add_argument("--episodes", type=int, default=200, help="episodes per trajectory and setting")
+    parser.add_argument("--ablation", action="store_true", help="the camera's strategy built up a piece at a time")
     args = parser.parse_args()
     if args.episodes < 1:
         parser.error("--episodes must be positive")
@@ -46,9 +73,11 @@ def main() -> int:
     except (ValueError, CheckpointError) as error:
         raise SystemExit(f"error: {error}") from None
     start = time.perf_counter()
-    controllers = sensing_controllers({POLICY: saved.controller}, {"pid": pid_controller})
-    results = evaluate_sensing(controllers, saved.env_params, args.episodes, 0,
-                               PAPER_TRAJECTORIES, LADDER)
+    if args.ablation:
+        controllers, settings = strategy_ladder(saved), ABLATION_SETTINGS
+    else:
+        controllers, settings = sensing_controllers({POLICY: saved.controller}, {"pid": pid_controller}), LADDER
+    results = evaluate_sensing(controllers, saved.env_params, args.episodes, 0, PAPER_TRAJECTORIES, settings)
     print(f"{args.checkpoint or PRETRAINED}, {args.episodes} episodes a cell, sigma 0, window off "
           f"(GPS: {GPS['own_pos_std']:g} m, {GPS['own_vel_std']:g} m/s)\n")
     for table in sensing_tables(results):

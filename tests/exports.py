@@ -14,11 +14,13 @@ from uavland_jax.evaluation.protocols import Condition, Evaluator
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained" / "ddpg"
 
 
-def synthetic_readings(n=16, steps=60, seed=0, accelerometer=False) -> dict:
+def synthetic_readings(n=16, steps=60, seed=0, accelerometer=False, camera=False) -> dict:
     """Readings of UAVs closing in on and descending onto platforms in straight lines, with noise
     (sigma 1) and every 7th reading held, in parity.record_jax's layout: they take every branch
     of the rules (far, near, high, low) without an env to compile. With `accelerometer`, then the
-    UAV's acceleration, an offset of up to 0.2 m/s^2 and noise of 0.05 (never held)."""
+    UAV's acceleration, an offset of up to 0.2 m/s^2 and noise of 0.05 (never held). With `camera`,
+    the platform's noise a tenth, and its six values alone held for a stretch of each UAV's own (as a
+    camera loses it), long enough to search in some."""
     rng = np.random.default_rng(seed)
     t = np.arange(steps)[:, None, None] * 0.05
     plat = rng.uniform(-10, 10, (1, n, 2)) + rng.uniform(-3, 3, (1, n, 2)) * t
@@ -29,10 +31,18 @@ def synthetic_readings(n=16, steps=60, seed=0, accelerometer=False) -> dict:
     velocity = np.gradient(uav, 0.05, axis=0)
     truth = np.concatenate([uav, height[..., None], velocity, np.gradient(height, 0.05, axis=0)[..., None], plat,
                             np.zeros((steps, n, 1)), np.gradient(plat, 0.05, axis=0), np.zeros((steps, n, 1))], -1)
-    readings = (truth + rng.normal(0, 1.0, truth.shape)).astype(np.float32)
+    noise = rng.normal(0, 1.0, truth.shape)
+    if camera:  # the GPS's error in both, the camera's small one in the platform's relative to the UAV
+        noise[..., 6:12] = noise[..., 0:6] + 0.1 * noise[..., 6:12]
+    readings = (truth + noise).astype(np.float32)
     readings[0, :, 2], readings[0, :, 3:6] = 5.0, 0.0
     for step in range(7, steps, 7):
         readings[step] = readings[step - 1]
+    if camera:
+        first, length = rng.integers(5, steps - 10, n), rng.integers(2, 30, n)
+        for uav in range(n):
+            for step in range(first[uav], min(first[uav] + length[uav], steps)):
+                readings[step, uav, 6:] = readings[step - 1, uav, 6:]
     if accelerometer:
         accel = np.gradient(truth[..., 3:6], 0.05, axis=0) + rng.uniform(-0.2, 0.2, (1, n, 3))
         readings = np.concatenate([readings, (accel + rng.normal(0, 0.05, accel.shape)).astype(np.float32)], -1)

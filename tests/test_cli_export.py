@@ -164,7 +164,7 @@ def test_an_export_given_an_accelerometer_reads_fifteen_values(tmp_path, capsys)
     assert export_script.main(["--policy-file", str(PRETRAINED), "--out", str(out), "--no-onnx"]
                               + ["--accelerometer"]) == 0
     settings = json.loads((out / "controller.json").read_text())
-    assert settings["format_version"] == numpy_controller.FORMAT_VERSION == 4
+    assert settings["format_version"] == numpy_controller.FORMAT_VERSION == 5
     assert settings["kalman"]["accelerometer"] and settings["kalman"]["disturbance_std"] == 1.0
     assert numpy_controller.load(out).reading_size == 15 and numpy_controller.load(PRETRAINED).reading_size == 12
     recorded = synthetic_readings(accelerometer=True)
@@ -177,12 +177,32 @@ def test_an_export_given_an_accelerometer_reads_fifteen_values(tmp_path, capsys)
         HostRollout(Evaluator({}, 1).env, export.host_controller(out, "numpy"))
 
 
-def test_a_version_3_export_reads_as_before(tmp_path):
-    """Format 4 added the accelerometer; a version-3 file has none and flies the same commands."""
+def test_an_export_given_a_camera_flies_the_cameras_strategy(tmp_path):
+    """export.py --camera: the same actor with the relative filter, Table 2's camera form and the centring
+    gain; NumPy and C fly the JAX controller's commands on readings whose platform a camera loses."""
+    out = tmp_path / "camera"
+    assert export_script.main(["--policy-file", str(PRETRAINED), "--out", str(out), "--no-onnx", "--camera"]) == 0
+    settings = json.loads((out / "controller.json").read_text())
+    assert settings["kalman"]["relative"] and settings["policy"]["vertical"] == "camera"
+    recorded = synthetic_readings(camera=True)
+    recorded["command"] = replay_jax(export.exported_policy(out), recorded)
+    plain = replay_jax(export.exported_policy(PRETRAINED), recorded)
+    assert np.abs(recorded["command"] - plain).max() > 0.5  # the camera's strategy flies otherwise
+    for runtime in export.RUNTIMES:
+        gap = np.abs(replay(export.host_controller(out, runtime), recorded) - recorded["command"]).max(-1)
+        assert gap.max() < 1e-3 and np.mean(gap <= 1e-4) > 0.95, (runtime, gap.max())
+
+
+@pytest.mark.parametrize("version, added", [(3, ("accelerometer", "accel_noise_std")),
+                                            (4, ("hold_per_source", "relative"))])
+def test_an_older_export_reads_as_before(tmp_path, version, added):
+    """Format 4 added the accelerometer, 5 the camera's strategy; an older file has none and flies the same
+    commands."""
     settings = json.loads((PRETRAINED / "controller.json").read_text())
-    settings["format_version"] = 3
-    for key in ("accelerometer", "accel_noise_std"):
+    settings["format_version"] = version
+    for key in added:
         del settings["kalman"][key]
+    del settings["policy"]["centring_gain"], settings["constants"]["camera"]
     weights = dict(np.load(PRETRAINED / "controller.npz"))
     export.write_controller(tmp_path, export.controller_bytes(settings, weights))
     recorded = synthetic_readings()
@@ -191,9 +211,10 @@ def test_a_version_3_export_reads_as_before(tmp_path):
                                   replay(HostController(new.init, new.step), recorded))
 
 
-def test_an_accelerometer_needs_the_kalman_filter():
+@pytest.mark.parametrize("flag", ["accelerometer", "camera"])
+def test_an_accelerometer_or_a_camera_needs_the_kalman_filter(flag):
     files = numpy_controller.read_files(PRETRAINED)
     settings = json.loads(files["controller.json"])
     settings["policy"]["filter"] = "none"
-    with pytest.raises(export.ExportError, match="feeds the Kalman filter"):
-        export.current_settings(dict(files, **{"controller.json": json.dumps(settings)}), accelerometer=True)
+    with pytest.raises(export.ExportError, match=f"--{flag} feeds the Kalman filter"):
+        export.current_settings(dict(files, **{"controller.json": json.dumps(settings)}), **{flag: True})

@@ -76,13 +76,18 @@ def test_the_exported_controllers_fly_the_jax_controllers_episodes():
 # What a slow or delayed vehicle's policy adds (command history and smoothing, the deck's noise
 # channels, the disturbance estimate): its own parity case, on both perceptions.
 IMU = {"kalman": {"accelerometer": True, "disturbance_std": 1.0}}  # the accelerometer measures the push
+# The camera's strategy: the relative filter, each source's sigma, Table 2's camera form, the centring gain.
+CAMERA = {"policy": {"centring_gain": 4.0}, "kalman": {"relative": True}}
+CAMERA_IMU = {"policy": {"centring_gain": 4.0}, "kalman": dict(relative=True, **IMU["kalman"])}
 VEHICLE_ROBUST = dict(policy=dict(command_history=2, command_smoothing=0.1),
                       kalman=dict(noise_from="deck", disturbance_std=1.0, disturbance_prior_std=1.0))
 
 
 @pytest.mark.parametrize("filter_, vertical, extras", [("kalman", "fixed", {}), ("kalman", "actor", {}),
                                                        ("none", "rules", {}), ("kalman", "rules", VEHICLE_ROBUST),
-                                                       ("none", "rules", VEHICLE_ROBUST), ("kalman", "rules", IMU)])
+                                                       ("none", "rules", VEHICLE_ROBUST), ("kalman", "rules", IMU),
+                                                       ("kalman", "camera", CAMERA), ("kalman", "camera", CAMERA_IMU),
+                                                       ("kalman", "rules", {"kalman": {"hold_per_source": True}})])
 def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter_, vertical, extras):
     """The branches the pretrained policy does not take, with a random actor of the right shape."""
     settings = json.loads((PRETRAINED / numpy_controller.SETTINGS_FILE).read_text())
@@ -92,7 +97,8 @@ def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter
                               **extras.get("policy", {}))
     settings["kalman"].update(extras.get("kalman", {}))
     strategy = HybridStrategy(EnvParams(), **extras.get("policy", {}))  # the gain as export.py writes it
-    settings["constants"]["smoothing_gain"] = float(np.float32(strategy.smoothing_gain))
+    settings["constants"].update(smoothing_gain=float(np.float32(strategy.smoothing_gain)),
+                                 camera=export.CAMERA_CONSTANTS)
     settings["actor"].update(input_size=inputs, output_size=outputs)
     params = Actor(hidden=16, action_size=outputs).init(jax.random.key(3), jnp.zeros(inputs))["params"]
     settings["actor"]["hidden"] = 16
@@ -100,11 +106,16 @@ def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter
                for layer in ("fc1", "fc2") for kind in ("kernel", "bias")}
     export.write_controller(tmp_path, export.controller_bytes(settings, weights))
     saved = export.exported_policy(tmp_path)
-    recorded = synthetic_readings(accelerometer=extras is IMU)
+    camera = "kalman" in extras and (extras["kalman"].get("relative") or extras["kalman"].get("hold_per_source"))
+    recorded = synthetic_readings(accelerometer=extras["kalman"].get("accelerometer", False) if extras else False,
+                                  camera=bool(camera))
     recorded["command"] = replay_jax(saved, recorded)
+    # The centring gain multiplies the estimate's float32 rounding (the noise sums' order differs) by 4:
+    # 98 % of the camera's steps within 1e-4 m/s, the largest gap 1.4e-4 (NumPy's and C's commands the same).
+    share = 0.95 if extras.get("policy", {}).get("centring_gain") else 0.99
     for name, host in hosts(tmp_path).items():
         gaps = command_gaps(replay(host, recorded), recorded, 1e-4)
-        assert gaps["max"] < 1e-3 and gaps["within"] > 0.99, (name, gaps)
+        assert gaps["max"] < 1e-3 and gaps["within"] > share, (name, gaps)
 
 
 def test_the_numpy_reference_runs_without_jax():
@@ -152,10 +163,11 @@ def test_the_shipped_policy_lands_on_any_machine_what_its_tables_say():
     assert rates == (98.6, 0.9, 0.5), summary
 
 
-def test_a_filter_that_judges_each_source_apart_is_refused_one_line():
+def test_the_cameras_strategy_is_exported_whole():
+    """A run with the camera's filter, vertical and centring gain exports them, and reads back the same."""
     saved = export.exported_policy(PRETRAINED)
-    hybrid = dataclasses.replace(saved.hybrid, kalman=dataclasses.replace(saved.hybrid.kalman, hold_per_source=True))
-    with pytest.raises(export.ExportError, match="judges each source's hold apart"):
-        export.controller_files(saved._replace(hybrid=hybrid), {})
-    settings, _ = export.controller_files(saved, {})  # the paper's sensor: the format as before
-    assert "hold_per_source" not in settings["kalman"]
+    kalman = dataclasses.replace(saved.hybrid.kalman, relative=True)
+    hybrid = dataclasses.replace(saved.hybrid, kalman=kalman, vertical="camera", centring_gain=4.0)
+    settings, _ = export.controller_files(saved._replace(hybrid=hybrid), {})
+    assert settings["kalman"]["relative"] and settings["policy"]["vertical"] == "camera"
+    assert settings["policy"]["centring_gain"] == 4.0 and settings["constants"]["camera"] == export.CAMERA_CONSTANTS

@@ -37,6 +37,10 @@ from uavland_jax.env.uav_landing import UAVLanding, observed_height_dist
 FILTERS = ("kalman", "none")
 VERTICALS = ("rules", "fixed", "actor", "camera")
 FIXED_DESCENT = 1.0  # m/s, the "fixed" vertical's descent while aligned (within land_dist)
+# The camera's strategy for an actor trained without one (docs/sensing.md): Table 2's camera form and a centring
+# gain of 4/s under the actor (measured over 0, 2, 4, 6 and 8: an actor trained on Eq. 3 trails the platform by
+# up to land_dist, which the camera's view does not forgive), with camera_strategy's filter.
+CAMERA_STRATEGY = dict(vertical="camera", centring_gain=4.0)
 INPUT_SCALE = 5.0  # m and m/s: typical relative distances and speeds, to keep network inputs near 1
 
 
@@ -210,6 +214,11 @@ class HybridStrategy:
         if self.vertical == "actor":
             action = jnp.concatenate([action, vz_to_actor(command[2], p)[None]])
         return jnp.clip(action, -1.0, 1.0)
+
+
+def camera_strategy(kalman: KalmanConfig) -> KalmanConfig:
+    """The filter `kalman` reading the platform relative to the UAV, as a downward camera sees it."""
+    return dataclasses.replace(kalman, relative=True)
 
 
 def actor_to_vz(a, params: EnvParams):

@@ -83,7 +83,7 @@ _NONE = [0] * 6
 SOURCE_CHANNELS = (np.array([_UAV_Z, _NONE, _DECK_Z, _NONE], np.float32),
                    np.array([_NONE, _UAV_XYZ, _NONE, _DECK_Z], np.float32))
 _PER_RANGE = np.array([0, 0, 1, 1], bool)  # the sources whose sigma is per metre of range
-_MIN_RANGE = 0.1  # m: a range below this is taken as this (the camera's error does not vanish at contact)
+MIN_RANGE = 0.1  # m: a range below this is taken as this (the camera's error does not vanish at contact)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,8 +169,8 @@ def noise_std_estimate(state: KalmanState) -> jax.Array:
 
 
 def camera_range(mean) -> jax.Array:
-    """m: the estimated distance from the UAV to the platform (at least _MIN_RANGE)."""
-    return jnp.maximum(jnp.linalg.norm(mean[6:9] - mean[0:3]), _MIN_RANGE)
+    """m: the estimated distance from the UAV to the platform (at least MIN_RANGE)."""
+    return jnp.maximum(jnp.linalg.norm(mean[6:9] - mean[0:3]), MIN_RANGE)
 
 
 def _measurement_var(state: KalmanState, params: EnvParams, config: KalmanConfig):

@@ -14,13 +14,13 @@ from string import Template
 import numpy as np
 
 from uavland_jax.control.base import HostController
-from uavland_jax.deploy.numpy_controller import NumpyController
+from uavland_jax.deploy.numpy_controller import PER_RANGE, NumpyController
 from uavland_jax.files import write_atomically
 
 TEMPLATES = Path(__file__).parent / "templates"
 HEADER, SOURCE = "uavland.h", "uavland.c"
 CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror")
-VERTICALS = ("rules", "fixed", "actor")  # VERTICAL's values in uavland.c
+VERTICALS = ("rules", "fixed", "actor", "camera")  # VERTICAL's values in uavland.c
 # Batch entry points for Python (compiled beside uavland.c, not part of the export).
 _BATCH = """#include "uavland.h"
 int uavland_state_bytes(void) { return (int)sizeof(uavland_state); }
@@ -53,6 +53,11 @@ def _floats(values, indent: str = "    ", per_line: int = 6) -> str:
     return ",\n".join(indent + ", ".join(values[i:i + per_line]) for i in range(0, len(values), per_line))
 
 
+def _sources(weights) -> str:
+    """A (sources, 6) table of noise-channel weights (one source: (6,)) as C rows."""
+    return ", ".join("{" + ", ".join(map(c_float, row)) + "}" for row in np.atleast_2d(weights))
+
+
 def _rows(matrix) -> str:
     return ",\n".join("    {\n" + _floats(row, indent=" " * 8) + "}" for row in np.asarray(matrix, np.float32))
 
@@ -79,9 +84,14 @@ def c_files(controller: NumpyController) -> dict[str, str]:
         raw_scale=", ".join(map(c_float, [hx, hy, alt, scale, scale, scale, hx, hy, alt, scale, scale, scale])),
         keep=", ".join(map(c_float, c.keep)), q=", ".join(map(c_float, c.q)),
         noise_mask=", ".join(map(c_float, c.noise_mask)),
-        w_pos=", ".join(map(c_float, c.w_pos)), w_vel=", ".join(map(c_float, c.w_vel)),
+        w_pos=_sources(c.w_pos), w_vel=_sources(c.w_vel), noise_sources=len(np.atleast_2d(c.w_pos)),
+        per_range=", ".join(str(int(r)) for r in (PER_RANGE if c.relative else [0])),
+        per_source=int(c.per_source), relative=int(c.relative), min_range=c_float(c.min_range),
         floor_var=c_float(c.floor_var), inflation=c_float(k["noise_inflation"]),
-        prior_count=c_float(c.prior_count), prior_sum=c_float(c.prior_sum),
+        prior_count=c_float(c.prior_count), prior_sum=", ".join(map(c_float, np.atleast_1d(c.prior_sum))),
+        centring_gain=c_float(c.centring_gain), centred=c_float(c.centred), seen_steps=c.seen_steps,
+        ceiling=c_float(c.ceiling), commit_height=c_float(c.commit_height), commit_speed=c_float(c.commit_speed),
+        commit_seen_steps=c.commit_seen_steps, commit_gain=c_float(c.commit_gain),
         has_platform_top=int(k["platform_top"] is not None), platform_top=c_float(k["platform_top"] or 0.0),
         known_start=int(k["known_start"]), history=c.history, smoothing_gain=c_float(c.smoothing_gain),
         estimates_disturbance=int(c.estimates_disturbance), accelerometer=int(c.accelerometer),

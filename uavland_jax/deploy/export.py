@@ -23,10 +23,18 @@ import uavland_jax
 from uavland_jax.agents import registry
 from uavland_jax.agents.ddpg.networks import Actor
 from uavland_jax.control.base import HostController
-from uavland_jax.control.hybrid import FIXED_DESCENT, INPUT_SCALE, HybridStrategy, hybrid_controller
-from uavland_jax.control.kalman import KalmanConfig, with_accelerometer
+from uavland_jax.control.hybrid import (
+    CAMERA_STRATEGY,
+    FIXED_DESCENT,
+    INPUT_SCALE,
+    HybridStrategy,
+    camera_strategy,
+    hybrid_controller,
+)
+from uavland_jax.control.kalman import MIN_RANGE, KalmanConfig, with_accelerometer
 from uavland_jax.deploy import numpy_controller as fmt
 from uavland_jax.deploy.c_source import CLibrary, write_c_files
+from uavland_jax.env import landing_rules
 from uavland_jax.env.dynamics import lag_gain
 from uavland_jax.env.params import EnvParams
 from uavland_jax.files import write_atomically
@@ -44,8 +52,11 @@ class ExportError(ValueError):
     """A run this code cannot export."""
 
 
-# KalmanConfig's fields that an exported controller does not take (export refuses a run that sets them).
-UNEXPORTED_KALMAN = ("hold_per_source", "relative")
+# The camera's vertical and filter constants (env/landing_rules.py, control/kalman.py), as exported.
+CAMERA_CONSTANTS = dict(centred=landing_rules.CENTRED, seen_steps=landing_rules.SEEN_STEPS,
+                        ceiling=landing_rules.CEILING, commit_height=landing_rules.COMMIT_HEIGHT,
+                        commit_speed=landing_rules.COMMIT_SPEED, commit_seen_steps=landing_rules.COMMIT_SEEN_STEPS,
+                        commit_gain=landing_rules.COMMIT_GAIN, min_range=MIN_RANGE)
 
 
 def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, np.ndarray]]:
@@ -55,12 +66,6 @@ def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, 
         raise ExportError(f"cannot export a {saved.algo} run: export.py exports the DDPG family's runs "
                           f"({', '.join(EXPORTABLE)})")
     hybrid, params = saved.hybrid, saved.params["params"]
-    if hybrid.kalman.hold_per_source or hybrid.kalman.relative:
-        raise ExportError("cannot export a run whose filter judges each source's hold apart (--hold-per-source, "
-                          "--relative): the NumPy and C controllers know only the paper's sensor")
-    if hybrid.vertical == "camera" or hybrid.centring_gain:
-        raise ExportError("cannot export a run with the camera's vertical or a centring gain: the NumPy and C "
-                          "controllers fly Table 2, the fixed descent or the actor's vz, on the actor alone")
     weights, layers = {}, []
     for name, activation in ACTOR_LAYERS:
         weights[f"{name}_kernel"] = np.asarray(params[name]["kernel"], np.float32)
@@ -71,34 +76,45 @@ def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, 
         "format": fmt.FORMAT, "format_version": fmt.FORMAT_VERSION, "algo": saved.algo,
         "source": dict(source, package_version=uavland_jax.__version__),
         "policy": dict(filter=hybrid.filter, vertical=hybrid.vertical, vertical_priority=hybrid.vertical_priority,
-                       command_history=hybrid.command_history, command_smoothing=hybrid.command_smoothing),
+                       command_history=hybrid.command_history, command_smoothing=hybrid.command_smoothing,
+                       centring_gain=hybrid.centring_gain),
         "env": {name: _plain(getattr(p, name)) for name in ENV_FIELDS},
         "kalman": exported_kalman(hybrid.kalman),
         # float32 values as the JAX code computes them, so that NumPy and C use the same bits.
         "constants": dict(lag_gain=float(jnp.float32(lag_gain(p))), lag_keep=float(jnp.exp(jnp.float32(-p.dt / p.tau))),
                           input_scale=INPUT_SCALE, fixed_descent=FIXED_DESCENT,
-                          smoothing_gain=float(np.float32(hybrid.smoothing_gain))),
+                          smoothing_gain=float(np.float32(hybrid.smoothing_gain)), camera=CAMERA_CONSTANTS),
         "actor": dict(input_size=hybrid.actor_input_size, hidden=int(weights["fc1_bias"].shape[0]),
                       output_size=hybrid.action_size, layers=layers),
     }
     return settings, weights
 
 
-def current_settings(files: dict[str, str | bytes], accelerometer: bool = False) -> dict[str, str | bytes]:
+def current_settings(files: dict[str, str | bytes], accelerometer: bool = False,
+                     camera: bool = False) -> dict[str, str | bytes]:
     """An exported controller's files with its settings in today's format version (the fields an older
     version lacks at the defaults it flew with); with `accelerometer`, its filter measuring the
-    disturbance with one (control/kalman.py's with_accelerometer): the controller then reads 15 values."""
+    disturbance with one (control/kalman.py's with_accelerometer): the controller then reads 15 values;
+    with `camera`, the camera's strategy (control/hybrid.py's CAMERA_STRATEGY)."""
     settings = json.loads(files[fmt.SETTINGS_FILE])
-    if accelerometer and settings["policy"]["filter"] != "kalman":
-        raise ExportError("--accelerometer feeds the Kalman filter: this policy reads the raw readings")
+    for asked, flag in ((accelerometer, "--accelerometer"), (camera, "--camera")):
+        if asked and settings["policy"]["filter"] != "kalman":
+            raise ExportError(f"{flag} feeds the Kalman filter: this policy reads the raw readings")
+    if camera and settings["policy"]["vertical"] == "actor":
+        raise ExportError("--camera flies Table 2's camera form: this policy's actor flies its vertical")
     kalman = KalmanConfig(**settings["kalman"])
     kalman = with_accelerometer(kalman) if accelerometer else kalman
-    settings = dict(settings, format_version=fmt.FORMAT_VERSION, kalman=exported_kalman(kalman))
+    policy = dict(dict(centring_gain=0.0), **settings["policy"])  # a file before version 5 has none
+    if camera:
+        kalman, policy = camera_strategy(kalman), dict(policy, **CAMERA_STRATEGY)
+    constants = dict(settings["constants"], camera=CAMERA_CONSTANTS)
+    settings = dict(settings, format_version=fmt.FORMAT_VERSION, kalman=exported_kalman(kalman), policy=policy,
+                    constants=constants)
     return dict(files, **{fmt.SETTINGS_FILE: json.dumps(settings, indent=1) + "\n"})
 
 
 def exported_kalman(kalman: KalmanConfig) -> dict:
-    return {k: v for k, v in dataclasses.asdict(kalman).items() if k not in UNEXPORTED_KALMAN}
+    return dataclasses.asdict(kalman)
 
 
 def controller_bytes(settings: dict, weights: dict[str, np.ndarray]) -> dict[str, str | bytes]:

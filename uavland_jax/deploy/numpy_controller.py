@@ -1,7 +1,8 @@
 """The whole exported controller in NumPy: noise estimator and Kalman filter (with the disturbance
-estimate where the run has one, measured with the accelerometer where it reads one), actor (with
-its command history), Table 2 (or the run's other vertical), the command's low-pass, vertical
-priority and the held-reading rule, for a batch of UAVs.
+estimate where the run has one, measured with the accelerometer where it reads one; reading the
+platform relative to the UAV, as a camera sees it, where it has one), actor (with its command
+history), Table 2 (or the run's other vertical, the camera's form included), the command's
+low-pass, centring term and vertical priority and the held-reading rule, for a batch of UAVs.
 
 This file imports NumPy and the standard library only (no JAX, nothing else of uavland_jax), so
 it can be copied onto a companion computer beside an exported controller's two files:
@@ -36,10 +37,12 @@ from typing import NamedTuple
 import numpy as np
 
 FORMAT = "uavland_jax controller"
-FORMAT_VERSION = 4  # 2: a known deck height is held exactly; 3: command history and smoothing, the
+FORMAT_VERSION = 5  # 2: a known deck height is held exactly; 3: command history and smoothing, the
 # deck's noise channels, the disturbance estimate (a version-2 file has none of them, and reads as before);
-# 4: the accelerometer (15 readings; a version-3 file has none, and reads as before)
-READABLE_VERSIONS = (2, 3, 4)
+# 4: the accelerometer (15 readings; a version-3 file has none, and reads as before); 5: the camera's
+# strategy (holds judged per source, the relative filter, the camera's vertical, the centring gain; a
+# version-4 file has none of them, and reads as before)
+READABLE_VERSIONS = (2, 3, 4, 5)
 SETTINGS_FILE, WEIGHTS_FILE, DIGEST_FILE = "controller.json", "controller.npz", "digest.json"
 LANDING, TRACKING = 0, 1  # the task, as the env's TASKS index it
 F = np.float32
@@ -50,6 +53,13 @@ VELOCITY_INDEX = np.array([3, 4, 5, 9, 10, 11])
 # The channels whose innovations estimate the noise, by KalmanConfig.noise_from (control/kalman.py).
 NOISE_CHANNELS = {"model": (np.array([0, 0, 1, 0, 0, 1], F), np.array([1, 1, 1, 0, 0, 1], F)),
                   "deck": (np.array([0, 0, 0, 0, 0, 1], F), np.array([0, 0, 0, 0, 0, 1], F))}
+# The relative filter's sources (own position, own velocity, the camera's position and velocity, these two per
+# metre of range) and the channels of each, as NOISE_CHANNELS' weights, (4, 6) each.
+_UAV_Z, _UAV_XYZ, _DECK_Z, _NONE = [0, 0, 1, 0, 0, 0], [1, 1, 1, 0, 0, 0], [0, 0, 0, 0, 0, 1], [0] * 6
+SOURCE_CHANNELS = (np.array([_UAV_Z, _NONE, _DECK_Z, _NONE], F), np.array([_NONE, _UAV_XYZ, _NONE, _DECK_Z], F))
+PER_RANGE = np.array([0, 0, 1, 1], bool)
+CAMERA_CONSTANTS = ("centred", "seen_steps", "ceiling", "commit_height", "commit_speed", "commit_seen_steps",
+                    "commit_gain", "min_range")  # settings["constants"]["camera"]
 ACTIVATIONS = {"relu": lambda x: np.maximum(x, F(0)), "tanh": np.tanh}
 
 
@@ -68,8 +78,8 @@ class State(NamedTuple):
     mean: np.ndarray  # (n, 12) the estimate, Eq. 1 order
     cov: np.ndarray  # (n, 6, 3) each filter's covariance [[a, b], [b, d]] as (a, b, d)
     last_obs: np.ndarray  # (n, 12) the last reading, to recognise a held one
-    noise_sum: np.ndarray  # (n,) sum of the noise samples, m^2
-    noise_count: np.ndarray  # (n,)
+    noise_sum: np.ndarray  # (n,) sum of the noise samples, m^2; relative: (n, 4), one per source
+    noise_count: np.ndarray  # (n,), or (n, 4)
     command: np.ndarray  # (n, 3) the last command, m/s
     task: np.ndarray  # (n,) int32 task: LANDING or TRACKING (altitude held)
     started: np.ndarray  # (n,) bool: a step has been taken since init
@@ -78,6 +88,7 @@ class State(NamedTuple):
     # accelerometer (n, 4): then the accelerometer's horizontal offset, read at rest at the start
     disturbance: np.ndarray
     disturbance_cov: np.ndarray  # (n, 2, 3) its covariance with the UAV's x and y (position, velocity), its variance
+    unseen: np.ndarray  # (n,) int32 steps since the platform's readings last changed (the camera's vertical)
 
 
 # What the filter owns of a State: kept as it was where a reading is held or before the first step.
@@ -204,9 +215,11 @@ class NumpyController:
     def __init__(self, settings: dict, layers):
         self.settings, self.layers = settings, layers
         env, k, c = settings["env"], settings["kalman"], settings["constants"]
-        # A version-2 file has no history, smoothing, deck channels or disturbance estimate.
-        self.policy = dict(dict(command_history=0, command_smoothing=0.0), **settings["policy"])
-        k = dict(dict(noise_from="model", disturbance_std=None, accelerometer=False), **k)
+        # A version-2 file has no history, smoothing, deck channels or disturbance estimate; one before
+        # version 5 no camera's strategy.
+        self.policy = dict(dict(command_history=0, command_smoothing=0.0, centring_gain=0.0), **settings["policy"])
+        k = dict(dict(noise_from="model", disturbance_std=None, accelerometer=False, hold_per_source=False,
+                      relative=False), **k)
         self.dt, self.accel_max, self.vxy_max = F(env["dt"]), F(env["accel_max"]), F(env["uav_vxy_max"])
         self.accel_max2 = F(env["accel_max"] ** 2)  # squared in float64 first, as JAX's Python float is
         climb_paper, descend_paper = env["uav_vz_paper"]
@@ -222,12 +235,24 @@ class NumpyController:
         self.input_scale, self.fixed_descent = F(c["input_scale"]), F(c["fixed_descent"])
         keep = self.lag_keep  # the share of velocity each filter's model keeps a step (1: the platform's)
         self.keep = np.array([keep, keep, keep, 1.0, 1.0, 1.0], F)
+        self.relative = bool(k["relative"])  # the platform read relative to the UAV, each source's own sigma
+        self.per_source = self.relative or bool(k["hold_per_source"])  # holds judged per source
         platform_z_std = 0.0 if k["platform_top"] is not None else k["platform_z_accel_std"]  # a known deck stays put
+        if self.relative:  # the height above the deck moves as the UAV's model errs
+            platform_z_std = k["uav_vel_std"] / env["dt"]
         self.q = np.array([k["uav_vel_std"]] * 3 + [k["platform_accel_std"] * env["dt"]] * 2
                           + [platform_z_std * env["dt"]], F) ** 2
         noisy = self.noise_mask[POSITION_INDEX]
-        positions, velocities = NOISE_CHANNELS[k["noise_from"]]
+        positions, velocities = SOURCE_CHANNELS if self.relative else NOISE_CHANNELS[k["noise_from"]]
         self.w_pos, self.w_vel = positions * noisy, velocities * noisy
+        self.centring_gain = F(self.policy["centring_gain"])
+        # The camera's vertical and filter (landing_rules.py, kalman.py); a file before version 5 has neither.
+        camera = c.get("camera", dict.fromkeys(CAMERA_CONSTANTS, 0.0))
+        self.centred, self.seen_steps = F(camera["centred"]), int(camera["seen_steps"])
+        self.ceiling = F(camera["ceiling"] * env["start_altitude"])
+        self.commit_height, self.commit_speed = F(camera["commit_height"]), F(camera["commit_speed"])
+        self.commit_seen_steps, self.commit_gain = int(camera["commit_seen_steps"]), F(camera["commit_gain"])
+        self.min_range = F(camera["min_range"])
         self.history, self.smoothing_gain = int(self.policy["command_history"]), F(c.get("smoothing_gain", 1.0))
         self.estimates_disturbance = k["disturbance_std"] is not None
         self.accelerometer = bool(k["accelerometer"])
@@ -240,6 +265,9 @@ class NumpyController:
         self.floor_var, self.inflation = F(k["floor_std"] ** 2), F(k["noise_inflation"])
         self.prior_count = F(k["noise_prior_count"])
         self.prior_sum = self.prior_count * F(k["noise_prior_std"] ** 2)
+        if self.relative:  # per source, the camera's per metre of the start altitude
+            std = np.where(PER_RANGE, k["noise_prior_std"] / env["start_altitude"], k["noise_prior_std"])
+            self.prior_sum = np.asarray(k["noise_prior_count"] * std**2, F)
 
     # The actor.
     def actor(self, x: np.ndarray) -> np.ndarray:
@@ -262,9 +290,19 @@ class NumpyController:
         return seen
 
     # The filter.
-    def _measurement_var(self, noise_sum, noise_count):
+    def _camera_range(self, mean):
+        """m: the estimated distance from the UAV to the platform (at least min_range)."""
+        return np.maximum(np.sqrt(np.sum((mean[:, 6:9] - mean[:, 0:3]) ** 2, -1)), self.min_range)
+
+    def _measurement_var(self, noise_sum, noise_count, mean):
         sigma = self.inflation * np.sqrt(np.maximum(noise_sum / noise_count, F(0)))
-        var = (sigma[:, None] * self.noise_mask) ** 2 + self.floor_var
+        if self.relative:  # each source's, the camera's times the range, in Eq. 1 order
+            sigma = np.where(PER_RANGE, sigma * self._camera_range(mean)[:, None], sigma)
+            pos, vel = np.repeat(sigma[:, 0::2], 3, -1), np.repeat(sigma[:, 1::2], 3, -1)
+            sigma = np.concatenate([pos[:, :3], vel[:, :3], pos[:, 3:], vel[:, 3:]], -1)
+        else:
+            sigma = sigma[:, None]
+        var = (sigma * self.noise_mask) ** 2 + self.floor_var
         return var[:, POSITION_INDEX], var[:, VELOCITY_INDEX]
 
     def init(self, first_reading, task=LANDING) -> State:
@@ -277,16 +315,19 @@ class NumpyController:
             disturbance = np.concatenate([disturbance, obs[:, 12:14] if k["known_start"] else disturbance], 1)
         obs = obs[:, :12]
         floor = self.floor_var
-        count, noise_sum = np.full(n, self.prior_count), np.full(n, self.prior_sum)
-        r_pos, r_vel = self._measurement_var(noise_sum, count)
+        sources = (n, len(PER_RANGE)) if self.relative else (n,)
+        count, noise_sum = np.full(sources, self.prior_count), np.broadcast_to(self.prior_sum, sources).copy()
+        r_pos, r_vel = self._measurement_var(noise_sum, count, obs)
         r_vel[:, 5] = floor
         mean = obs.copy()
         mean[:, 11] = 0.0
-        if k["platform_top"] is not None:  # known exactly
+        if k["platform_top"] is not None and not self.relative:  # known exactly
             r_pos[:, 5], r_vel[:, 5], mean[:, 8] = 0.0, 0.0, k["platform_top"]
         if k["known_start"]:
             r_pos[:, 2], mean[:, 2] = floor, self.start_altitude
             r_vel[:, 0:3], mean[:, 3:6] = floor, 0.0
+        if self.relative:  # the platform placed from the UAV's estimate by the camera's relative fix
+            mean[:, 6:9] = mean[:, 0:3] + obs[:, 6:9] - obs[:, 0:3]
         cov = np.stack([r_pos, np.zeros_like(r_pos), r_vel], -1)
         if self.policy["filter"] == "none":
             mean = obs.copy()
@@ -295,7 +336,7 @@ class NumpyController:
             disturbance_cov[:, :, 2] = self.disturbance_prior_var
         return State(mean, cov, obs.copy(), noise_sum, count, np.zeros((n, 3), F),
                      np.broadcast_to(np.asarray(task, np.int32), (n,)).copy(), np.zeros(n, bool),
-                     np.zeros((n, self.history, 2), F), disturbance, disturbance_cov)
+                     np.zeros((n, self.history, 2), F), disturbance, disturbance_cov, np.zeros(n, np.int32))
 
     def _uav_step(self, pos, vel, command, push):
         command = np.clip(command, self.low, self.high)
@@ -323,6 +364,8 @@ class NumpyController:
         mean, disturbance = m.copy(), s.disturbance.copy()
         mean[:, 0:2] += step[..., 0]
         mean[:, 3:5] += step[..., 1]
+        if self.relative:  # the platform relative to the UAV is not what the accelerometer measures
+            mean[:, 6:8] += step[..., 0]
         disturbance[:, :2] += step[..., 2]
         full = full - gain[..., :, None] * ph[..., None, :]  # (I - K h) P
         return _with_uav_xy_cov(s._replace(mean=mean, disturbance=disturbance), full)
@@ -350,12 +393,14 @@ class NumpyController:
         return _with_uav_xy_cov(predicted, full)
 
     def _correct(self, s: State, obs):
-        r_pos, r_vel = self._measurement_var(s.noise_sum, s.noise_count)
+        r_pos, r_vel = self._measurement_var(s.noise_sum, s.noise_count, s.mean)
         a, b, d = s.cov[..., 0], s.cov[..., 1], s.cov[..., 2]
         det = (a + r_pos) * (d + r_vel) - b * b
         k11, k12 = (a * (d + r_vel) - b * b) / det, b * r_pos / det
         k21, k22 = b * r_vel / det, (d * (a + r_pos) - b * b) / det
         innov_p = obs[:, POSITION_INDEX] - s.mean[:, POSITION_INDEX]
+        if self.relative:  # the platform's relative reading against its relative estimate
+            innov_p[:, 3:] = obs[:, 6:9] - obs[:, 0:3] - (s.mean[:, 6:9] - s.mean[:, 0:3])
         innov_v = obs[:, VELOCITY_INDEX] - s.mean[:, VELOCITY_INDEX]
         mean = s.mean.copy()
         mean[:, POSITION_INDEX] += k11 * innov_p + k12 * innov_v
@@ -364,16 +409,45 @@ class NumpyController:
         new_b = F(0.5) * (((1 - k11) * b - k12 * d) + (-k21 * a + (1 - k22) * b))
         new_d = -k21 * b + (1 - k22) * d
         w_pos, w_vel = self.w_pos, self.w_vel
-        samples = w_pos * (innov_p**2 - a) + w_vel * (innov_v**2 - d)
+        if self.relative:  # per source (n, 4, 6), the camera's per square metre of range
+            samples = w_pos * (innov_p**2 - a)[:, None] + w_vel * (innov_v**2 - d)[:, None]
+            samples = samples / np.where(PER_RANGE, self._camera_range(s.mean)[:, None] ** 2, F(1))[..., None]
+        else:
+            samples = w_pos * (innov_p**2 - a) + w_vel * (innov_v**2 - d)
         corrected = s._replace(mean=mean, cov=np.stack([new_a, new_b, new_d], -1), last_obs=obs,
                                noise_sum=s.noise_sum + samples.sum(-1),
-                               noise_count=s.noise_count + w_pos.sum() + w_vel.sum())
+                               noise_count=s.noise_count + w_pos.sum(-1) + w_vel.sum(-1))
         if self.estimates_disturbance:
             corrected = self._correct_uav_xy(corrected, s, innov_p[:, :2], innov_v[:, :2], r_pos[:, :2], r_vel[:, :2])
+        if self.per_source:
+            return self._fused_where_fresh(s, corrected, obs, samples)
         held = np.all(obs == s.last_obs, -1)  # the sensor repeated its last reading: nothing new to fuse
         fused = ~held
         keep = lambda new, old: np.where(fused.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)  # noqa: E731
         return s._replace(**{f: keep(getattr(corrected, f), getattr(s, f)) for f in FILTER_FIELDS})
+
+    def _fused_where_fresh(self, prior: State, corrected: State, obs, samples) -> State:
+        """The correction for the sources (the UAV's 6 values, the platform's 6) whose values changed, the
+        prior for those held; only fresh sources' innovations feed the noise estimate; relative, the
+        platform placed back from the UAV's estimate."""
+        fresh = np.stack([np.any(obs[:, :6] != prior.last_obs[:, :6], -1),
+                          np.any(obs[:, 6:] != prior.last_obs[:, 6:], -1)], -1)
+        value, per_filter = np.repeat(fresh, 6, -1), np.repeat(fresh, 3, -1)
+        weights = self.w_pos + self.w_vel
+        if self.relative:
+            per_filter_sources = per_filter[:, None, :]
+        else:
+            per_filter_sources = per_filter
+        mean = np.where(value, corrected.mean, prior.mean)
+        if self.relative:
+            mean[:, 6:9] = mean[:, 0:3] + mean[:, 6:9] - prior.mean[:, 0:3]
+        own = fresh[:, 0]
+        return corrected._replace(
+            mean=mean, cov=np.where(per_filter[..., None], corrected.cov, prior.cov),
+            noise_sum=prior.noise_sum + (per_filter_sources * samples).sum(-1),
+            noise_count=prior.noise_count + (per_filter_sources * weights).sum(-1),
+            disturbance=np.where(own[:, None], corrected.disturbance, prior.disturbance),
+            disturbance_cov=np.where(own[:, None, None], corrected.disturbance_cov, prior.disturbance_cov))
 
     def _correct_uav_xy(self, corrected: State, prior: State, innov_p, innov_v, r_pos, r_vel) -> State:
         """The UAV's x and y corrected with their disturbance state: K = P H^T S^-1, H = [I2 0]."""
@@ -392,6 +466,8 @@ class NumpyController:
         return _with_uav_xy_cov(corrected._replace(mean=mean, disturbance=disturbance), full)
 
     def _perceive(self, s: State, obs, accel):
+        seen = np.any(obs[:, 6:] != s.last_obs[:, 6:], -1)
+        s = s._replace(unseen=np.where(seen, 0, s.unseen + 1).astype(np.int32))
         if self.policy["filter"] == "none":
             return s._replace(mean=obs, last_obs=obs)
         if self.accelerometer:
@@ -410,6 +486,17 @@ class NumpyController:
         vz = np.where(dist > self.lost_dist, self._climb_back(height), -vz)
         return np.clip(vz, self.vz_low, self.vz_high)
 
+    def _commits(self, height, dist, unseen):
+        """The camera's vertical commits to the final descent (landing_rules.camera_commit)."""
+        return (height < self.commit_height) & (dist < self.land_dist) & (unseen <= self.commit_seen_steps)
+
+    def _camera_vz(self, height, dist, unseen):
+        """Table 2 for a downward camera (landing_rules.camera_vz)."""
+        centred = dist < self.centred * height
+        searching = np.where(height < self.ceiling, self.vz_high, F(0))
+        vz = np.where(unseen <= self.seen_steps, np.where(centred, self._landing_vz(height, dist), F(0)), searching)
+        return np.clip(np.where(self._commits(height, dist, unseen), -self.commit_speed, vz), self.vz_low, self.vz_high)
+
     def command(self, action, state: State):
         """Velocity command (n, 3), m/s, from the actor's action in [-1, 1] and the state's estimate."""
         mean, task, disturbance, commands = state.mean, state.task, state.disturbance[:, :2], state.commands
@@ -417,7 +504,9 @@ class NumpyController:
         height = mean[:, 2] - mean[:, 8]
         dist = np.sqrt(np.sum((mean[:, 0:2] - mean[:, 6:8]) ** 2, -1))
         vertical = self.policy["vertical"]
-        if vertical == "actor":  # piecewise linear onto the vz limits, 0 hovering
+        if vertical == "camera":
+            vz = self._camera_vz(height, dist, state.unseen)
+        elif vertical == "actor":  # piecewise linear onto the vz limits, 0 hovering
             a = action[:, 2]
             vz = a * np.where(a > 0, self.vz_high, -self.vz_low)
         elif vertical == "fixed":
@@ -426,7 +515,11 @@ class NumpyController:
         else:
             vz = self._landing_vz(height, dist)
         vz = np.where(task == TRACKING, F(0), vz).astype(F)
-        vxy = action[:, :2] * self.vxy_max
+        offset = mean[:, 6:8] - mean[:, 0:2]
+        vxy = action[:, :2] * self.vxy_max + self.centring_gain * offset
+        if vertical == "camera":  # the committed descent flies the estimate
+            commits = self._commits(height, dist, state.unseen) & (task != TRACKING)
+            vxy = np.where(commits[:, None], mean[:, 9:11] + self.commit_gain * offset, vxy)
         if self.estimates_disturbance and self.policy["filter"] == "kalman":
             vxy = vxy - disturbance / self.lag_gain  # cancels the estimated push
         if self.history and self.smoothing_gain != 1:  # the horizontal command's low-pass
@@ -451,7 +544,7 @@ class NumpyController:
         updated = self._perceive(state, obs[:, :12], obs[:, 12:])
         started = state.started
         pick = lambda new, old: np.where(started.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)  # noqa: E731
-        state = state._replace(**{f: pick(getattr(updated, f), getattr(state, f)) for f in FILTER_FIELDS})
+        state = state._replace(**{f: pick(getattr(updated, f), getattr(state, f)) for f in FILTER_FIELDS + ("unseen",)})
         command = self.command(self.actor(self.actor_input(state)), state)
         commands = np.concatenate([command[:, None, :2], state.commands[:, :-1]], 1)[:, :self.history]
         return state._replace(command=command, started=np.ones_like(started), commands=commands), command

@@ -19,6 +19,7 @@ import functools
 import numpy as np
 
 from uavland_jax.control import pid_kf_controller
+from uavland_jax.control.hybrid import CAMERA_STRATEGY, camera_strategy
 from uavland_jax.control.kalman import KalmanConfig, with_accelerometer
 from uavland_jax.env import EnvParams
 from uavland_jax.evaluation.cells import Cell, add
@@ -43,9 +44,6 @@ SETTINGS = {  # label -> (EnvParams fields, wind speed m/s)
     "pixel error 0.01 rad": (NOMINAL | dict(camera_angle_std=0.01), 0.0),
     "wind 4 m/s": (NOMINAL, 4.0),
 }
-# 1/s: the centring gain under a policy's actor flying the camera's strategy (measured over 0, 2, 4, 6 and 8:
-# an actor trained on Eq. 3 trails the platform by up to land_dist, which the camera's view does not forgive).
-CAMERA_CENTRING = 4.0
 SECTIONS = {"sensing": ("landing", landing_summary), "sensing_tracking": ("tracking", tracking_summary)}
 
 
@@ -77,12 +75,11 @@ def accelerometer_controllers(saved, **kalman) -> dict:
 def camera_controllers(saved) -> dict:
     """The policy `saved` (a SavedPolicy, or None) where its filter is ours, and pid-kf, each flying the
     camera's strategy: the filter reading the platform relative to the UAV, with the accelerometer, and
-    Table 2's camera form (`landing_rules.camera_vz`); the policy with CAMERA_CENTRING under its actor."""
+    Table 2's camera form (`landing_rules.camera_vz`); the policy with hybrid.CAMERA_STRATEGY's centring gain."""
     chosen, own = {}, _our_filter(saved)
-    camera = lambda kalman: with_accelerometer(dataclasses.replace(kalman, relative=True))  # noqa: E731
+    camera = lambda kalman: with_accelerometer(camera_strategy(kalman))  # noqa: E731
     if own is not None:
-        chosen["policy, camera"] = saved.flown_with(kalman=camera(own), vertical="camera",
-                                                    centring_gain=CAMERA_CENTRING)
+        chosen["policy, camera"] = saved.flown_with(kalman=camera(own), **CAMERA_STRATEGY)
     return chosen | {"pid-kf, camera": functools.partial(pid_kf_controller, kalman=camera(KalmanConfig()),
                                                           vertical="camera")}
 

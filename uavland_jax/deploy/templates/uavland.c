@@ -9,9 +9,20 @@
 
 /* The policy. */
 static const int FILTER_KALMAN = $filter_kalman; /* 1: the Kalman estimate; 0: the raw readings */
-static const int VERTICAL = $vertical_index;     /* 0: Table 2; 1: fixed descent when aligned; 2: the actor's */
+static const int VERTICAL = $vertical_index; /* 0: Table 2; 1: fixed descent when aligned; 2: the actor's; 3: the camera's */
 static const int VERTICAL_PRIORITY = $vertical_priority;
 static const float SMOOTHING_GAIN = $smoothing_gain; /* the horizontal command's low-pass: 1 is none */
+static const float CENTRING_GAIN = $centring_gain; /* 1/s, times the estimated offset, added to the actor's */
+/* Table 2's camera form: descend while the platform is seen (within SEEN_STEPS) and centred (the offset
+ * below CENTRED times the height), climb to search up to CEILING (m); below COMMIT_HEIGHT (m), near and
+ * seen within COMMIT_SEEN_STEPS, descend at COMMIT_SPEED (m/s) on the estimate, COMMIT_GAIN (1/s) on the offset. */
+static const float CENTRED = $centred;
+static const int SEEN_STEPS = $seen_steps;
+static const float CEILING = $ceiling;
+static const float COMMIT_HEIGHT = $commit_height;
+static const float COMMIT_SPEED = $commit_speed;
+static const int COMMIT_SEEN_STEPS = $commit_seen_steps;
+static const float COMMIT_GAIN = $commit_gain;
 
 /* The vehicle and Table 2's thresholds (m, m/s, s). */
 static const float DT = $dt_f;
@@ -34,12 +45,19 @@ static const int VEL[6] = {3, 4, 5, 9, 10, 11};
 static const float KEEP[6] = {$keep};      /* the velocity the lag keeps per step */
 static const float Q[6] = {$q};            /* process noise variance per step */
 static const float NOISE_MASK[12] = {$noise_mask};
-static const float W_POS[6] = {$w_pos};    /* channels whose innovations estimate the noise */
-static const float W_VEL[6] = {$w_vel};
+/* Holds judged per source (the UAV's six values, the platform's six); the platform read relative to the
+ * UAV (a camera: the GPS's error cancels), each source with its own sigma, the camera's per metre of range. */
+static const int PER_SOURCE = $per_source;
+static const int RELATIVE = $relative;
+static const float MIN_RANGE = $min_range;
+static const int PER_RANGE[UAVLAND_NOISE_SOURCES] = {$per_range};
+/* Per source, the channels whose innovations estimate the noise. */
+static const float W_POS[UAVLAND_NOISE_SOURCES][6] = {$w_pos};
+static const float W_VEL[UAVLAND_NOISE_SOURCES][6] = {$w_vel};
 static const float FLOOR_VAR = $floor_var;
 static const float INFLATION = $inflation;
 static const float PRIOR_COUNT = $prior_count;
-static const float PRIOR_SUM = $prior_sum;
+static const float PRIOR_SUM[UAVLAND_NOISE_SOURCES] = {$prior_sum};
 static const int HAS_PLATFORM_TOP = $has_platform_top;
 static const float PLATFORM_TOP = $platform_top;
 static const int KNOWN_START = $known_start;
@@ -81,11 +99,21 @@ void uavland_actor(const float input[UAVLAND_ACTOR_INPUTS], float action[UAVLAND
     }
 }
 
-/* The (position, velocity) measurement variances from the noise estimate. */
+/* The estimated distance from the UAV to the platform (m, at least MIN_RANGE). */
+static float camera_range(const float *m) {
+    float dx = m[6] - m[0], dy = m[7] - m[1], dz = m[8] - m[2];
+    return maxf(sqrtf(dx * dx + dy * dy + dz * dz), MIN_RANGE);
+}
+
+/* The (position, velocity) measurement variances from the noise estimate (relative: each source's). */
 static void measurement_var(const uavland_state *s, float var[12]) {
-    float sigma = INFLATION * sqrtf(maxf(s->noise_sum / s->noise_count, 0.0f));
-    for (int i = 0; i < 12; ++i) {
-        float x = sigma * NOISE_MASK[i];
+    float sigma[4] = {0.0f, 0.0f, 0.0f, 0.0f}, range = camera_range(s->mean);
+    for (int k = 0; k < UAVLAND_NOISE_SOURCES; ++k) {
+        sigma[k] = INFLATION * sqrtf(maxf(s->noise_sum[k] / s->noise_count[k], 0.0f));
+        if (PER_RANGE[k]) sigma[k] = sigma[k] * range;
+    }
+    for (int i = 0; i < 12; ++i) { /* relative: own position, own velocity, the camera's position, velocity */
+        float x = sigma[RELATIVE ? (i >= 6 ? 2 : 0) + (i % 6 >= 3 ? 1 : 0) : 0] * NOISE_MASK[i];
         var[i] = x * x + FLOOR_VAR;
     }
 }
@@ -93,12 +121,14 @@ static void measurement_var(const uavland_state *s, float var[12]) {
 void uavland_init_task(uavland_state *s, const float first_reading[UAVLAND_READING_SIZE], int task) {
     float var[12];
     for (int i = 0; i < 12; ++i) s->mean[i] = s->last_obs[i] = first_reading[i];
-    s->noise_count = PRIOR_COUNT;
-    s->noise_sum = PRIOR_SUM;
+    for (int k = 0; k < UAVLAND_NOISE_SOURCES; ++k) {
+        s->noise_count[k] = PRIOR_COUNT;
+        s->noise_sum[k] = PRIOR_SUM[k];
+    }
     measurement_var(s, var);
     var[VEL[5]] = FLOOR_VAR; /* the platform, a ground vehicle, does not move vertically */
     if (FILTER_KALMAN) s->mean[11] = 0.0f;
-    if (HAS_PLATFORM_TOP) { /* known exactly, and it stays there (no process noise in Q) */
+    if (HAS_PLATFORM_TOP && !RELATIVE) { /* known exactly, and it stays there (no process noise in Q) */
         var[POS[5]] = var[VEL[5]] = 0.0f;
         if (FILTER_KALMAN) s->mean[8] = PLATFORM_TOP;
     }
@@ -110,6 +140,8 @@ void uavland_init_task(uavland_state *s, const float first_reading[UAVLAND_READI
             for (int i = 3; i < 6; ++i) s->mean[i] = 0.0f;
         }
     }
+    if (RELATIVE && FILTER_KALMAN) /* the platform placed from the UAV's estimate by the camera's fix */
+        for (int i = 0; i < 3; ++i) s->mean[6 + i] = s->mean[i] + first_reading[6 + i] - first_reading[i];
     for (int j = 0; j < 6; ++j) {
         s->cov[j][0] = var[POS[j]];
         s->cov[j][1] = 0.0f;
@@ -125,6 +157,7 @@ void uavland_init_task(uavland_state *s, const float first_reading[UAVLAND_READI
         s->disturbance[i] = KNOWN_START ? first_reading[10 + i] : 0.0f;
     s->task = task;
     s->started = 0;
+    s->unseen = 0;
 }
 
 void uavland_init(uavland_state *s, const float first_reading[UAVLAND_READING_SIZE]) {
@@ -175,6 +208,7 @@ static void correct_with_accel(uavland_state *s, const float accel[3]) {
         for (int r = 0; r < 3; ++r) gain[r] = ph[r] / (sph + ACCEL_VAR);
         s->mean[j] += gain[0] * innov;
         s->mean[3 + j] += gain[1] * innov;
+        if (RELATIVE) s->mean[6 + j] += gain[0] * innov; /* the platform relative to the UAV is not measured */
         s->disturbance[j] += gain[2] * innov;
         for (int r = 0; r < 3; ++r)
             for (int c = 0; c < 3; ++c) next[r][c] = p[r][c] - gain[r] * ph[c];
@@ -218,35 +252,10 @@ static void predict(uavland_state *s) {
     }
 }
 
-/* Fuses a new reading and adds its noise samples to the noise estimate. */
-static void correct(uavland_state *s, const float obs[12]) {
-    float var[12], samples = 0.0f, count = 0.0f, prior[2][3][3], prior_mean[6];
-    measurement_var(s, var);
-    for (int j = 0; j < 2; ++j) uav_xy_cov(s, j, prior[j]);
-    for (int i = 0; i < 6; ++i) prior_mean[i] = s->mean[i];
-    for (int j = 0; j < 6; ++j) {
-        float a = s->cov[j][0], b = s->cov[j][1], d = s->cov[j][2];
-        float r_pos = var[POS[j]], r_vel = var[VEL[j]];
-        float det = (a + r_pos) * (d + r_vel) - b * b;
-        float k11 = (a * (d + r_vel) - b * b) / det, k12 = b * r_pos / det;
-        float k21 = b * r_vel / det, k22 = (d * (a + r_pos) - b * b) / det;
-        float innov_p = obs[POS[j]] - s->mean[POS[j]], innov_v = obs[VEL[j]] - s->mean[VEL[j]];
-        s->mean[POS[j]] += k11 * innov_p + k12 * innov_v;
-        s->mean[VEL[j]] += k21 * innov_p + k22 * innov_v;
-        s->cov[j][0] = (1.0f - k11) * a - k12 * b;
-        s->cov[j][1] = 0.5f * (((1.0f - k11) * b - k12 * d) + (-k21 * a + (1.0f - k22) * b));
-        s->cov[j][2] = -k21 * b + (1.0f - k22) * d;
-        samples += W_POS[j] * (innov_p * innov_p - a) + W_VEL[j] * (innov_v * innov_v - d);
-    }
-    for (int j = 0; j < 6; ++j) count += W_POS[j];
-    s->noise_count = s->noise_count + count;
-    count = 0.0f;
-    for (int j = 0; j < 6; ++j) count += W_VEL[j];
-    s->noise_count = s->noise_count + count;
-    s->noise_sum = s->noise_sum + samples;
-    for (int i = 0; i < 12; ++i) s->last_obs[i] = obs[i];
-    if (!ESTIMATES_DISTURBANCE) return;
-    for (int j = 0; j < 2; ++j) { /* x and y again, with their disturbance: K = P H^T S^-1, H = [I2 0] */
+/* The UAV's x and y corrected again, with their disturbance: K = P H^T S^-1, H = [I2 0]. */
+static void correct_uav_xy(uavland_state *s, const float obs[12], const float var[12], float prior[2][3][3],
+                           const float prior_mean[12]) {
+    for (int j = 0; j < 2; ++j) {
         float (*p)[3] = prior[j];
         float s00 = p[0][0] + var[POS[j]], s01 = p[0][1], s11 = p[1][1] + var[VEL[j]];
         float det = s00 * s11 - s01 * s01;
@@ -265,8 +274,83 @@ static void correct(uavland_state *s, const float obs[12]) {
     }
 }
 
+/* Fuses a new reading and adds its noise samples to the noise estimate; with holds judged per source,
+ * only the sources whose values changed (their innovations alone feed the estimate). */
+static void correct(uavland_state *s, const float obs[12]) {
+    float var[12], samples[4] = {0.0f, 0.0f, 0.0f, 0.0f}, count = 0.0f, prior[2][3][3], prior_mean[12];
+    float prior_cov[6][3], prior_disturbance[4], prior_disturbance_cov[2][3], range = camera_range(s->mean);
+    int fresh[2] = {1, 1}; /* the UAV's values, the platform's */
+    if (PER_SOURCE) {
+        fresh[0] = fresh[1] = 0;
+        for (int i = 0; i < 12; ++i) fresh[i / 6] = fresh[i / 6] || obs[i] != s->last_obs[i];
+    }
+    measurement_var(s, var);
+    for (int j = 0; j < 2; ++j) uav_xy_cov(s, j, prior[j]);
+    for (int i = 0; i < 12; ++i) prior_mean[i] = s->mean[i];
+    for (int j = 0; j < 6; ++j)
+        for (int i = 0; i < 3; ++i) prior_cov[j][i] = s->cov[j][i];
+    for (int i = 0; i < $disturbance_size; ++i) prior_disturbance[i] = s->disturbance[i];
+    for (int j = 0; j < 2; ++j)
+        for (int i = 0; i < 3; ++i) prior_disturbance_cov[j][i] = s->disturbance_cov[j][i];
+    for (int j = 0; j < 6; ++j) {
+        float a = s->cov[j][0], b = s->cov[j][1], d = s->cov[j][2];
+        float r_pos = var[POS[j]], r_vel = var[VEL[j]];
+        float det = (a + r_pos) * (d + r_vel) - b * b;
+        float k11 = (a * (d + r_vel) - b * b) / det, k12 = b * r_pos / det;
+        float k21 = b * r_vel / det, k22 = (d * (a + r_pos) - b * b) / det;
+        float innov_p = obs[POS[j]] - prior_mean[POS[j]], innov_v = obs[VEL[j]] - prior_mean[VEL[j]];
+        if (RELATIVE && j >= 3) /* the platform's relative reading against its relative estimate */
+            innov_p = obs[POS[j]] - obs[POS[j - 3]] - (prior_mean[POS[j]] - prior_mean[POS[j - 3]]);
+        s->mean[POS[j]] += k11 * innov_p + k12 * innov_v;
+        s->mean[VEL[j]] += k21 * innov_p + k22 * innov_v;
+        s->cov[j][0] = (1.0f - k11) * a - k12 * b;
+        s->cov[j][1] = 0.5f * (((1.0f - k11) * b - k12 * d) + (-k21 * a + (1.0f - k22) * b));
+        s->cov[j][2] = -k21 * b + (1.0f - k22) * d;
+        if (!PER_SOURCE) {
+            samples[0] += W_POS[0][j] * (innov_p * innov_p - a) + W_VEL[0][j] * (innov_v * innov_v - d);
+            continue;
+        }
+        for (int k = 0; k < UAVLAND_NOISE_SOURCES; ++k) { /* fresh sources only; the camera's per m^2 of range */
+            float sample = W_POS[k][j] * (innov_p * innov_p - a) + W_VEL[k][j] * (innov_v * innov_v - d);
+            if (RELATIVE && PER_RANGE[k]) sample = sample / (range * range);
+            samples[k] += fresh[j / 3] ? sample : 0.0f;
+        }
+    }
+    if (PER_SOURCE) {
+        for (int k = 0; k < UAVLAND_NOISE_SOURCES; ++k) {
+            count = 0.0f;
+            for (int j = 0; j < 6; ++j) count += fresh[j / 3] ? W_POS[k][j] + W_VEL[k][j] : 0.0f;
+            s->noise_count[k] = s->noise_count[k] + count;
+            s->noise_sum[k] = s->noise_sum[k] + samples[k];
+        }
+    } else {
+        for (int j = 0; j < 6; ++j) count += W_POS[0][j];
+        s->noise_count[0] = s->noise_count[0] + count;
+        count = 0.0f;
+        for (int j = 0; j < 6; ++j) count += W_VEL[0][j];
+        s->noise_count[0] = s->noise_count[0] + count;
+        s->noise_sum[0] = s->noise_sum[0] + samples[0];
+    }
+    for (int i = 0; i < 12; ++i) s->last_obs[i] = obs[i];
+    if (ESTIMATES_DISTURBANCE) correct_uav_xy(s, obs, var, prior, prior_mean);
+    if (!PER_SOURCE) return;
+    for (int i = 0; i < 12; ++i) /* a held source keeps its prediction */
+        if (!fresh[i / 6]) s->mean[i] = prior_mean[i];
+    for (int j = 0; j < 6; ++j)
+        for (int i = 0; i < 3; ++i) s->cov[j][i] = fresh[j / 3] ? s->cov[j][i] : prior_cov[j][i];
+    if (!fresh[0]) {
+        for (int i = 0; i < $disturbance_size; ++i) s->disturbance[i] = prior_disturbance[i];
+        for (int j = 0; j < 2; ++j)
+            for (int i = 0; i < 3; ++i) s->disturbance_cov[j][i] = prior_disturbance_cov[j][i];
+    }
+    if (RELATIVE) /* the platform placed back from the UAV's estimate, fresh or held */
+        for (int i = 0; i < 3; ++i) s->mean[6 + i] = s->mean[i] + s->mean[6 + i] - prior_mean[i];
+}
+
 static void perceive(uavland_state *s, const float obs[UAVLAND_READING_SIZE]) {
-    int held = 1;
+    int held = 1, seen = 0;
+    for (int i = 6; i < 12; ++i) seen = seen || obs[i] != s->last_obs[i];
+    s->unseen = seen ? 0 : s->unseen + 1;
     if (!FILTER_KALMAN) {
         for (int i = 0; i < 12; ++i) s->mean[i] = s->last_obs[i] = obs[i];
         return;
@@ -274,7 +358,7 @@ static void perceive(uavland_state *s, const float obs[UAVLAND_READING_SIZE]) {
     if (ACCELEROMETER) correct_with_accel(s, obs + 12);
     predict(s);
     for (int i = 0; i < 12; ++i) held = held && obs[i] == s->last_obs[i];
-    if (!held) correct(s, obs);
+    if (PER_SOURCE || !held) correct(s, obs);
 }
 
 static float climb_back_vz(float height) { return clipf(START_ALTITUDE - height, -1.0f, 1.0f); }
@@ -285,6 +369,19 @@ static float landing_vz(float height, float dist) {
     if (height <= LAND_HEIGHT && dist < LAND_DIST) vz = 0.0f;
     vz = dist > LOST_DIST ? climb_back_vz(height) : -vz;
     return clipf(vz, LOW[2], HIGH[2]);
+}
+
+/* The camera's vertical commits to the final descent: low, near and seen lately. */
+static int commits(float height, float dist, int unseen) {
+    return height < COMMIT_HEIGHT && dist < LAND_DIST && unseen <= COMMIT_SEEN_STEPS;
+}
+
+/* Table 2 for a downward camera: its descent only while the platform is seen and centred, the altitude
+ * held while it is seen off-centre, a climb while it is lost, and the committed final descent. */
+static float camera_vz(float height, float dist, int unseen) {
+    float searching = height < CEILING ? HIGH[2] : 0.0f;
+    float vz = unseen <= SEEN_STEPS ? (dist < CENTRED * height ? landing_vz(height, dist) : 0.0f) : searching;
+    return clipf(commits(height, dist, unseen) ? -COMMIT_SPEED : vz, LOW[2], HIGH[2]);
 }
 
 void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], float command_out[3]) {
@@ -308,7 +405,9 @@ void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], f
 
     float height = m[2] - m[8], dx = m[0] - m[6], dy = m[1] - m[7];
     float dist = sqrtf(dx * dx + dy * dy), vz;
-    if (VERTICAL == 2) { /* piecewise linear onto the vz limits, 0 hovering */
+    if (VERTICAL == 3) {
+        vz = camera_vz(height, dist, s->unseen);
+    } else if (VERTICAL == 2) { /* piecewise linear onto the vz limits, 0 hovering */
         vz = action[2] * (action[2] > 0.0f ? HIGH[2] : -LOW[2]);
     } else if (VERTICAL == 1) {
         vz = dist < LAND_DIST ? -FIXED_DESCENT : (dist > LOST_DIST ? climb_back_vz(height) : 0.0f);
@@ -316,7 +415,11 @@ void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], f
         vz = landing_vz(height, dist);
     }
     if (s->task == UAVLAND_TRACKING) vz = 0.0f;
-    float vx = action[0] * HIGH[0], vy = action[1] * HIGH[1];
+    float vx = action[0] * HIGH[0] + CENTRING_GAIN * (m[6] - m[0]), vy = action[1] * HIGH[1] + CENTRING_GAIN * (m[7] - m[1]);
+    if (VERTICAL == 3 && commits(height, dist, s->unseen) && s->task != UAVLAND_TRACKING) { /* fly the estimate */
+        vx = m[9] + COMMIT_GAIN * (m[6] - m[0]);
+        vy = m[10] + COMMIT_GAIN * (m[7] - m[1]);
+    }
     if (ESTIMATES_DISTURBANCE && FILTER_KALMAN) { /* cancels the estimated push */
         vx = vx - s->disturbance[0] / LAG_GAIN;
         vy = vy - s->disturbance[1] / LAG_GAIN;

@@ -15,7 +15,8 @@
  * The first uavland_step after uavland_init flies from init's reading (it fuses nothing); each
  * later one fuses the reading that came back after the previous command. A reading the sensor
  * did not update (bitwise equal to the previous one) is not fused twice: the filter predicts
- * through it.
+ * through it (with holds judged per source, as for a camera, the platform's six values apart from
+ * the UAV's).
  *
  * Frame and units of readings and commands: world frame, x east, y north, z up; m and m/s.
  * reading[UAVLAND_READING_SIZE]: UAV x, y, z, vx, vy, vz, then platform x, y, z, vx, vy, vz; with an
@@ -29,6 +30,7 @@
 #define UAVLAND_ACTOR_INPUTS $actor_inputs
 #define UAVLAND_ACTOR_OUTPUTS $actor_outputs
 #define UAVLAND_HISTORY $history /* the last horizontal commands the actor sees */
+#define UAVLAND_NOISE_SOURCES $noise_sources /* sigma estimates: 1, of every reading; 4, each source's (a camera) */
 #define UAVLAND_LANDING 0  /* the task: land on the platform ... */
 #define UAVLAND_TRACKING 1 /* ... or track it, altitude held */
 
@@ -36,8 +38,8 @@ typedef struct {
     float mean[12];      /* the estimate, reading order */
     float cov[6][3];     /* six (position, velocity) filters' covariances [[a, b], [b, d]] as (a, b, d) */
     float last_obs[12];  /* the last reading, to recognise a held one */
-    float noise_sum;     /* the online estimate of the sensor noise: sum of samples (m^2) ... */
-    float noise_count;   /* ... and their count */
+    float noise_sum[UAVLAND_NOISE_SOURCES];   /* the online estimate of the sensor noise: sum of samples (m^2) */
+    float noise_count[UAVLAND_NOISE_SOURCES]; /* ... and their count */
     float command[3];    /* the last command (m/s) */
     int task;            /* UAVLAND_LANDING or UAVLAND_TRACKING */
     int started;         /* a step has been taken since init */
@@ -45,6 +47,7 @@ typedef struct {
     float disturbance[$disturbance_size]; /* the estimated unexplained horizontal acceleration (m/s^2), 0 unless
                                              estimated; with an accelerometer, then its offset, read at rest */
     float disturbance_cov[2][3]; /* its covariance with the UAV's x and y (position, velocity), and its variance */
+    int unseen;          /* steps since the platform's readings last changed */
 } uavland_state;
 
 /* Starts a landing from the first reading. */
