@@ -241,6 +241,24 @@ def test_a_run_with_an_accelerometer_trains_evaluates_and_exports_fifteen_readin
 
 
 @pytest.mark.slow
+def test_a_run_with_the_cameras_strategy_trains_evaluates_and_exports_it(tmp_path, capsys):
+    """A camera in the env, the relative filter, Table 2's camera form and the centring gain reach the
+    run; eval.py flies its tables with its camera; export.py writes all three."""
+    run = tmp_path / "run"
+    flags = ["--own-pos-std", "1", "--own-vel-std", "0.1", "--camera-fov-deg", "60", "--relative",
+             "--ddpg.vertical", "camera", "--ddpg.centring-gain", "4"]
+    assert train_script.main(TINY + flags + ["--run-dir", str(run)]) == 0
+    saved = load_policy(run)
+    assert saved.env_params.camera_fov_deg == 60.0 and saved.hybrid.kalman.relative
+    assert (saved.hybrid.vertical, saved.hybrid.centring_gain) == ("camera", 4.0)
+    assert eval_script.main(["--checkpoint", str(run), "--episodes", "2", "--sigmas", "2"]) == 0
+    assert "Table 5" in capsys.readouterr().out
+    assert export_script.main(["--checkpoint", str(run), "--out", str(tmp_path / "export"), "--no-onnx"]) == 0
+    exported = numpy_controller.load(tmp_path / "export")
+    assert exported.relative and exported.policy["vertical"] == "camera" and exported.centring_gain == 4.0
+
+
+@pytest.mark.slow
 def test_resume_falls_back_to_the_newest_intact_checkpoint_and_keeps_history(tiny_run, tmp_path, capsys):
     """The newest checkpoint damaged: --resume says it skipped it, continues from the one before,
     ends where an uninterrupted run ends, and metrics.jsonl holds each epoch once, its wall time

@@ -114,8 +114,7 @@ class HybridStrategy:
 
     def perceive(self, belief, command, obs):
         """The belief after `command` was flown and `obs` came back."""
-        recalled = belief.belief if self.vertical == "camera" else belief
-        estimate = self.estimate(belief)
+        recalled, estimate = self._recalled(belief), self.estimate(belief)
         seen = jnp.any(obs[6:OBS_SIZE] != estimate.last_obs[6:])
         if self.filter == "none":
             estimate = estimate.replace(mean=obs[:OBS_SIZE], last_obs=obs[:OBS_SIZE])
@@ -127,11 +126,11 @@ class HybridStrategy:
 
     def estimate(self, belief) -> KalmanState:
         """The filter's part of a belief."""
-        belief = belief.belief if self.vertical == "camera" else belief
+        belief = self._recalled(belief)
         return belief.filter if self.command_history else belief
 
     def _recalled(self, belief):
-        """The part of a belief that holds the recent commands (a Recalling)."""
+        """A belief without its Sighting: with command_history, the Recalling that holds the recent commands."""
         return belief.belief if self.vertical == "camera" else belief
 
     def actor_input(self, belief) -> jax.Array:

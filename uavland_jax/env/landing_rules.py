@@ -34,7 +34,6 @@ def landing_vz(height, dist, params: EnvParams):
     return jnp.clip(vz, low, high)
 
 
-
 # The "camera" vertical's design (a controller is never told the camera's field of view): it descends
 # while the platform lies within CENTRED times the height (a 44-degree cone, inside a 60-degree camera's
 # 0.58) and was seen within SEEN_STEPS; unseen longer, it climbs at its climb limit up to CEILING times
