@@ -3,7 +3,9 @@ pretrained/ddpg, or a run's), pid and the filtered PID at the tables' sigma 0, f
 sensor through GPS alone to exact GPS with ever narrower cameras; the same tables as eval.py
 --sensing (success / crash / timeout, the camera's in-view share), on this ladder of settings.
 With --ablation, which part of the camera's strategy wins them back: the policy's actor flown with
-one more piece of it a row, on the nominal suite, calm and in 4 m/s wind.
+one more piece of it a row, on the nominal suite, calm and in 4 m/s wind; and where the whole
+strategy still misses: its calm landings split by whether the env turned the platform at the
+arena's wall or clipped its speed during the episode.
 
     python benchmarks/sensing.py                        # 200 episodes a cell
     python benchmarks/sensing.py --checkpoint runs/mine --episodes 1000
@@ -24,6 +26,7 @@ from uavland_jax.control.kalman import with_accelerometer
 from uavland_jax.deploy.export import exported_policy
 from uavland_jax.env import PAPER_TRAJECTORIES
 from uavland_jax.evaluation.cells import POLICY
+from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.evaluation.sensing import (
     NOMINAL,
     PAPER,
@@ -60,6 +63,21 @@ def strategy_ladder(saved) -> dict:
             "+ the centring gain: the camera's strategy": saved.flown_with(kalman=relative, **CAMERA_STRATEGY)}
 
 
+def clipped_split(make, env_params, episodes: int) -> str:
+    """The controller `make`'s landings on the nominal suite in calm air, split by whether the env changed
+    the platform's motion (turned it at the arena's wall, or clipped its speed to platform_v_max)."""
+    evaluator = Evaluator({"camera": make}, episodes, 0, env_params=env_params.replace(**NOMINAL))
+    metrics, _ = evaluator.run("camera", Condition("landing", 0.0))
+    lines = ["| trajectory | landed (%) | episodes whose platform the env turned or clipped (%) | landed among them "
+             "(%) | landed among the others (%) |", "|---|---:|---:|---:|---:|"]
+    for name, m in evaluator.per_trajectory(metrics).items():
+        landed, changed = m["landed"] > 0, m["platform_clipped_steps"] > 0
+        share = lambda mask: f"{100 * landed[mask].mean():.1f}" if mask.any() else "-"  # noqa: E731
+        lines.append(f"| {name} | {100 * landed.mean():.1f} | {100 * changed.mean():.1f} | {share(changed)} | "
+                     f"{share(~changed)} |")
+    return "\n".join(lines)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoint", type=Path, help="a run to fly (default: the shipped pretrained/ddpg)")
@@ -82,6 +100,8 @@ def main() -> int:
           f"(GPS: {GPS['own_pos_std']:g} m, {GPS['own_vel_std']:g} m/s)\n")
     for table in sensing_tables(results):
         print(table.markdown() + "\n")
+    if args.ablation:
+        print(clipped_split(list(controllers.values())[-1], saved.env_params, args.episodes) + "\n")
     print(f"{time.perf_counter() - start:.0f} s")
     return 0
 
