@@ -158,3 +158,20 @@ def test_the_env_state_keeps_the_fields_saved_runs_hold(key):
         ".uav_pos", ".uav_vel", ".plat_pos", ".plat_vel", ".traj_aux", *episode, ".seed", ".step", ".queue", ".gust",
         ".tilt", ".commands", ".body"]
     assert RUN_FORMAT == 6
+
+
+def test_the_main_tables_show_the_in_view_share_where_a_camera_saw():
+    """A run flown with a camera has the share of steps the camera saw the platform in its tracking and
+    landing tables (Table 4's metric); a run without one has the tables as before."""
+    from uavland_jax.evaluation.report import IN_VIEW, landing_table, tracking_table
+
+    ci = lambda name, value: {name: value, f"{name}_ci_low": value, f"{name}_ci_high": value}  # noqa: E731
+    track = dict(ci("rmse_x", 0.1), **ci("rmse_y", 0.2), **ci("tsr", 90.0), episodes=4)
+    land = dict(success_rate=50.0, ci_low=10.0, ci_high=90.0, crash_rate=0.0, timeout_rate=50.0, episodes=4)
+    tables = ((track, lambda section: tracking_table({"s": section}, "s", None, "t", "t")),
+              (land, lambda section: landing_table({"s": section}, "s", "t", "t", with_paper=False)))
+    for summary, table in tables:
+        seen = table({"policy": {"linear": dict(summary, in_view=80.0)}, "pid": {"linear": summary}})
+        assert seen.header[-2] == IN_VIEW and [row[-2] for row in seen.rows] == ["80.0", ""]
+        plain = table({"pid": {"linear": summary}})
+        assert IN_VIEW not in plain.header and len(plain.header) == len(seen.header) - 1

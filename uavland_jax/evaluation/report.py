@@ -57,17 +57,30 @@ def _paper_pm(pair):
     return f"{pair[0]:g} ± {pair[1]:g}"
 
 
+IN_VIEW = "in view (%)"  # a column only where a camera saw the platform: the share of steps it did (Table 4's)
+
+
+def _any_in_view(summaries) -> bool:
+    return any("in_view" in s for s in summaries)
+
+
+def _in_view_cells(s: dict, seen: bool) -> list[str]:
+    return [f"{s['in_view']:.1f}" if "in_view" in s else ""] * seen
+
+
 def tracking_table(results: dict, section: str, paper_table: str | None, name: str, title: str) -> Table:
-    header = ["trajectory", "controller", "RMSE x (m)", "RMSE y (m)", "TSR (%)", "episodes"]
+    seen = _any_in_view(cell.summary for cell in cells(results, section))
+    header = ["trajectory", "controller", "RMSE x (m)", "RMSE y (m)", "TSR (%)"] + [IN_VIEW] * seen + ["episodes"]
     paper = paper_results()
     rows = []
     for _, controller, trajectory, _, _, s in cells(results, section):
-        rows.append([trajectory, controller, _ci(s, "rmse_x"), _ci(s, "rmse_y"), _ci(s, "tsr"), s["episodes"]])
+        rows.append([trajectory, controller, _ci(s, "rmse_x"), _ci(s, "rmse_y"), _ci(s, "tsr"),
+                     *_in_view_cells(s, seen), s["episodes"]])
         if paper_table and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
             t = paper["trajectories"].index(trajectory)
             p = paper[paper_table][controller]
             rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}", f"{p['rmse_x'][t]:g}",
-                         f"{p['rmse_y'][t]:g}", f"{p['tsr'][t]:g}", ""])
+                         f"{p['rmse_y'][t]:g}", f"{p['tsr'][t]:g}"] + [""] * seen + [""])
     return Table(name, title, header, rows)
 
 
@@ -88,17 +101,19 @@ def _any_invalid(summaries) -> bool:
 
 
 def landing_table(results: dict, section: str, name: str, title: str, with_paper: bool) -> Table:
-    invalid = _any_invalid(cell.summary for cell in cells(results, section))
-    header = ["trajectory", "controller", SUCCESS, "crashes (%)", "timeouts (%)"] + [INVALID] * invalid + ["episodes"]
+    summaries = [cell.summary for cell in cells(results, section)]
+    invalid, seen = _any_invalid(summaries), _any_in_view(summaries)
+    header = (["trajectory", "controller", SUCCESS, "crashes (%)", "timeouts (%)"] + [INVALID] * invalid
+              + [IN_VIEW] * seen + ["episodes"])
     paper = paper_results()
     rows = []
     for _, controller, trajectory, _, _, s in cells(results, section):
-        rows.append([trajectory, controller, *_outcome_cells(s, invalid), s["episodes"]])
+        rows.append([trajectory, controller, *_outcome_cells(s, invalid), *_in_view_cells(s, seen), s["episodes"]])
         if with_paper and controller in _PAPER_NAME and trajectory in paper["trajectories"]:
             t = paper["trajectories"].index(trajectory)
             published = paper["table5_landing"]
             rows.append([trajectory, f"{PAPER}, {_PAPER_NAME[controller]}", f"{published[controller][t]:g}", "", ""]
-                        + [""] * invalid + [published["episodes"]])
+                        + [""] * (invalid + seen) + [published["episodes"]])
     return Table(name, title, header, rows)
 
 
