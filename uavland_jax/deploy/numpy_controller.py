@@ -264,10 +264,11 @@ class NumpyController:
             self.disturbance_prior_var = F(k["disturbance_prior_std"] ** 2)
         self.floor_var, self.inflation = F(k["floor_std"] ** 2), F(k["noise_inflation"])
         self.prior_count = F(k["noise_prior_count"])
-        self.prior_sum = self.prior_count * F(k["noise_prior_std"] ** 2)
         if self.relative:  # per source, the camera's per metre of the start altitude
             std = np.where(PER_RANGE, k["noise_prior_std"] / env["start_altitude"], k["noise_prior_std"])
             self.prior_sum = np.asarray(k["noise_prior_count"] * std**2, F)
+        else:
+            self.prior_sum = self.prior_count * F(k["noise_prior_std"] ** 2)
 
     # The actor.
     def actor(self, x: np.ndarray) -> np.ndarray:
@@ -433,19 +434,16 @@ class NumpyController:
         fresh = np.stack([np.any(obs[:, :6] != prior.last_obs[:, :6], -1),
                           np.any(obs[:, 6:] != prior.last_obs[:, 6:], -1)], -1)
         value, per_filter = np.repeat(fresh, 6, -1), np.repeat(fresh, 3, -1)
-        weights = self.w_pos + self.w_vel
-        if self.relative:
-            per_filter_sources = per_filter[:, None, :]
-        else:
-            per_filter_sources = per_filter
         mean = np.where(value, corrected.mean, prior.mean)
+        by_source = per_filter  # how the samples are laid out: (n, 6), or relative (n, 4, 6)
         if self.relative:
+            by_source = per_filter[:, None, :]
             mean[:, 6:9] = mean[:, 0:3] + mean[:, 6:9] - prior.mean[:, 0:3]
         own = fresh[:, 0]
         return corrected._replace(
             mean=mean, cov=np.where(per_filter[..., None], corrected.cov, prior.cov),
-            noise_sum=prior.noise_sum + (per_filter_sources * samples).sum(-1),
-            noise_count=prior.noise_count + (per_filter_sources * weights).sum(-1),
+            noise_sum=prior.noise_sum + (by_source * samples).sum(-1),
+            noise_count=prior.noise_count + (by_source * (self.w_pos + self.w_vel)).sum(-1),
             disturbance=np.where(own[:, None], corrected.disturbance, prior.disturbance),
             disturbance_cov=np.where(own[:, None, None], corrected.disturbance_cov, prior.disturbance_cov))
 
