@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 import uavland_jax  # noqa: F401  (switches SciPy's array API on before SciPy loads)
+from uavland_jax.control.tracker import tracker_controller
 from uavland_jax.deploy.export import exported_policy
 from uavland_jax.deploy.numpy_controller import SETTINGS_FILE, FormatError
 from uavland_jax.env import EnvParams, vehicles
@@ -69,6 +70,8 @@ def main() -> int:
                         help="exported controllers or train.py runs (every agent)")
     parser.add_argument("--episodes", type=int, default=1000, help="per trajectory, on our own vehicles")
     parser.add_argument("--drone-episodes", type=int, default=200, help="per trajectory, on crazyflow's drones")
+    parser.add_argument("--tracker", type=float, nargs="*", default=[], metavar="GAIN",
+                        help="also the tracker alone (control/tracker.py) with each of these gains (1/s)")
     parser.add_argument("--ground-effect", action="store_true", help="crazyflow's drones with the ground effect")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/vehicle_robust.json"))
     args = parser.parse_args()
@@ -76,6 +79,10 @@ def main() -> int:
         controllers = policies(args.policy)
     except (FormatError, CheckpointError, ValueError) as error:
         parser.exit(1, f"error: {error}\n")
+    if any(gain < 0 for gain in args.tracker):
+        parser.exit(2, "error: --tracker: a gain must be >= 0\n")
+    controllers.update({f"tracker {gain:g}/s": (lambda env, gain=gain: tracker_controller(env, gain=gain))
+                        for gain in args.tracker})
     chosen = ["point mass", "attitude, 1-step delay"]
     if vehicles.available():
         chosen += ["hb_x500", *SCALED]

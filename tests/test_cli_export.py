@@ -164,7 +164,7 @@ def test_an_export_given_an_accelerometer_reads_fifteen_values(tmp_path, capsys)
     assert export_script.main(["--policy-file", str(PRETRAINED), "--out", str(out), "--no-onnx"]
                               + ["--accelerometer"]) == 0
     settings = json.loads((out / "controller.json").read_text())
-    assert settings["format_version"] == numpy_controller.FORMAT_VERSION == 5
+    assert settings["format_version"] == numpy_controller.FORMAT_VERSION == 6
     assert settings["kalman"]["accelerometer"] and settings["kalman"]["disturbance_std"] == 1.0
     assert numpy_controller.load(out).reading_size == 15 and numpy_controller.load(PRETRAINED).reading_size == 12
     recorded = synthetic_readings(accelerometer=True)

@@ -81,11 +81,15 @@ CAMERA = {"policy": {"centring_gain": 4.0}, "kalman": {"relative": True}}
 CAMERA_IMU = {"policy": {"centring_gain": 4.0}, "kalman": dict(relative=True, **IMU["kalman"])}
 VEHICLE_ROBUST = dict(policy=dict(command_history=2, command_smoothing=0.1),
                       kalman=dict(noise_from="deck", disturbance_std=1.0, disturbance_prior_std=1.0))
+# A residual actor over the tracker (control/tracker.py): the feedforward and the centring gain under it.
+RESIDUAL = dict(policy=dict(VEHICLE_ROBUST["policy"], centring_gain=1.0, feedforward=True),
+                kalman=VEHICLE_ROBUST["kalman"])
 
 
 @pytest.mark.parametrize("filter_, vertical, extras", [("kalman", "fixed", {}), ("kalman", "actor", {}),
                                                        ("none", "rules", {}), ("kalman", "rules", VEHICLE_ROBUST),
                                                        ("none", "rules", VEHICLE_ROBUST), ("kalman", "rules", IMU),
+                                                       ("kalman", "rules", RESIDUAL),
                                                        ("kalman", "camera", CAMERA), ("kalman", "camera", CAMERA_IMU),
                                                        ("kalman", "rules", {"kalman": {"hold_per_source": True}})])
 def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter_, vertical, extras):

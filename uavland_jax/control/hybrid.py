@@ -80,6 +80,9 @@ class HybridStrategy:
     # loop under the actor (0: off). An actor trained on Eq. 3, paid alike anywhere within land_dist,
     # trails the platform by up to that, which a camera's view, narrowing near the ground, does not forgive.
     centring_gain: float = 0.0
+    # The horizontal command also gains the estimated platform velocity: with centring_gain, a feedforward-
+    # plus-proportional tracker flies under the actor, which learns its residual (a slow vehicle's lag).
+    feedforward: bool = False
 
     def __post_init__(self):
         if self.command_history < 0:
@@ -172,7 +175,7 @@ class HybridStrategy:
             vz = landing_vz(height, dist, p)
         vz = jnp.where(task == TRACKING, 0.0, vz)
         offset = belief.mean[6:8] - belief.mean[0:2]
-        vxy = action[:2] * p.uav_vxy_max + self.centring_gain * offset
+        vxy = action[:2] * p.uav_vxy_max + self.tracker(belief.mean)
         if self.vertical == "camera":  # the committed descent flies the estimate (landing_rules.camera_commit)
             on_estimate = belief.mean[9:11] + COMMIT_GAIN * offset
             vxy = jnp.where(camera_commit(height, dist, unseen, p) & (task != TRACKING), on_estimate, vxy)
@@ -183,6 +186,12 @@ class HybridStrategy:
         if self.vertical_priority:
             vxy = self._leave_room_for_vz(vxy, vz, belief.mean[3:6])
         return jnp.concatenate([vxy, vz[None]])
+
+    def tracker(self, mean) -> jax.Array:
+        """The horizontal command (m/s) flown under the actor's, from the estimate's mean: centring_gain
+        times the offset to the platform, plus its velocity with feedforward."""
+        vxy = self.centring_gain * (mean[6:8] - mean[0:2])
+        return vxy + mean[9:11] if self.feedforward else vxy
 
     def _leave_room_for_vz(self, vxy, vz, velocity):
         """Shortens the horizontal command so that the acceleration it asks for leaves the
@@ -206,9 +215,8 @@ class HybridStrategy:
         if self.command_smoothing:
             last = self._recalled(belief).commands[0]
             vxy = last + (vxy - last) / self.smoothing_gain
-        if self.centring_gain:
-            m = self.estimate(belief).mean
-            vxy = vxy - self.centring_gain * (m[6:8] - m[0:2])
+        if self.centring_gain or self.feedforward:
+            vxy = vxy - self.tracker(self.estimate(belief).mean)
         action = vxy / p.uav_vxy_max
         if self.vertical == "actor":
             action = jnp.concatenate([action, vz_to_actor(command[2], p)[None]])

@@ -37,12 +37,13 @@ from typing import NamedTuple
 import numpy as np
 
 FORMAT = "uavland_jax controller"
-FORMAT_VERSION = 5  # 2: a known deck height is held exactly; 3: command history and smoothing, the
+FORMAT_VERSION = 6  # 2: a known deck height is held exactly; 3: command history and smoothing, the
 # deck's noise channels, the disturbance estimate (a version-2 file has none of them, and reads as before);
 # 4: the accelerometer (15 readings; a version-3 file has none, and reads as before); 5: the camera's
 # strategy (holds judged per source, the relative filter, the camera's vertical, the centring gain; a
-# version-4 file has none of them, and reads as before)
-READABLE_VERSIONS = (2, 3, 4, 5)
+# version-4 file has none of them, and reads as before); 6: the tracker's feedforward under the actor (a
+# version-5 file has none, and reads as before)
+READABLE_VERSIONS = (2, 3, 4, 5, 6)
 SETTINGS_FILE, WEIGHTS_FILE, DIGEST_FILE = "controller.json", "controller.npz", "digest.json"
 LANDING, TRACKING = 0, 1  # the task, as the env's TASKS index it
 F = np.float32
@@ -217,7 +218,8 @@ class NumpyController:
         env, k, c = settings["env"], settings["kalman"], settings["constants"]
         # A version-2 file has no history, smoothing, deck channels or disturbance estimate; one before
         # version 5 no camera's strategy.
-        self.policy = dict(dict(command_history=0, command_smoothing=0.0, centring_gain=0.0), **settings["policy"])
+        self.policy = dict(dict(command_history=0, command_smoothing=0.0, centring_gain=0.0, feedforward=False),
+                           **settings["policy"])
         k = dict(dict(noise_from="model", disturbance_std=None, accelerometer=False, hold_per_source=False,
                       relative=False), **k)
         self.dt, self.accel_max, self.vxy_max = F(env["dt"]), F(env["accel_max"]), F(env["uav_vxy_max"])
@@ -245,7 +247,7 @@ class NumpyController:
         noisy = self.noise_mask[POSITION_INDEX]
         positions, velocities = SOURCE_CHANNELS if self.relative else NOISE_CHANNELS[k["noise_from"]]
         self.w_pos, self.w_vel = positions * noisy, velocities * noisy
-        self.centring_gain = F(self.policy["centring_gain"])
+        self.centring_gain, self.feedforward = F(self.policy["centring_gain"]), bool(self.policy["feedforward"])
         # The camera's vertical and filter (landing_rules.py, kalman.py); a file before version 5 has neither.
         camera = c.get("camera", dict.fromkeys(CAMERA_CONSTANTS, 0.0))
         self.centred, self.seen_steps = F(camera["centred"]), int(camera["seen_steps"])
@@ -514,7 +516,8 @@ class NumpyController:
             vz = self._landing_vz(height, dist)
         vz = np.where(task == TRACKING, F(0), vz).astype(F)
         offset = mean[:, 6:8] - mean[:, 0:2]
-        vxy = action[:, :2] * self.vxy_max + self.centring_gain * offset
+        tracker = self.centring_gain * offset  # the tracker under the actor (hybrid.py's HybridStrategy.tracker)
+        vxy = action[:, :2] * self.vxy_max + (tracker + mean[:, 9:11] if self.feedforward else tracker)
         if vertical == "camera":  # the committed descent flies the estimate
             commits = self._commits(height, dist, state.unseen) & (task != TRACKING)
             vxy = np.where(commits[:, None], mean[:, 9:11] + self.commit_gain * offset, vxy)

@@ -63,6 +63,12 @@ class DDPGConfig(RewardSettings):
     centring_gain: float = 0.0
     """1/s: the horizontal command gains this times the estimated offset to the platform (a proportional loop under
     the actor; 0: off)"""
+    action_penalty: float = 0.0
+    """the actor's loss gains this times mean(a^2) in units of mean |Q|: keeps a residual actor near the tracker
+    under it (--ddpg.feedforward, --ddpg.centring-gain) unless the critic sees a clear gain"""
+    feedforward: bool = False
+    """the horizontal command also gains the estimated platform velocity: with a centring gain, a tracker flies
+    under the actor, which learns its residual"""
     reward: Literal[REWARDS] = "env"
     """env (Eq. 3) or landing (Eq. 3 with descent shaping, landing bonus, crash penalty)"""
     twin_critics: bool = False
@@ -96,6 +102,7 @@ class DDPGConfig(RewardSettings):
         require(not self.guide or self.vertical == "actor", "guide is a curriculum for the actor's vz: it needs"
                 " vertical 'actor'")
         require(self.centring_gain >= 0, f"centring_gain must be >= 0, got {self.centring_gain}")
+        require(self.action_penalty >= 0, f"action_penalty must be >= 0, got {self.action_penalty}")
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
         require(self.smoothness >= 0 and (self.smoothness == 0 or self.command_history >= 1),
                 f"smoothness must be >= 0 and needs command_history >= 1 (the critic must see the last command), "
@@ -131,7 +138,8 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
     c = config
     policy = HybridStrategy(env_params, filter=c.filter, kalman=kalman, vertical_priority=c.vertical_priority,
                           vertical=c.vertical, command_history=c.command_history,
-                          command_smoothing=c.command_smoothing, centring_gain=c.centring_gain)
+                          command_smoothing=c.command_smoothing, centring_gain=c.centring_gain,
+                          feedforward=c.feedforward)
     actor, critic = Actor(hidden=c.hidden, action_size=policy.action_size), Critic(hidden=c.hidden)
     actor_opt, critic_opt = optax.adam(c.actor_lr), optax.adam(c.critic_lr)
     critic_size = critic_input_size(policy, c.asymmetric)
@@ -194,7 +202,8 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
         c_updates, critic_opt_state = critic_opt.update(c_grads, state.critic_opt_state)
         critic_params = optax.apply_updates(state.critic_params, c_updates)
         a_loss, a_grads = jax.value_and_grad(actor_loss)(
-            state.actor_params, critic_params, batch, actor_apply=actor.apply, critic_apply=first_critic)
+            state.actor_params, critic_params, batch, actor_apply=actor.apply, critic_apply=first_critic,
+            action_penalty=c.action_penalty)
         a_updates, actor_opt_state = actor_opt.update(a_grads, state.actor_opt_state)
         actor_params = optax.apply_updates(state.actor_params, a_updates)
         delayed = dict(actor_params=actor_params, actor_opt_state=actor_opt_state,

@@ -15,10 +15,14 @@ def critic_loss(critic_params, target_critic_params, target_actor_params, batch,
     return jnp.mean((q - target) ** 2), jnp.mean(q)
 
 
-def actor_loss(actor_params, critic_params, batch, *, actor_apply, critic_apply):
-    """Eq. 8 as a loss: its gradient is -mean(dQ/da * dmu/dtheta)."""
+def actor_loss(actor_params, critic_params, batch, *, actor_apply, critic_apply, action_penalty=0.0):
+    """Eq. 8 as a loss: its gradient is -mean(dQ/da * dmu/dtheta); with `action_penalty`, plus that times
+    mean(a^2) in units of the batch's mean |Q| (scale-free, as TD3+BC's weighting: Fujimoto and Gu 2021), which
+    keeps a residual actor near the tracker under it unless the critic sees a clear gain."""
     action = actor_apply(actor_params, batch.actor_obs)
-    return -jnp.mean(critic_apply(critic_params, batch.critic_obs, action))
+    q = critic_apply(critic_params, batch.critic_obs, action)
+    scale = jax.lax.stop_gradient(jnp.mean(jnp.abs(q)))
+    return -jnp.mean(q) + action_penalty * scale * jnp.mean(jnp.sum(action**2, axis=-1))
 
 
 def soft_update(target_params, online_params, tau):

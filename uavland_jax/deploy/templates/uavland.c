@@ -13,6 +13,7 @@ static const int VERTICAL = $vertical_index; /* 0: Table 2; 1: fixed descent whe
 static const int VERTICAL_PRIORITY = $vertical_priority;
 static const float SMOOTHING_GAIN = $smoothing_gain; /* the horizontal command's low-pass: 1 is none */
 static const float CENTRING_GAIN = $centring_gain; /* 1/s, times the estimated offset, added to the actor's */
+static const int FEEDFORWARD = $feedforward; /* the estimated platform velocity added too */
 /* Table 2's camera form: descend while the platform is seen (within SEEN_STEPS) and centred (the offset
  * below CENTRED times the height), climb to search up to CEILING (m); below COMMIT_HEIGHT (m), near and
  * seen within COMMIT_SEEN_STEPS, descend at COMMIT_SPEED (m/s) on the estimate, COMMIT_GAIN (1/s) on the offset. */
@@ -415,7 +416,9 @@ void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], f
         vz = landing_vz(height, dist);
     }
     if (s->task == UAVLAND_TRACKING) vz = 0.0f;
-    float vx = action[0] * HIGH[0] + CENTRING_GAIN * (m[6] - m[0]), vy = action[1] * HIGH[1] + CENTRING_GAIN * (m[7] - m[1]);
+    float tx = CENTRING_GAIN * (m[6] - m[0]), ty = CENTRING_GAIN * (m[7] - m[1]); /* the tracker under the actor */
+    if (FEEDFORWARD) { tx = tx + m[9]; ty = ty + m[10]; }
+    float vx = action[0] * HIGH[0] + tx, vy = action[1] * HIGH[1] + ty;
     if (VERTICAL == 3 && commits(height, dist, s->unseen) && s->task != UAVLAND_TRACKING) { /* fly the estimate */
         vx = m[9] + COMMIT_GAIN * (m[6] - m[0]);
         vy = m[10] + COMMIT_GAIN * (m[7] - m[1]);
