@@ -194,15 +194,17 @@ def test_an_export_given_a_camera_flies_the_cameras_strategy(tmp_path):
 
 
 @pytest.mark.parametrize("version, added", [(3, ("accelerometer", "accel_noise_std")),
-                                            (4, ("hold_per_source", "relative"))])
+                                            (4, ("hold_per_source", "relative")), (5, ())])
 def test_an_older_export_reads_as_before(tmp_path, version, added):
-    """Format 4 added the accelerometer, 5 the camera's strategy; an older file has none and flies the same
-    commands."""
+    """Format 4 added the accelerometer, 5 the camera's strategy, 6 the feedforward; an older file has none
+    and flies the same commands."""
     settings = json.loads((PRETRAINED / "controller.json").read_text())
     settings["format_version"] = version
     for key in added:
         del settings["kalman"][key]
-    del settings["policy"]["centring_gain"], settings["constants"]["camera"]
+    if version < 5:
+        del settings["policy"]["centring_gain"], settings["constants"]["camera"]
+    del settings["policy"]["feedforward"]
     weights = dict(np.load(PRETRAINED / "controller.npz"))
     export.write_controller(tmp_path, export.controller_bytes(settings, weights))
     recorded = synthetic_readings()

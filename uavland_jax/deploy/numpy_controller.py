@@ -217,7 +217,7 @@ class NumpyController:
         self.settings, self.layers = settings, layers
         env, k, c = settings["env"], settings["kalman"], settings["constants"]
         # A version-2 file has no history, smoothing, deck channels or disturbance estimate; one before
-        # version 5 no camera's strategy.
+        # version 5 no camera's strategy; one before version 6 no feedforward.
         self.policy = dict(dict(command_history=0, command_smoothing=0.0, centring_gain=0.0, feedforward=False),
                            **settings["policy"])
         k = dict(dict(noise_from="model", disturbance_std=None, accelerometer=False, hold_per_source=False,

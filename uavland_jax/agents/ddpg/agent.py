@@ -63,12 +63,12 @@ class DDPGConfig(RewardSettings):
     centring_gain: float = 0.0
     """1/s: the horizontal command gains this times the estimated offset to the platform (a proportional loop under
     the actor; 0: off)"""
-    action_penalty: float = 0.0
-    """the actor's loss gains this times mean(a^2) in units of mean |Q|: keeps a residual actor near the tracker
-    under it (--ddpg.feedforward, --ddpg.centring-gain) unless the critic sees a clear gain"""
     feedforward: bool = False
     """the horizontal command also gains the estimated platform velocity: with a centring gain, a tracker flies
     under the actor, which learns its residual"""
+    action_penalty: float = 0.0
+    """the actor's loss gains this times mean(a^2) in units of mean |Q|: keeps a residual actor near the tracker
+    under it (--ddpg.feedforward, --ddpg.centring-gain) unless the critic sees a clear gain"""
     reward: Literal[REWARDS] = "env"
     """env (Eq. 3) or landing (Eq. 3 with descent shaping, landing bonus, crash penalty)"""
     twin_critics: bool = False
