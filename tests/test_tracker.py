@@ -34,7 +34,7 @@ def test_the_tracker_flies_under_the_actor_and_the_buffer_stores_the_actors_acti
 
 def test_the_tracker_alone_lands_on_the_point_mass():
     """No actor: the feedforward and the proportional pull alone land on every trajectory (measured: 100 % of
-    these episodes; with the gain at 0, following the platform's velocity alone, 14 %)."""
+    these episodes; with the gain at 0, following the platform's velocity alone, 12.5 %)."""
     evaluator = Evaluator({f"tracker {gain}": (lambda env, gain=gain: tracker_controller(env, gain=gain))
                            for gain in (0.0, 1.0)}, 16)
     landed = {name: float(evaluator.run(name, Condition("landing", 0.0))[0]["landed"].mean())
@@ -43,7 +43,7 @@ def test_the_tracker_alone_lands_on_the_point_mass():
 
 
 def test_the_action_penalty_pulls_the_actor_toward_the_tracker():
-    """With a critic that prefers no action, only the penalty moves the actor: its actions shrink; without
+    """With a critic indifferent to the action, only the penalty moves the actor: its actions shrink; without
     the penalty they stay."""
     actor = Actor(hidden=8, action_size=2)
     params = actor.init(jax.random.key(1), jnp.zeros(4))
