@@ -174,10 +174,9 @@ class HybridStrategy:
         else:
             vz = landing_vz(height, dist, p)
         vz = jnp.where(task == TRACKING, 0.0, vz)
-        offset = belief.mean[6:8] - belief.mean[0:2]
         vxy = action[:2] * p.uav_vxy_max + self.tracker(belief.mean)
         if self.vertical == "camera":  # the committed descent flies the estimate (landing_rules.camera_commit)
-            on_estimate = belief.mean[9:11] + COMMIT_GAIN * offset
+            on_estimate = belief.mean[9:11] + COMMIT_GAIN * (belief.mean[6:8] - belief.mean[0:2])
             vxy = jnp.where(camera_commit(height, dist, unseen, p) & (task != TRACKING), on_estimate, vxy)
         if self.kalman.disturbance_std is not None and self.filter == "kalman":
             vxy = vxy - push_estimate(belief) / lag_gain(p)  # cancels the estimated push (kalman.py)

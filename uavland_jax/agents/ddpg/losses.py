@@ -21,6 +21,8 @@ def actor_loss(actor_params, critic_params, batch, *, actor_apply, critic_apply,
     keeps a residual actor near the tracker under it unless the critic sees a clear gain."""
     action = actor_apply(actor_params, batch.actor_obs)
     q = critic_apply(critic_params, batch.critic_obs, action)
+    if not action_penalty:  # a static setting: the paper's loss computes nothing more
+        return -jnp.mean(q)
     scale = jax.lax.stop_gradient(jnp.mean(jnp.abs(q)))
     return -jnp.mean(q) + action_penalty * scale * jnp.mean(jnp.sum(action**2, axis=-1))
 
