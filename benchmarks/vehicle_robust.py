@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 import uavland_jax  # noqa: F401  (switches SciPy's array API on before SciPy loads)
+from uavland_jax.control.hybrid import VERTICALS
 from uavland_jax.control.tracker import tracker_controller
 from uavland_jax.deploy.export import exported_policy
 from uavland_jax.deploy.numpy_controller import SETTINGS_FILE, FormatError
@@ -41,15 +42,14 @@ from env_throughput import machine  # noqa: E402
 SIGMAS, WINDOWS, TRACED = (0.0, 2.0), (50, 0), 50  # TRACED episodes a trajectory give the command change
 
 
-def policies(paths) -> dict:
-    """{name: make(env)} for exported controllers and every agent of train.py runs."""
+def policies(paths, vertical: str | None = None) -> dict:
+    """{name: make(env)} for exported controllers and every agent of train.py runs, flown with `vertical`
+    (None: each with its own)."""
     made = {}
     for path in paths:
-        if (path / SETTINGS_FILE).is_file():
-            made[str(path)] = exported_policy(path).controller
-        else:
-            agents = load_agents(path)
-            made.update({f"{path}:{i}" if len(agents) > 1 else str(path): a.controller for i, a in enumerate(agents)})
+        agents = [exported_policy(path)] if (path / SETTINGS_FILE).is_file() else load_agents(path)
+        made.update({f"{path}:{i}" if len(agents) > 1 else str(path): a.flown_with(vertical=vertical) if vertical
+                     else a.controller for i, a in enumerate(agents)})
     return made
 
 
@@ -72,16 +72,23 @@ def main() -> int:
     parser.add_argument("--drone-episodes", type=int, default=200, help="per trajectory, on crazyflow's drones")
     parser.add_argument("--tracker", type=float, nargs="*", default=[], metavar="GAIN",
                         help="also the tracker alone (control/tracker.py) with each of these gains (1/s)")
+    parser.add_argument("--tracker-limit", type=float, default=0.0, metavar="M/S",
+                        help="the tracker's centring term's speed bound (0: unbounded)")
+    parser.add_argument("--vertical", choices=VERTICALS, default=None,
+                        help="fly every policy and the tracker with this vertical (default: each its own; the "
+                             "tracker Table 2's)")
     parser.add_argument("--ground-effect", action="store_true", help="crazyflow's drones with the ground effect")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/vehicle_robust.json"))
     args = parser.parse_args()
     try:
-        controllers = policies(args.policy)
+        controllers = policies(args.policy, args.vertical)
     except (FormatError, CheckpointError, ValueError) as error:
         parser.exit(1, f"error: {error}\n")
-    if any(gain < 0 for gain in args.tracker):
-        parser.exit(2, "error: --tracker: a gain must be >= 0\n")
-    controllers.update({f"tracker {gain:g}/s": (lambda env, gain=gain: tracker_controller(env, gain=gain))
+    if any(gain < 0 for gain in args.tracker) or args.tracker_limit < 0:
+        parser.exit(2, "error: --tracker and --tracker-limit must be >= 0\n")
+    vertical, limit = args.vertical or "rules", args.tracker_limit
+    controllers.update({f"tracker {gain:g}/s": (lambda env, gain=gain: tracker_controller(env, gain=gain, limit=limit,
+                                                                                         vertical=vertical))
                         for gain in args.tracker})
     chosen = ["point mass", "attitude, 1-step delay"]
     if vehicles.available():
@@ -111,7 +118,9 @@ def main() -> int:
     seconds = time.perf_counter() - started
     print(f"{seconds:.0f} s on {machine()['cpu']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    summary = dict(machine=machine(), seconds=seconds, ground_effect=args.ground_effect, rows=rows)
+    summary = dict(machine=machine(), seconds=seconds, ground_effect=args.ground_effect, vertical=args.vertical,
+                   tracker_limit=args.tracker_limit,
+                   rows=rows)
     args.out.write_text(json.dumps(summary, indent=1) + "\n")
     return 0
 

@@ -53,8 +53,15 @@ def test_bad_exports_get_one_error_line(tmp_path, capsys, monkeypatch):
     shutil.copytree(PRETRAINED, damaged)
     (damaged / "controller.json").write_text(json.dumps({k: v for k, v in settings.items() if k != "kalman"}))
     sealed(damaged)
+    unknown = tmp_path / "unknown"  # a vertical this version does not fly
+    shutil.copytree(PRETRAINED, unknown)
+    (unknown / "controller.json").write_text(json.dumps(dict(settings, policy=dict(settings["policy"],
+                                                                                   vertical="sideways"))))
+    sealed(unknown)
     for main, argv in ((eval_script.main, ["--policy-file", str(other)]),
                        (eval_script.main, ["--policy-file", str(damaged), "--runtime", "numpy"]),
+                       (eval_script.main, ["--policy-file", str(unknown), "--runtime", "numpy"]),
+                       (eval_script.main, ["--policy-file", str(unknown)]),
                        (export_script.main, ["--policy-file", str(other), "--out", str(tmp_path / "o")]),
                        (eval_script.main, ["--policy-file", str(tmp_path / "missing")]),
                        (eval_script.main, ["--controller", "pid", "--runtime", "c"]),
@@ -164,7 +171,7 @@ def test_an_export_given_an_accelerometer_reads_fifteen_values(tmp_path, capsys)
     assert export_script.main(["--policy-file", str(PRETRAINED), "--out", str(out), "--no-onnx"]
                               + ["--accelerometer"]) == 0
     settings = json.loads((out / "controller.json").read_text())
-    assert settings["format_version"] == numpy_controller.FORMAT_VERSION == 6
+    assert settings["format_version"] == numpy_controller.FORMAT_VERSION == 7
     assert settings["kalman"]["accelerometer"] and settings["kalman"]["disturbance_std"] == 1.0
     assert numpy_controller.load(out).reading_size == 15 and numpy_controller.load(PRETRAINED).reading_size == 12
     recorded = synthetic_readings(accelerometer=True)
@@ -194,17 +201,18 @@ def test_an_export_given_a_camera_flies_the_cameras_strategy(tmp_path):
 
 
 @pytest.mark.parametrize("version, added", [(3, ("accelerometer", "accel_noise_std")),
-                                            (4, ("hold_per_source", "relative")), (5, ())])
+                                            (4, ("hold_per_source", "relative")), (5, ()), (6, ())])
 def test_an_older_export_reads_as_before(tmp_path, version, added):
-    """Format 4 added the accelerometer, 5 the camera's strategy, 6 the feedforward; an older file has none
-    and flies the same commands."""
+    """Format 4 added the accelerometer, 5 the camera's strategy, 6 the feedforward, 7 the "hold" vertical; an
+    older file has none and flies the same commands."""
     settings = json.loads((PRETRAINED / "controller.json").read_text())
     settings["format_version"] = version
     for key in added:
         del settings["kalman"][key]
     if version < 5:
         del settings["policy"]["centring_gain"], settings["constants"]["camera"]
-    del settings["policy"]["feedforward"]
+    if version < 6:
+        del settings["policy"]["feedforward"]
     weights = dict(np.load(PRETRAINED / "controller.npz"))
     export.write_controller(tmp_path, export.controller_bytes(settings, weights))
     recorded = synthetic_readings()

@@ -261,16 +261,18 @@ def test_a_run_with_the_cameras_strategy_trains_evaluates_and_exports_it(tmp_pat
 @pytest.mark.slow
 def test_a_residual_run_over_the_tracker_trains_and_exports_it(tmp_path):
     """--ddpg.feedforward and --ddpg.centring-gain put the tracker under the actor, --ddpg.action-penalty keeps
-    the actor near it; the run records them and export.py writes the tracker (format 6)."""
+    the actor near it, --ddpg.vertical hold holds where Table 2 climbs; the run records them and export.py
+    writes them (format 7)."""
     run = tmp_path / "run"
     flags = ["--noise-from", "deck", "--disturbance-std", "1", "--ddpg.feedforward", "--ddpg.centring-gain", "1",
-             "--ddpg.action-penalty", "0.1", "--plant", "attitude", "--command-delay", "1"]
+             "--ddpg.action-penalty", "0.1", "--ddpg.vertical", "hold", "--plant", "attitude", "--command-delay", "1"]
     assert train_script.main(TINY + flags + ["--run-dir", str(run)]) == 0
     saved = load_policy(run)
     assert (saved.hybrid.feedforward, saved.hybrid.centring_gain, saved.settings["action_penalty"]) == (True, 1.0, 0.1)
     assert export_script.main(["--checkpoint", str(run), "--out", str(tmp_path / "export"), "--no-onnx"]) == 0
     exported = numpy_controller.load(tmp_path / "export")
-    assert exported.feedforward and exported.centring_gain == 1.0 and exported.settings["format_version"] == 6
+    assert exported.feedforward and exported.centring_gain == 1.0 and exported.policy["vertical"] == "hold"
+    assert exported.settings["format_version"] == 7
 
 
 @pytest.mark.slow

@@ -84,16 +84,43 @@ VEHICLE_ROBUST = dict(policy=dict(command_history=2, command_smoothing=0.1),
 # A residual actor over the tracker (control/tracker.py): the feedforward and the centring gain under it.
 RESIDUAL = dict(policy=dict(VEHICLE_ROBUST["policy"], centring_gain=1.0, feedforward=True),
                 kalman=VEHICLE_ROBUST["kalman"])
+# ... its centring term's speed bounded (the synthetic UAVs start up to 6 m off: the bound holds for a while).
+BOUNDED = dict(RESIDUAL, policy=dict(RESIDUAL["policy"], centring_limit=2.0))
 
 
 @pytest.mark.parametrize("filter_, vertical, extras", [("kalman", "fixed", {}), ("kalman", "actor", {}),
                                                        ("none", "rules", {}), ("kalman", "rules", VEHICLE_ROBUST),
                                                        ("none", "rules", VEHICLE_ROBUST), ("kalman", "rules", IMU),
-                                                       ("kalman", "rules", RESIDUAL),
+                                                       ("kalman", "rules", RESIDUAL), ("kalman", "hold", BOUNDED),
                                                        ("kalman", "camera", CAMERA), ("kalman", "camera", CAMERA_IMU),
                                                        ("kalman", "rules", {"kalman": {"hold_per_source": True}})])
 def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter_, vertical, extras):
     """The branches the pretrained policy does not take, with a random actor of the right shape."""
+    saved = export_random_actor(tmp_path, filter_, vertical, extras)
+    camera = "kalman" in extras and (extras["kalman"].get("relative") or extras["kalman"].get("hold_per_source"))
+    recorded = synthetic_readings(accelerometer=extras["kalman"].get("accelerometer", False) if extras else False,
+                                  camera=bool(camera))
+    recorded["command"] = replay_jax(saved, recorded)
+    # The centring gain multiplies the estimate's float32 rounding (the noise sums' order differs) by 4:
+    # 98 % of the camera's steps within 1e-4 m/s, the largest gap 1.4e-4 (NumPy's and C's commands the same).
+    assert_hosts_fly(tmp_path, recorded, 0.95 if extras.get("policy", {}).get("centring_gain") else 0.99)
+
+
+def test_the_holding_vertical_is_exported_whole(tmp_path):
+    """The "hold" vertical, on readings whose platform is 7 m off for half the UAVs (Table 2 climbs there, and
+    descends beside the pad when low): NumPy and C fly the JAX controller's commands, not Table 2's."""
+    saved = export_random_actor(tmp_path, "kalman", "hold", BOUNDED)
+    recorded = synthetic_readings()
+    recorded["reading"][:, :8, 6] += 7.0
+    recorded["command"] = replay_jax(saved, recorded)
+    table2 = replay_jax(export_random_actor(tmp_path / "rules", "kalman", "rules", BOUNDED), recorded)
+    assert np.abs(recorded["command"][..., 2] - table2[..., 2]).max() > 0.5  # the climbs it holds
+    assert_hosts_fly(tmp_path, recorded, 0.95)
+
+
+def export_random_actor(folder: Path, filter_: str, vertical: str, extras: dict):
+    """The pretrained policy's settings with this perception, vertical and `extras`, and a random actor of the
+    right shape, exported into `folder`; its JAX controller."""
     settings = json.loads((PRETRAINED / numpy_controller.SETTINGS_FILE).read_text())
     history = extras.get("policy", {}).get("command_history", 0)
     inputs, outputs = (12 if filter_ == "none" else 8) + 2 * history, (3 if vertical == "actor" else 2)
@@ -108,16 +135,13 @@ def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter
     settings["actor"]["hidden"] = 16
     weights = {f"{layer}_{kind}": np.asarray(params[layer][kind])
                for layer in ("fc1", "fc2") for kind in ("kernel", "bias")}
-    export.write_controller(tmp_path, export.controller_bytes(settings, weights))
-    saved = export.exported_policy(tmp_path)
-    camera = "kalman" in extras and (extras["kalman"].get("relative") or extras["kalman"].get("hold_per_source"))
-    recorded = synthetic_readings(accelerometer=extras["kalman"].get("accelerometer", False) if extras else False,
-                                  camera=bool(camera))
-    recorded["command"] = replay_jax(saved, recorded)
-    # The centring gain multiplies the estimate's float32 rounding (the noise sums' order differs) by 4:
-    # 98 % of the camera's steps within 1e-4 m/s, the largest gap 1.4e-4 (NumPy's and C's commands the same).
-    share = 0.95 if extras.get("policy", {}).get("centring_gain") else 0.99
-    for name, host in hosts(tmp_path).items():
+    export.write_controller(folder, export.controller_bytes(settings, weights))
+    return export.exported_policy(folder)
+
+
+def assert_hosts_fly(folder: Path, recorded: dict, share: float) -> None:
+    """NumPy and C, from `folder`, fly the recorded commands: every step within 1e-3 m/s, `share` within 1e-4."""
+    for name, host in hosts(folder).items():
         gaps = command_gaps(replay(host, recorded), recorded, 1e-4)
         assert gaps["max"] < 1e-3 and gaps["within"] > share, (name, gaps)
 

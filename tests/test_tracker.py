@@ -32,6 +32,25 @@ def test_the_tracker_flies_under_the_actor_and_the_buffer_stores_the_actors_acti
                                [1.0 + 1.5 * 0.4, -2.0 - 1.5 * 0.3], rtol=1e-6)
 
 
+def test_the_centring_terms_speed_is_bounded_and_the_buffer_still_stores_the_actors_action():
+    """With centring_limit the proportional term keeps its direction and is at most that fast; the feedforward
+    and the actor's command are added as before."""
+    policy = HybridStrategy(EnvParams(action_dims=3), centring_gain=1.5, centring_limit=3.0, feedforward=True,
+                            vertical_priority=False)
+    belief = policy.perceive_first(jnp.zeros(12))
+    # 5 m off at (4, -3): the term would be (6, -4.5), 7.5 m/s; bounded, (2.4, -1.8).
+    mean = jnp.zeros(12).at[2].set(3.0).at[6:8].set(jnp.array([4.0, -3.0])).at[9:11].set(jnp.array([2.0, 1.0]))
+    belief = belief.replace(mean=mean)
+    command = policy.command(jnp.array([0.1, -0.2]), belief, jnp.int32(0))
+    np.testing.assert_allclose(command[:2], [1.0 + 2.0 + 2.4, -2.0 + 1.0 - 1.8], rtol=1e-6)
+    np.testing.assert_allclose(policy.executed_action(command, belief), [0.1, -0.2], atol=1e-6)
+    near = belief.replace(mean=mean.at[6:8].set(jnp.array([0.4, -0.3])))  # 0.75 m/s: inside the bound, as before
+    np.testing.assert_allclose(policy.command(jnp.zeros(2), near, jnp.int32(0))[:2], [2.0 + 0.6, 1.0 - 0.45],
+                               rtol=1e-6)
+    with pytest.raises(ValueError, match="centring_limit must be >= 0"):
+        HybridStrategy(EnvParams(action_dims=3), centring_limit=-1.0)
+
+
 def test_the_tracker_alone_lands_on_the_point_mass():
     """No actor: the feedforward and the proportional pull alone land on every trajectory (measured: 100 % of
     these episodes; with the gain at 0, following the platform's velocity alone, 12.5 %)."""
@@ -66,6 +85,8 @@ def test_the_action_penalty_pulls_the_actor_toward_the_tracker():
     assert trained(0.1) < 0.5 * before
 
 
-def test_a_negative_action_penalty_is_one_line():
+def test_a_negative_action_penalty_or_centring_limit_is_one_line():
     with pytest.raises(ValueError, match="action_penalty must be >= 0"):
         DDPGConfig(action_penalty=-0.1).validate()
+    with pytest.raises(ValueError, match="centring_limit must be >= 0"):
+        DDPGConfig(centring_limit=-1.0).validate()

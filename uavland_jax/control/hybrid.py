@@ -11,7 +11,9 @@ The vertical can also come from elsewhere, for the paper's comparisons (`VERTICA
 - "actor": the actor's third output (the paper's future work: vz in the action space),
 - "camera": Table 2 for a downward camera whose view narrows as the UAV descends
   (`landing_rules.camera_vz`): it descends only while the platform is seen and centred, searches
-  by climbing when it is lost, and flies the last metre on the estimate.
+  by climbing when it is lost, and flies the last metre on the estimate;
+- "hold": Table 2 for sensors that read alike at any height (`landing_rules.holding_vz`): the
+  altitude held where Table 2 climbs, the descent over the pad to the ground, none beside it.
 
 The actor's input is made here too, so training and evaluation feed it the same numbers.
 """
@@ -29,13 +31,13 @@ from flax import struct
 from uavland_jax.control.base import Controller
 from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step, push_estimate
 from uavland_jax.env.dynamics import lag_gain
-from uavland_jax.env.landing_rules import COMMIT_GAIN, camera_commit, camera_vz, climb_back_vz, landing_vz
+from uavland_jax.env.landing_rules import COMMIT_GAIN, camera_commit, camera_vz, climb_back_vz, holding_vz, landing_vz
 from uavland_jax.env.params import TRACKING, EnvParams
 from uavland_jax.env.sensors import OBS_SIZE
 from uavland_jax.env.uav_landing import UAVLanding, observed_height_dist
 
 FILTERS = ("kalman", "none")
-VERTICALS = ("rules", "fixed", "actor", "camera")
+VERTICALS = ("rules", "fixed", "actor", "camera", "hold")
 FIXED_DESCENT = 1.0  # m/s, the "fixed" vertical's descent while aligned (within land_dist)
 # The camera's strategy for an actor trained without one (docs/sensing.md): Table 2's camera form and a centring
 # gain of 4/s under the actor (measured over 0, 2, 4, 6 and 8: an actor trained on Eq. 3 trails the platform by
@@ -80,6 +82,9 @@ class HybridStrategy:
     # loop under the actor (0: off). An actor trained on Eq. 3, paid alike anywhere within land_dist,
     # trails the platform by up to that, which a camera's view, narrowing near the ground, does not forgive.
     centring_gain: float = 0.0
+    # m/s: the centring term's speed bounded by this (0: unbounded). A vehicle pulled faster than it can turn
+    # (its turn radius speed^2 / acceleration bound) circles round a platform on a circle tighter than that.
+    centring_limit: float = 0.0
     # The horizontal command also gains the estimated platform velocity: with centring_gain, a feedforward-
     # plus-proportional tracker flies under the actor, which learns its residual (a slow vehicle's lag).
     feedforward: bool = False
@@ -96,6 +101,8 @@ class HybridStrategy:
             raise ValueError(f"vertical must be one of {VERTICALS}, got {self.vertical!r}")
         if self.centring_gain < 0:
             raise ValueError(f"centring_gain must be >= 0, got {self.centring_gain}")
+        if self.centring_limit < 0:
+            raise ValueError(f"centring_limit must be >= 0, got {self.centring_limit}")
 
     @property
     def action_size(self) -> int:
@@ -168,6 +175,8 @@ class HybridStrategy:
             vz = camera_vz(height, dist, unseen, p)
         elif self.vertical == "actor":
             vz = actor_to_vz(action[2], p)
+        elif self.vertical == "hold":
+            vz = holding_vz(height, dist, p)
         elif self.vertical == "fixed":  # climbs back when lost, as Table 2 does
             held = jnp.where(dist > p.lost_dist, climb_back_vz(height, p), 0.0)
             vz = jnp.where(dist < p.land_dist, -FIXED_DESCENT, held)
@@ -188,8 +197,10 @@ class HybridStrategy:
 
     def tracker(self, mean) -> jax.Array:
         """The horizontal command (m/s) flown under the actor's, from the estimate's mean: centring_gain
-        times the offset to the platform, plus its velocity with feedforward."""
+        times the offset to the platform (its speed at most centring_limit), plus its velocity with feedforward."""
         vxy = self.centring_gain * (mean[6:8] - mean[0:2])
+        if self.centring_limit:
+            vxy = vxy * jnp.minimum(1.0, self.centring_limit / jnp.maximum(jnp.sqrt(jnp.sum(vxy**2)), 1e-9))
         return vxy + mean[9:11] if self.feedforward else vxy
 
     def _leave_room_for_vz(self, vxy, vz, velocity):

@@ -14,13 +14,12 @@ from string import Template
 import numpy as np
 
 from uavland_jax.control.base import HostController
-from uavland_jax.deploy.numpy_controller import PER_RANGE, NumpyController
+from uavland_jax.deploy.numpy_controller import PER_RANGE, VERTICALS, NumpyController
 from uavland_jax.files import write_atomically
 
 TEMPLATES = Path(__file__).parent / "templates"
 HEADER, SOURCE = "uavland.h", "uavland.c"
 CFLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror")
-VERTICALS = ("rules", "fixed", "actor", "camera")  # VERTICAL's values in uavland.c
 # Batch entry points for Python (compiled beside uavland.c, not part of the export).
 _BATCH = """#include "uavland.h"
 int uavland_state_bytes(void) { return (int)sizeof(uavland_state); }
@@ -89,7 +88,8 @@ def c_files(controller: NumpyController) -> dict[str, str]:
         per_source=int(c.per_source), relative=int(c.relative), min_range=c_float(c.min_range),
         floor_var=c_float(c.floor_var), inflation=c_float(k["noise_inflation"]),
         prior_count=c_float(c.prior_count), prior_sum=", ".join(map(c_float, np.atleast_1d(c.prior_sum))),
-        centring_gain=c_float(c.centring_gain), feedforward=int(c.feedforward), centred=c_float(c.centred),
+        centring_gain=c_float(c.centring_gain), centring_limit=c_float(c.centring_limit),
+        feedforward=int(c.feedforward), centred=c_float(c.centred),
         seen_steps=c.seen_steps,
         ceiling=c_float(c.ceiling), commit_height=c_float(c.commit_height), commit_speed=c_float(c.commit_speed),
         commit_seen_steps=c.commit_seen_steps, commit_gain=c_float(c.commit_gain),

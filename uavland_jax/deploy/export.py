@@ -77,7 +77,8 @@ def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, 
         "source": dict(source, package_version=uavland_jax.__version__),
         "policy": dict(filter=hybrid.filter, vertical=hybrid.vertical, vertical_priority=hybrid.vertical_priority,
                        command_history=hybrid.command_history, command_smoothing=hybrid.command_smoothing,
-                       centring_gain=hybrid.centring_gain, feedforward=hybrid.feedforward),
+                       centring_gain=hybrid.centring_gain, centring_limit=hybrid.centring_limit,
+                       feedforward=hybrid.feedforward),
         "env": {name: _plain(getattr(p, name)) for name in ENV_FIELDS},
         "kalman": exported_kalman(hybrid.kalman),
         # float32 values as the JAX code computes them, so that NumPy and C use the same bits.
@@ -104,7 +105,8 @@ def current_settings(files: dict[str, str | bytes], accelerometer: bool = False,
         raise ExportError("--camera flies Table 2's camera form: this policy's actor flies its vertical")
     kalman = KalmanConfig(**settings["kalman"])
     kalman = with_accelerometer(kalman) if accelerometer else kalman
-    policy = dict(dict(centring_gain=0.0, feedforward=False), **settings["policy"])  # fields an older file lacks
+    policy = dict(dict(centring_gain=0.0, centring_limit=0.0, feedforward=False),
+                  **settings["policy"])  # fields an older file lacks
     if camera:
         kalman, policy = camera_strategy(kalman), dict(policy, **CAMERA_STRATEGY)
     constants = dict(settings["constants"], camera=CAMERA_CONSTANTS)

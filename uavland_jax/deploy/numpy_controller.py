@@ -37,13 +37,15 @@ from typing import NamedTuple
 import numpy as np
 
 FORMAT = "uavland_jax controller"
-FORMAT_VERSION = 6  # 2: a known deck height is held exactly; 3: command history and smoothing, the
+FORMAT_VERSION = 7  # 2: a known deck height is held exactly; 3: command history and smoothing, the
 # deck's noise channels, the disturbance estimate (a version-2 file has none of them, and reads as before);
 # 4: the accelerometer (15 readings; a version-3 file has none, and reads as before); 5: the camera's
 # strategy (holds judged per source, the relative filter, the camera's vertical, the centring gain; a
 # version-4 file has none of them, and reads as before); 6: the tracker's feedforward under the actor (a
-# version-5 file has none, and reads as before)
-READABLE_VERSIONS = (2, 3, 4, 5, 6)
+# version-5 file has none, and reads as before); 7: the "hold" vertical and the centring term's limit (a
+# version-6 file has neither, and reads as before)
+READABLE_VERSIONS = (2, 3, 4, 5, 6, 7)
+VERTICALS = ("rules", "fixed", "actor", "camera", "hold")  # control/hybrid.py's
 SETTINGS_FILE, WEIGHTS_FILE, DIGEST_FILE = "controller.json", "controller.npz", "digest.json"
 LANDING, TRACKING = 0, 1  # the task, as the env's TASKS index it
 F = np.float32
@@ -217,9 +219,11 @@ class NumpyController:
         self.settings, self.layers = settings, layers
         env, k, c = settings["env"], settings["kalman"], settings["constants"]
         # A version-2 file has no history, smoothing, deck channels or disturbance estimate; one before
-        # version 5 no camera's strategy; one before version 6 no feedforward.
-        self.policy = dict(dict(command_history=0, command_smoothing=0.0, centring_gain=0.0, feedforward=False),
-                           **settings["policy"])
+        # version 5 no camera's strategy; one before version 6 no feedforward; one before version 7 no limit.
+        self.policy = dict(dict(command_history=0, command_smoothing=0.0, centring_gain=0.0, centring_limit=0.0,
+                                feedforward=False), **settings["policy"])
+        if self.policy["vertical"] not in VERTICALS:
+            raise ValueError(f"the vertical {self.policy['vertical']!r} is none of {', '.join(VERTICALS)}")
         k = dict(dict(noise_from="model", disturbance_std=None, accelerometer=False, hold_per_source=False,
                       relative=False), **k)
         self.dt, self.accel_max, self.vxy_max = F(env["dt"]), F(env["accel_max"]), F(env["uav_vxy_max"])
@@ -248,6 +252,7 @@ class NumpyController:
         positions, velocities = SOURCE_CHANNELS if self.relative else NOISE_CHANNELS[k["noise_from"]]
         self.w_pos, self.w_vel = positions * noisy, velocities * noisy
         self.centring_gain, self.feedforward = F(self.policy["centring_gain"]), bool(self.policy["feedforward"])
+        self.centring_limit = F(self.policy["centring_limit"])
         # The camera's vertical and filter (landing_rules.py, kalman.py); a file before version 5 has neither.
         camera = c.get("camera", dict.fromkeys(CAMERA_CONSTANTS, 0.0))
         self.centred, self.seen_steps = F(camera["centred"]), int(camera["seen_steps"])
@@ -486,6 +491,12 @@ class NumpyController:
         vz = np.where(dist > self.lost_dist, self._climb_back(height), -vz)
         return np.clip(vz, self.vz_low, self.vz_high)
 
+    def _holding_vz(self, height, dist):
+        """Table 2 holding where it climbs, on down over the pad below land_height (landing_rules.holding_vz)."""
+        vz = np.minimum(self._landing_vz(height, dist), F(0))
+        over = dist < self.land_dist
+        return np.where(height <= self.land_height, np.where(over, F(-0.5) * height, F(0)), vz)
+
     def _commits(self, height, dist, unseen):
         """The camera's vertical commits to the final descent (landing_rules.camera_commit)."""
         return (height < self.commit_height) & (dist < self.land_dist) & (unseen <= self.commit_seen_steps)
@@ -509,6 +520,8 @@ class NumpyController:
         elif vertical == "actor":  # piecewise linear onto the vz limits, 0 hovering
             a = action[:, 2]
             vz = a * np.where(a > 0, self.vz_high, -self.vz_low)
+        elif vertical == "hold":
+            vz = self._holding_vz(height, dist)
         elif vertical == "fixed":
             held = np.where(dist > self.lost_dist, self._climb_back(height), F(0))
             vz = np.where(dist < self.land_dist, -self.fixed_descent, held)
@@ -517,6 +530,9 @@ class NumpyController:
         vz = np.where(task == TRACKING, F(0), vz).astype(F)
         offset = mean[:, 6:8] - mean[:, 0:2]
         tracker = self.centring_gain * offset  # the tracker under the actor (hybrid.py's HybridStrategy.tracker)
+        if self.centring_limit:
+            speed = np.sqrt(np.sum(tracker**2, -1))
+            tracker = tracker * np.minimum(F(1), self.centring_limit / np.maximum(speed, F(1e-9)))[:, None]
         vxy = action[:, :2] * self.vxy_max + (tracker + mean[:, 9:11] if self.feedforward else tracker)
         if vertical == "camera":  # the committed descent flies the estimate
             commits = self._commits(height, dist, state.unseen) & (task != TRACKING)

@@ -34,6 +34,17 @@ def landing_vz(height, dist, params: EnvParams):
     return jnp.clip(vz, low, high)
 
 
+def holding_vz(height, dist, params: EnvParams):
+    """Table 2 (our frame, m/s) for sensors that read alike at any height (the paper's): the altitude held
+    where Table 2 climbs (beyond 4 m, and §4.1's climb back when lost), which widens a camera's view and
+    here only costs the descent's time; and at or below land_height the descent goes on over the pad and
+    waits beside it, where Table 2 hovers over the pad at the threshold (the estimate's few millimetres
+    decide the landing) and descends beside it into the ground."""
+    vz = jnp.minimum(landing_vz(height, dist, params), 0.0)
+    over = dist < params.land_dist
+    return jnp.where(height <= params.land_height, jnp.where(over, -0.5 * height, 0.0), vz)
+
+
 # The "camera" vertical's design (a controller is never told the camera's field of view): it descends
 # while the platform lies within CENTRED times the height (a 44-degree cone, inside a 60-degree camera's
 # 0.58) and was seen within SEEN_STEPS; unseen longer, it climbs at its climb limit up to CEILING times

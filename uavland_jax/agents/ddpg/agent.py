@@ -58,11 +58,15 @@ class DDPGConfig(RewardSettings):
     terminal: Literal[TERMINALS] = "crash"
     """episode ends that stop bootstrapping: none, crash or both (docs/modelling.md)"""
     vertical: Literal[VERTICALS] = "rules"
-    """who flies vz: Table 2 (rules), a fixed descent when aligned (fixed), the actor, or Table 2 for a downward
-    camera (camera: descends while the platform is seen and centred, climbs to search, commits the last 1.6 m)"""
+    """who flies vz: Table 2 (rules), a fixed descent when aligned (fixed), the actor, Table 2 for a downward
+    camera (camera: descends while the platform is seen and centred, climbs to search, commits the last 1.6 m),
+    or Table 2 holding where it climbs, on down over the pad at the landing height and waiting beside it (hold)"""
     centring_gain: float = 0.0
     """1/s: the horizontal command gains this times the estimated offset to the platform (a proportional loop under
     the actor; 0: off)"""
+    centring_limit: float = 0.0
+    """m/s: the centring term's speed is bounded by this (0: unbounded): a vehicle pulled faster than it can turn
+    circles round a platform on a tight circle"""
     feedforward: bool = False
     """the horizontal command also gains the estimated platform velocity: with a centring gain, a tracker flies
     under the actor, which learns its residual"""
@@ -102,6 +106,7 @@ class DDPGConfig(RewardSettings):
         require(not self.guide or self.vertical == "actor", "guide is a curriculum for the actor's vz: it needs"
                 " vertical 'actor'")
         require(self.centring_gain >= 0, f"centring_gain must be >= 0, got {self.centring_gain}")
+        require(self.centring_limit >= 0, f"centring_limit must be >= 0, got {self.centring_limit}")
         require(self.action_penalty >= 0, f"action_penalty must be >= 0, got {self.action_penalty}")
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
         require(self.smoothness >= 0 and (self.smoothness == 0 or self.command_history >= 1),
@@ -139,7 +144,7 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
     policy = HybridStrategy(env_params, filter=c.filter, kalman=kalman, vertical_priority=c.vertical_priority,
                           vertical=c.vertical, command_history=c.command_history,
                           command_smoothing=c.command_smoothing, centring_gain=c.centring_gain,
-                          feedforward=c.feedforward)
+                          centring_limit=c.centring_limit, feedforward=c.feedforward)
     actor, critic = Actor(hidden=c.hidden, action_size=policy.action_size), Critic(hidden=c.hidden)
     actor_opt, critic_opt = optax.adam(c.actor_lr), optax.adam(c.critic_lr)
     critic_size = critic_input_size(policy, c.asymmetric)

@@ -9,10 +9,11 @@
 
 /* The policy. */
 static const int FILTER_KALMAN = $filter_kalman; /* 1: the Kalman estimate; 0: the raw readings */
-static const int VERTICAL = $vertical_index; /* 0: Table 2; 1: fixed descent when aligned; 2: the actor's; 3: the camera's */
+static const int VERTICAL = $vertical_index; /* 0: Table 2; 1: fixed descent when aligned; 2: the actor's; 3: the camera's; 4: Table 2 holding */
 static const int VERTICAL_PRIORITY = $vertical_priority;
 static const float SMOOTHING_GAIN = $smoothing_gain; /* the horizontal command's low-pass: 1 is none */
 static const float CENTRING_GAIN = $centring_gain; /* 1/s, times the estimated offset, added to the actor's */
+static const float CENTRING_LIMIT = $centring_limit; /* m/s, the bound on that term's speed (0: none) */
 static const int FEEDFORWARD = $feedforward; /* the estimated platform velocity added too */
 /* Table 2's camera form: descend while the platform is seen (within SEEN_STEPS) and centred (the offset
  * below CENTRED times the height), climb to search up to CEILING (m); below COMMIT_HEIGHT (m), near and
@@ -372,6 +373,14 @@ static float landing_vz(float height, float dist) {
     return clipf(vz, LOW[2], HIGH[2]);
 }
 
+/* Table 2 holding its altitude where it climbs; at or below the landing height, on down over the pad and
+ * waiting beside it. */
+static float holding_vz(float height, float dist) {
+    float vz = minf(landing_vz(height, dist), 0.0f);
+    if (height <= LAND_HEIGHT) vz = dist < LAND_DIST ? -0.5f * height : 0.0f;
+    return vz;
+}
+
 /* The camera's vertical commits to the final descent: low, near and seen lately. */
 static int commits(float height, float dist, int unseen) {
     return height < COMMIT_HEIGHT && dist < LAND_DIST && unseen <= COMMIT_SEEN_STEPS;
@@ -406,7 +415,9 @@ void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], f
 
     float height = m[2] - m[8], dx = m[0] - m[6], dy = m[1] - m[7];
     float dist = sqrtf(dx * dx + dy * dy), vz;
-    if (VERTICAL == 3) {
+    if (VERTICAL == 4) {
+        vz = holding_vz(height, dist);
+    } else if (VERTICAL == 3) {
         vz = camera_vz(height, dist, s->unseen);
     } else if (VERTICAL == 2) { /* piecewise linear onto the vz limits, 0 hovering */
         vz = action[2] * (action[2] > 0.0f ? HIGH[2] : -LOW[2]);
@@ -417,6 +428,11 @@ void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], f
     }
     if (s->task == UAVLAND_TRACKING) vz = 0.0f;
     float tx = CENTRING_GAIN * (m[6] - m[0]), ty = CENTRING_GAIN * (m[7] - m[1]); /* the tracker under the actor */
+    if (CENTRING_LIMIT != 0.0f) {
+        float shrink = minf(1.0f, CENTRING_LIMIT / maxf(sqrtf(tx * tx + ty * ty), 1e-9f));
+        tx = tx * shrink;
+        ty = ty * shrink;
+    }
     if (FEEDFORWARD) { tx = tx + m[9]; ty = ty + m[10]; }
     float vx = action[0] * HIGH[0] + tx, vy = action[1] * HIGH[1] + ty;
     if (VERTICAL == 3 && commits(height, dist, s->unseen) && s->task != UAVLAND_TRACKING) { /* fly the estimate */
