@@ -12,6 +12,7 @@ from uavland_jax.deploy import numpy_controller
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained" / "ddpg"
+VEHICLES_PRETRAINED = PRETRAINED.parent / "ddpg-vehicles"  # the vehicle mix run's (docs/vehicles.md)
 
 
 def synthetic_readings(n=16, steps=60, seed=0, accelerometer=False, camera=False) -> dict:

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from exports import PRETRAINED, replay_jax, synthetic_readings
+from exports import PRETRAINED, VEHICLES_PRETRAINED, replay_jax, synthetic_readings
 
 from uavland_jax.agents.ddpg.networks import Actor
 from uavland_jax.control.hybrid import HybridStrategy
@@ -21,6 +21,7 @@ from uavland_jax.deploy.parity import command_gaps, record_jax, replay
 from uavland_jax.env import EnvParams
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary
 from uavland_jax.evaluation.suite import EvalSpec, run_split
+from uavland_jax.evaluation.vehicles import vehicle_evaluator
 
 pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
 
@@ -31,12 +32,13 @@ def hosts(path: Path) -> dict:
     return {runtime: export.host_controller(path, runtime) for runtime in export.RUNTIMES}
 
 
-def test_the_shipped_policy_loads_and_its_c_files_are_the_exporters():
-    controller = numpy_controller.load(PRETRAINED)
+@pytest.mark.parametrize("shipped", [PRETRAINED, VEHICLES_PRETRAINED], ids=lambda path: path.name)
+def test_the_shipped_policy_loads_and_its_c_files_are_the_exporters(shipped):
+    controller = numpy_controller.load(shipped)
     assert controller.settings["format_version"] == numpy_controller.FORMAT_VERSION
     for name, text in c_source.c_files(controller).items():
-        assert (PRETRAINED / name).read_text() == text, f"pretrained/ddpg/{name} is stale: run export.py again"
-    assert (PRETRAINED / "MODEL_CARD.md").is_file()
+        assert (shipped / name).read_text() == text, f"pretrained/{shipped.name}/{name} is stale: run export.py again"
+    assert (shipped / "MODEL_CARD.md").is_file()
 
 
 @pytest.mark.slow
@@ -189,6 +191,18 @@ def test_the_shipped_policy_lands_on_any_machine_what_its_tables_say():
     # Rates of 1000 episodes are whole tenths of a percent: rounding only drops the float's last bit.
     rates = tuple(round(summary[k], 1) for k in ("success_rate", "crash_rate", "timeout_rate"))
     assert rates == (98.6, 0.9, 0.5), summary
+
+
+@pytest.mark.slow
+def test_the_shipped_vehicle_policy_lands_the_attitude_plant_as_its_model_card_says():
+    """pretrained/ddpg-vehicles's weakest cell on our attitude plant with a one-step delay (1000 episodes,
+    circular, sigma 2, window on) reads what its model card measured on an Intel Xeon."""
+    evaluator = vehicle_evaluator("attitude, 1-step delay", {"policy": export.exported_policy(VEHICLES_PRETRAINED)
+                                                             .controller}, EnvParams(), 1000)
+    metrics, _ = evaluator.run("policy", Condition("landing", 2.0, WINDOW))
+    summary = landing_summary(evaluator.per_trajectory(metrics)["circular"])
+    rates = tuple(round(summary[k], 1) for k in ("success_rate", "crash_rate", "timeout_rate"))
+    assert rates == (92.2, 0.3, 7.5), summary
 
 
 def test_the_cameras_strategy_is_exported_whole():
