@@ -11,7 +11,8 @@ change of the horizontal command (on the scaled task in the paper's units, as it
 A row per policy (a run's agents as policy:agent), vehicle, sigma and window: landing success,
 lowest-highest over the paper's four trajectories, the worst trajectory's crash and timeout
 shares, and the command change (m/s a step, over 50 episodes a trajectory). The same episodes fly
-on every vehicle (docs/vehicles.md).
+on every vehicle (docs/vehicles.md). `--beyond` flies vehicles outside the vehicle mix runs' training
+instead (BEYOND).
 """
 
 from __future__ import annotations
@@ -40,6 +41,13 @@ sys.path.insert(0, str(Path(__file__).parent))
 from env_throughput import machine  # noqa: E402
 
 SIGMAS, WINDOWS, TRACED = (0.0, 2.0), (50, 0), 50  # TRACED episodes a trajectory give the command change
+# --beyond: vehicles outside the vehicle mix runs' training (delays of 0-2 steps, the nominal attitude plant, the
+# nominal X500): label -> EnvParams fields
+BEYOND = {"attitude, 3-step delay": dict(plant="attitude", command_delay=3),
+          "attitude, tilt twice as slow (0.3 s), 1-step delay": dict(plant="attitude", command_delay=1,
+                                                                      attitude_tau=0.3),
+          "attitude, tilt bound 20 degrees, 1-step delay": dict(plant="attitude", command_delay=1, tilt_max_deg=20.0),
+          "hb_x500, +-20 % (mass, thrust, attitude rate, drag)": dict(plant="hb_x500", vehicle_spread=0.2)}
 
 
 def policies(paths, vertical: str | None = None) -> dict:
@@ -77,6 +85,9 @@ def main() -> int:
     parser.add_argument("--vertical", choices=VERTICALS, default=None,
                         help="fly every policy and the tracker with this vertical (default: each its own; the "
                              "tracker Table 2's)")
+    parser.add_argument("--beyond", action="store_true",
+                        help="instead, vehicles outside the vehicle mix runs' training (BEYOND: a 3-step delay, a "
+                             "slower or weaker attitude plant, the X500 randomised)")
     parser.add_argument("--ground-effect", action="store_true", help="crazyflow's drones with the ground effect")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/vehicle_robust.json"))
     args = parser.parse_args()
@@ -90,17 +101,23 @@ def main() -> int:
     controllers.update({f"tracker {gain:g}/s": (lambda env, gain=gain: tracker_controller(env, gain=gain, limit=limit,
                                                                                          vertical=vertical))
                         for gain in args.tracker})
-    chosen = ["point mass", "attitude, 1-step delay"]
-    if vehicles.available():
-        chosen += ["hb_x500", *SCALED]
-    else:
-        print("note: crazyflow is not installed: hb_x500 and the Crazyflie left out", file=sys.stderr)
+    chosen = ["point mass", "attitude, 1-step delay"] + (["hb_x500", *SCALED] if vehicles.available() else [])
+    if args.beyond:
+        chosen = [label for label, fields in BEYOND.items() if fields["plant"] not in vehicles.DRONES
+                  or vehicles.available()]
+    if not vehicles.available():
+        print("note: crazyflow is not installed: its drones left out", file=sys.stderr)
     started, rows = time.perf_counter(), []
     print("| policy | vehicle | sigma | window | landing (%) | worst: crash / timeout (%) | command change (m/s) |")
     print("|---|---|---:|---|---:|---:|---:|")
     for label in chosen:
-        episodes = args.drone_episodes if VEHICLES[label]["plant"] in vehicles.DRONES else args.episodes
-        evaluator = vehicle_evaluator(label, controllers, EnvParams(), episodes, ground_effect=args.ground_effect)
+        fields = BEYOND[label] if args.beyond else VEHICLES[label]
+        episodes = args.drone_episodes if fields["plant"] in vehicles.DRONES else args.episodes
+        if args.beyond:
+            ground = {"ground_effect": True} if args.ground_effect and fields["plant"] in vehicles.DRONES else {}
+            evaluator = Evaluator(controllers, episodes, env_params=EnvParams(**fields, **ground))
+        else:
+            evaluator = vehicle_evaluator(label, controllers, EnvParams(), episodes, ground_effect=args.ground_effect)
         for name in evaluator.controllers:
             for sigma in SIGMAS:
                 for window in WINDOWS:
@@ -119,7 +136,7 @@ def main() -> int:
     print(f"{seconds:.0f} s on {machine()['cpu']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     summary = dict(machine=machine(), seconds=seconds, ground_effect=args.ground_effect, vertical=args.vertical,
-                   tracker_limit=args.tracker_limit,
+                   tracker_limit=args.tracker_limit, beyond=args.beyond,
                    rows=rows)
     args.out.write_text(json.dumps(summary, indent=1) + "\n")
     return 0
