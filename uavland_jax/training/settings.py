@@ -122,6 +122,8 @@ class FilterSettings:
     """the filter knows the UAV starts at rest at 5 m and the platform's top is at z = 0"""
     noise_inflation: float = KalmanConfig.noise_inflation
     """the filter's measurement sigma is this times its online estimate of the sensor's sigma"""
+    platform_accel_std: float = KalmanConfig.platform_accel_std
+    """m/s^2: how hard the filter's model lets the platform change its horizontal velocity (its process noise)"""
     hold_per_source: bool = False
     """the filter judges the UAV's and the platform's readings held apart (a camera that loses the platform while
     GPS keeps coming: --camera-fov-deg)"""
@@ -140,6 +142,7 @@ class FilterSettings:
 
     def config(self) -> KalmanConfig:
         kalman = KalmanConfig(noise_inflation=self.noise_inflation, disturbance_std=self.disturbance_std,
+                              platform_accel_std=self.platform_accel_std,
                               hold_per_source=self.hold_per_source, noise_from=self.noise_from,
                               accelerometer=self.accelerometer, accel_noise_std=self.accel_noise_std,
                               relative=self.relative)
@@ -147,6 +150,8 @@ class FilterSettings:
 
     def validate(self) -> None:
         require(self.noise_inflation > 0, f"--noise-inflation must be positive, got {self.noise_inflation}")
+        require(0 < self.platform_accel_std < float("inf"),
+                f"--platform-accel-std must be positive, got {self.platform_accel_std}")
         require(self.disturbance_std is None or 0 < self.disturbance_std < float("inf"),
                 f"--disturbance-std must be positive, got {self.disturbance_std}")
         require(not self.accelerometer or self.disturbance_std is not None,
