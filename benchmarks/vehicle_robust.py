@@ -33,7 +33,7 @@ from uavland_jax.deploy.numpy_controller import SETTINGS_FILE, FormatError
 from uavland_jax.env import EnvParams, vehicles
 from uavland_jax.evaluation.metrics import alive_mask
 from uavland_jax.evaluation.protocols import Condition, Evaluator, landing_summary
-from uavland_jax.evaluation.vehicles import SCALED, VEHICLES, vehicle_evaluator
+from uavland_jax.evaluation.vehicles import SCALED, VEHICLES, flying, vehicle_evaluator
 from uavland_jax.training.checkpoint import CheckpointError
 from uavland_jax.training.load import load_agents
 
@@ -114,8 +114,7 @@ def main() -> int:
         fields = BEYOND[label] if args.beyond else VEHICLES[label]
         episodes = args.drone_episodes if fields["plant"] in vehicles.DRONES else args.episodes
         if args.beyond:
-            ground = {"ground_effect": True} if args.ground_effect and fields["plant"] in vehicles.DRONES else {}
-            evaluator = Evaluator(controllers, episodes, env_params=EnvParams(**fields, **ground))
+            evaluator = Evaluator(controllers, episodes, env_params=flying(fields, EnvParams(), args.ground_effect))
         else:
             evaluator = vehicle_evaluator(label, controllers, EnvParams(), episodes, ground_effect=args.ground_effect)
         for name in evaluator.controllers:

@@ -15,7 +15,7 @@ import pytest
 from exports import PRETRAINED, VEHICLES_PRETRAINED, replay_jax, synthetic_readings
 
 from uavland_jax.agents.ddpg.networks import Actor
-from uavland_jax.control.hybrid import HybridStrategy
+from uavland_jax.control.hybrid import VERTICALS, HybridStrategy
 from uavland_jax.deploy import c_source, export, numpy_controller, onnx_actor
 from uavland_jax.deploy.parity import command_gaps, record_jax, replay
 from uavland_jax.env import EnvParams
@@ -106,6 +106,11 @@ def test_every_perception_and_vertical_agree_in_numpy_c_and_jax(tmp_path, filter
     # The centring gain multiplies the estimate's float32 rounding (the noise sums' order differs) by 4:
     # 98 % of the camera's steps within 1e-4 m/s, the largest gap 1.4e-4 (NumPy's and C's commands the same).
     assert_hosts_fly(tmp_path, recorded, 0.95 if extras.get("policy", {}).get("centring_gain") else 0.99)
+
+
+def test_the_numpy_reference_knows_every_vertical_the_strategy_flies():
+    """numpy_controller.py (no JAX) keeps its own copy of hybrid.VERTICALS, in the C's index order."""
+    assert numpy_controller.VERTICALS == VERTICALS
 
 
 def test_the_holding_vertical_is_exported_whole(tmp_path):

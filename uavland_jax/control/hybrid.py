@@ -30,7 +30,7 @@ from flax import struct
 
 from uavland_jax.control.base import Controller
 from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step, push_estimate
-from uavland_jax.env.dynamics import lag_gain
+from uavland_jax.env.dynamics import lag_gain, norm_bounded
 from uavland_jax.env.landing_rules import COMMIT_GAIN, camera_commit, camera_vz, climb_back_vz, holding_vz, landing_vz
 from uavland_jax.env.params import TRACKING, EnvParams
 from uavland_jax.env.sensors import OBS_SIZE
@@ -200,7 +200,7 @@ class HybridStrategy:
         times the offset to the platform (its speed at most centring_limit), plus its velocity with feedforward."""
         vxy = self.centring_gain * (mean[6:8] - mean[0:2])
         if self.centring_limit:
-            vxy = vxy * jnp.minimum(1.0, self.centring_limit / jnp.maximum(jnp.sqrt(jnp.sum(vxy**2)), 1e-9))
+            vxy = norm_bounded(vxy, self.centring_limit)
         return vxy + mean[9:11] if self.feedforward else vxy
 
     def _leave_room_for_vz(self, vxy, vz, velocity):
@@ -211,9 +211,7 @@ class HybridStrategy:
         gain = lag_gain(p)
         accel_z = gain * (vz - velocity[2])
         room = jnp.sqrt(jnp.maximum(p.accel_max**2 - accel_z**2, 0.0))
-        accel_xy = gain * (vxy - velocity[:2])
-        norm = jnp.sqrt(jnp.sum(accel_xy**2))
-        accel_xy = accel_xy * jnp.minimum(1.0, room / jnp.maximum(norm, 1e-9))
+        accel_xy = norm_bounded(gain * (vxy - velocity[:2]), room)
         return velocity[:2] + accel_xy / gain
 
     def executed_action(self, command, belief) -> jax.Array:

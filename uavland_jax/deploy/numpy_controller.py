@@ -212,6 +212,12 @@ def load(path) -> "NumpyController":
         raise unfit(path, error) from None
 
 
+def norm_bounded(v, bound):
+    """Each row of `v` (n, k) scaled so that its norm is at most `bound` (scalar or (n,)), its direction kept."""
+    norm = np.sqrt(np.sum(v**2, -1))
+    return v * np.minimum(F(1), bound / np.maximum(norm, F(1e-9)))[..., None]
+
+
 class NumpyController:
     """The exported controller (see the module docstring)."""
 
@@ -348,9 +354,7 @@ class NumpyController:
 
     def _uav_step(self, pos, vel, command, push):
         command = np.clip(command, self.low, self.high)
-        accel = self.lag_gain * (command - vel)
-        norm = np.sqrt(np.sum(accel**2, -1, keepdims=True))
-        accel = accel * np.minimum(F(1), self.accel_max / np.maximum(norm, F(1e-9)))
+        accel = norm_bounded(self.lag_gain * (command - vel), self.accel_max)
         if push is not None:
             accel = accel + push
         vel = np.clip(vel + accel * self.dt, self.low, self.high)
@@ -531,8 +535,7 @@ class NumpyController:
         offset = mean[:, 6:8] - mean[:, 0:2]
         tracker = self.centring_gain * offset  # the tracker under the actor (hybrid.py's HybridStrategy.tracker)
         if self.centring_limit:
-            speed = np.sqrt(np.sum(tracker**2, -1))
-            tracker = tracker * np.minimum(F(1), self.centring_limit / np.maximum(speed, F(1e-9)))[:, None]
+            tracker = norm_bounded(tracker, self.centring_limit)
         vxy = action[:, :2] * self.vxy_max + (tracker + mean[:, 9:11] if self.feedforward else tracker)
         if vertical == "camera":  # the committed descent flies the estimate
             commits = self._commits(height, dist, state.unseen) & (task != TRACKING)
@@ -550,9 +553,7 @@ class NumpyController:
         gain = self.lag_gain
         accel_z = gain * (vz - velocity[:, 2])
         room = np.sqrt(np.maximum(self.accel_max2 - accel_z**2, F(0)))
-        accel_xy = gain * (vxy - velocity[:, :2])
-        norm = np.sqrt(np.sum(accel_xy**2, -1))
-        accel_xy = accel_xy * np.minimum(F(1), room / np.maximum(norm, F(1e-9)))[:, None]
+        accel_xy = norm_bounded(gain * (vxy - velocity[:, :2]), room)
         return velocity[:, :2] + accel_xy / gain
 
     def step(self, state: State, reading) -> tuple[State, np.ndarray]:

@@ -35,6 +35,12 @@ def lag_gain(params: EnvParams) -> float:
 GRAVITY = 9.81  # m/s^2
 
 
+def norm_bounded(v, bound):
+    """`v` scaled so that its norm is at most `bound`, its direction kept."""
+    norm = jnp.sqrt(jnp.sum(v**2))
+    return v * jnp.minimum(1.0, bound / jnp.maximum(norm, 1e-9))
+
+
 def uav_step(pos, vel, command, params: EnvParams, push=None):
     """One dt of the point-mass UAV: the velocity follows the (clipped) command through a
     first-order lag of time constant tau, exactly discretised, with the acceleration norm bounded
@@ -42,9 +48,7 @@ def uav_step(pos, vel, command, params: EnvParams, push=None):
     semi-implicit Euler for the position. The ground is z = 0."""
     low, high = velocity_limits(params)
     command = jnp.clip(command, low, high)
-    accel = lag_gain(params) * (command - vel)
-    norm = jnp.sqrt(jnp.sum(accel**2))
-    accel = accel * jnp.minimum(1.0, params.accel_max / jnp.maximum(norm, 1e-9))
+    accel = norm_bounded(lag_gain(params) * (command - vel), params.accel_max)
     return _integrate(pos, vel, accel if push is None else accel + push, low, high, params)
 
 

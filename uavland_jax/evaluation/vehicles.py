@@ -63,7 +63,11 @@ def vehicle_evaluator(label: str, controllers: dict, env_params: EnvParams, epis
 
 def vehicle_params(label: str, env_params: EnvParams, ground_effect: bool = False) -> EnvParams:
     """`env_params` flying VEHICLES[label] (at the paper's scale), a drone with the ground effect if asked."""
-    fields = VEHICLES[label]
+    return flying(VEHICLES[label], env_params, ground_effect)
+
+
+def flying(fields: dict, env_params: EnvParams, ground_effect: bool = False) -> EnvParams:
+    """`env_params` flying the vehicle of these EnvParams fields, a drone with the ground effect if asked."""
     fields = fields | ({"ground_effect": True} if ground_effect and fields["plant"] in DRONES else {})
     return env_params.replace(**fields)
 

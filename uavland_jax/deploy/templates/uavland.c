@@ -86,6 +86,8 @@ $fc2_bias};
 static float maxf(float a, float b) { return (a > b || a != a) ? a : b; }
 static float minf(float a, float b) { return (a < b || a != a) ? a : b; }
 static float clipf(float x, float lo, float hi) { return minf(maxf(x, lo), hi); }
+/* The factor that brings a vector of this norm within the bound, its direction kept. */
+static float shrink_to(float norm, float bound) { return minf(1.0f, bound / maxf(norm, 1e-9f)); }
 
 void uavland_actor(const float input[UAVLAND_ACTOR_INPUTS], float action[UAVLAND_ACTOR_OUTPUTS]) {
     float h[HIDDEN];
@@ -191,7 +193,7 @@ static void model_accel(const uavland_state *s, float out[3]) {
         accel[i] = LAG_GAIN * (clipf(s->command[i], LOW[i], HIGH[i]) - m[3 + i]);
         norm2 += accel[i] * accel[i];
     }
-    float scale = minf(1.0f, ACCEL_MAX / maxf(sqrtf(norm2), 1e-9f));
+    float scale = shrink_to(sqrtf(norm2), ACCEL_MAX);
     for (int i = 0; i < 3; ++i) out[i] = accel[i] * scale + (ESTIMATES_DISTURBANCE && i < 2 ? s->disturbance[i] : 0.0f);
 }
 
@@ -429,7 +431,7 @@ void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], f
     if (s->task == UAVLAND_TRACKING) vz = 0.0f;
     float tx = CENTRING_GAIN * (m[6] - m[0]), ty = CENTRING_GAIN * (m[7] - m[1]); /* the tracker under the actor */
     if (CENTRING_LIMIT != 0.0f) {
-        float shrink = minf(1.0f, CENTRING_LIMIT / maxf(sqrtf(tx * tx + ty * ty), 1e-9f));
+        float shrink = shrink_to(sqrtf(tx * tx + ty * ty), CENTRING_LIMIT);
         tx = tx * shrink;
         ty = ty * shrink;
     }
@@ -451,7 +453,7 @@ void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], f
         float accel_z = LAG_GAIN * (vz - m[5]);
         float room = sqrtf(maxf(ACCEL_MAX2 - accel_z * accel_z, 0.0f));
         float ax = LAG_GAIN * (vx - m[3]), ay = LAG_GAIN * (vy - m[4]);
-        float shrink = minf(1.0f, room / maxf(sqrtf(ax * ax + ay * ay), 1e-9f));
+        float shrink = shrink_to(sqrtf(ax * ax + ay * ay), room);
         vx = m[3] + ax * shrink / LAG_GAIN;
         vy = m[4] + ay * shrink / LAG_GAIN;
     }
