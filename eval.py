@@ -47,7 +47,7 @@ from uavland_jax.evaluation.sensing import (
     with_the_sensors_read,
 )
 from uavland_jax.evaluation.suite import EvalSpec, evaluate, write_figures
-from uavland_jax.evaluation.vehicles import evaluate_vehicles, require_vehicles, vehicle_tables
+from uavland_jax.evaluation.vehicles import evaluate_vehicles, paper_vehicle, require_vehicles, vehicle_tables
 from uavland_jax.parallel import make_mesh
 from uavland_jax.training.checkpoint import CheckpointError
 from uavland_jax.training.load import load_agents, load_policy
@@ -160,7 +160,7 @@ def tables(args: EvalArgs, runs: list, hosts: dict, mesh) -> int:
     for i, (path, saved) in enumerate(zip(args.checkpoint + args.policy_file, runs)):
         if i == 0:
             controllers[POLICY], run_dir = saved.controller, saved.run_dir
-            env_params = with_the_sensors_read(saved.env_params, saved)
+            env_params = with_the_sensors_read(paper_vehicle(saved.env_params), saved)
         widths[f"hidden {saved.settings.get('hidden', saved.algo)}: {path}"] = saved.controller
     for runtime, host in hosts.items():
         controllers[f"{POLICY} ({runtime})"] = lambda env, host=host: host

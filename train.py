@@ -1,4 +1,4 @@
-"""Train a tracking-and-landing policy (default: the paper's hybrid DDPG): python train.py --num-envs 256
+"""Train a tracking-and-landing policy (default: --algo ddpg-vehicles): python train.py --num-envs 256
 
 The flags are uavland_jax.training.TrainArgs's fields, the loop uavland_jax.training.fit; this script
 joins the run's processes, locks the run folder, shows progress, logs (TensorBoard, metrics.jsonl) and
@@ -14,6 +14,7 @@ import sys
 import time
 
 from uavland_jax import distributed, supervisor
+from uavland_jax.agents.registry import DEFAULT_ALGO
 from uavland_jax.checks import require, require_memory, require_room
 from uavland_jax.cli import fail, parse
 from uavland_jax.env import UAVLanding
@@ -26,7 +27,7 @@ from uavland_jax.training.settings import TrainArgs, abstract_state, build, chec
 def parse_args(argv=None) -> TrainArgs:
     """TrainArgs from the command line, with the chosen --algo's defaults."""
     early = argparse.ArgumentParser(add_help=False)
-    early.add_argument("--algo", default="ddpg")
+    early.add_argument("--algo", default=DEFAULT_ALGO)
     known, _ = early.parse_known_args(argv)
     try:
         default = TrainArgs.defaults(known.algo)

@@ -30,8 +30,8 @@ from uavland_jax.agents.registry import family_of  # noqa: E402
 RAW_MIX = ["--noise-std", "0", "--window-len", "0"]
 DQN_STEPS = ["--total-steps", "8000000"]  # the DQNs were still improving at 4 M (docs/tuning.md)
 ROWS = {  # algo -> train.py flags beyond its defaults
-    "ddpg": [], "ddpg-faithful": [], "ddpg-2d": [], "ddpg-3d": [], "td3": [], "dqn-single": DQN_STEPS,
-    "dqn-multi": DQN_STEPS,
+    "ddpg-vehicles": [], "ddpg": [], "ddpg-faithful": [], "ddpg-2d": [], "ddpg-3d": [], "td3": [],
+    "dqn-single": DQN_STEPS, "dqn-multi": DQN_STEPS,
     "brax-sac": ["--total-steps", "600000", *RAW_MIX], "brax-ppo": ["--total-steps", "25000000", *RAW_MIX],
     "brax-sac-kf": ["--total-steps", "600000"], "brax-ppo-kf": ["--total-steps", "25000000"],
 }

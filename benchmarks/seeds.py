@@ -1,10 +1,12 @@
 """The default run as a distribution over seeds: `train.py --num-envs 256 --num-seeds 5` (five
-agents in one vmapped jit; a complete run in --run-dir is reused, an interrupted one resumed),
+agents in one vmapped jit, --algo the default's or another's; a complete run in --run-dir is reused,
+an interrupted one resumed),
 every agent's kept actor evaluated on the same episodes as eval.py's tables (1000 a cell) beside
 the PID; each cell's median and worst seed, against the robust targets.
 
-    python benchmarks/seeds.py                        # 5 seeds into runs/seeds5, 1000 episodes a cell
+    python benchmarks/seeds.py                        # 5 seeds into runs/seeds-ddpg-vehicles, 1000 episodes a cell
     python benchmarks/seeds.py --num-seeds 3 --episodes 200 --run-dir runs/seeds3
+    python benchmarks/seeds.py --algo ddpg --run-dir runs/seeds5   # the paper's hybrid on the point mass alone
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from env_throughput import machine  # noqa: E402
 from tune_baselines import train  # noqa: E402
 
+from uavland_jax.agents.registry import ALGOS, DEFAULT_ALGO  # noqa: E402
 from uavland_jax.control import pid_controller, pid_kf_controller  # noqa: E402
 from uavland_jax.evaluation.cells import cells, sigma_key  # noqa: E402
 from uavland_jax.evaluation.seeds import over_seeds  # noqa: E402
@@ -29,6 +32,7 @@ from uavland_jax.evaluation.targets import (  # noqa: E402
     MEDIAN_WINDOW_TARGET,
     WINDOW_TARGETS,
 )
+from uavland_jax.evaluation.vehicles import paper_vehicle  # noqa: E402
 from uavland_jax.files import write_atomically  # noqa: E402
 from uavland_jax.training import CheckpointError, TrainArgs, load_policy  # noqa: E402
 from uavland_jax.training.keep import RULES  # noqa: E402
@@ -107,27 +111,30 @@ def missed_targets(table: dict) -> list[str]:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--algo", choices=list(ALGOS), default=DEFAULT_ALGO, help="train.py --algo")
     parser.add_argument("--num-seeds", type=int, default=5, help="agents trained in one vmapped jit")
     parser.add_argument("--episodes", type=int, default=1000, help="episodes per cell")
-    parser.add_argument("--run-dir", type=Path, default=Path("runs/seeds5"), help="the run (reused when complete)")
+    parser.add_argument("--run-dir", type=Path, help="the run (reused when complete; default: runs/seeds-ALGO)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/seeds.json"))
     parser.add_argument("--keep", choices=list(RULES), default=TrainArgs.keep, help="train.py --keep")
     args = parser.parse_args()
     if args.num_seeds < 1 or args.episodes < 1:
         parser.error("--num-seeds and --episodes must be positive")
+    args.run_dir = args.run_dir or Path(f"runs/seeds-{args.algo}")
     start = time.perf_counter()
-    train("ddpg", ["--num-envs", "256", "--num-seeds", str(args.num_seeds), "--keep", args.keep], args.run_dir)
+    train(args.algo, ["--num-envs", "256", "--num-seeds", str(args.num_seeds), "--keep", args.keep], args.run_dir)
     trained = time.perf_counter()
     try:
         runs = [load_policy(args.run_dir, agent=agent) for agent in range(args.num_seeds)]
     except (ValueError, CheckpointError) as error:  # e.g. a run in --run-dir with fewer agents
         raise SystemExit(f"error: {error}") from None
     controllers = {seed_name(agent): saved.controller for agent, saved in enumerate(runs)}
-    results = evaluate(dict(controllers, **PIDS), {}, runs[0].env_params, EvalSpec(episodes=args.episodes))
+    env_params = paper_vehicle(runs[0].env_params)  # the paper's tables' vehicle, whatever the run trained on
+    results = evaluate(dict(controllers, **PIDS), {}, env_params, EvalSpec(episodes=args.episodes))
     table = spread(results, args.num_seeds)
     missed = missed_targets(table)
     seconds = dict(train_s=trained - start, evaluate_s=time.perf_counter() - trained)
-    print(f"{args.num_seeds} seeds of the default run ({args.run_dir}), {args.episodes} episodes a cell; "
+    print(f"{args.num_seeds} seeds of --algo {args.algo} ({args.run_dir}), {args.episodes} episodes a cell; "
           "median [worst seed] over the seeds\n")
     for title, section in (("Landing: success / crash / timeout (%) of the median seed [the worst seed's success]",
                              "landing_noise"),
@@ -137,7 +144,8 @@ def main() -> int:
         print(f"{title}\n\n{markdown(table, section)}\n")
     print("robust targets: every one met" if not missed else "robust targets missed:\n  " + "\n  ".join(missed))
     print(f"\ntraining {seconds['train_s']:.0f} s, evaluation {seconds['evaluate_s']:.0f} s")
-    record = dict(machine=machine(), run_dir=str(args.run_dir), num_seeds=args.num_seeds, episodes=args.episodes,
+    record = dict(machine=machine(), algo=args.algo, run_dir=str(args.run_dir), num_seeds=args.num_seeds,
+                  episodes=args.episodes,
                   seconds=seconds, missed=missed, kept=[saved.meta["best"][agent] for agent, saved in enumerate(runs)],
                   spread={section: {t: {sigma_key(s): node for s, node in per_sigma.items()}
                                     for t, per_sigma in per.items()} for section, per in table.items()},

@@ -6,7 +6,7 @@ the robust landing targets (sigma 0 / 1 / 2 / 4: 99.5 / 98 / 97 / 95 % on every 
     python benchmarks/train_speed.py --quick    # updates/s, our trainer to 90 % at sigma 0 (under a minute)
 
 All three train on the four-trajectory mix in the landing task and are timed to 90 % landing at
-sigma 0. Ours is `python train.py`'s default trainer and training mix (Kalman filter + actor for
+sigma 0. Ours is `python train.py --algo ddpg`'s trainer and training mix (Kalman filter + actor for
 vx, vy; Table 2 for vz; sigma 0-4 and windows mixed per episode: trained on sigma 0 alone, it
 learned and then collapsed). Brax's peers learn vx, vy on the raw observation, with Table 2
 inside the env (agents/brax_peers.py), at sigma 0 only: a memoryless policy on raw readings

@@ -26,10 +26,12 @@ _CACHE = Path(os.environ["UAVLAND_JAX_TEST_XLA_CACHE"])
 jax.config.update("jax_compilation_cache_dir", str(_CACHE))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
-# train.py's smallest run that still checkpoints, evaluates and updates: 4 epochs of 80 env steps.
-TINY = ["--num-envs", "8", "--steps-per-epoch", "10", "--total-steps", "320", "--eval-every", "2",
-        "--checkpoint-every", "1", "--eval-episodes", "2", "--buffer-size", "1000", "--batch-size", "32",
-        "--warmup", "64", "--updates-per-step", "2", "--trajectory", "linear"]
+# train.py's smallest run that still checkpoints, evaluates and updates: 4 epochs of 80 env steps, of the default
+# algorithm; TINY, of the paper's hybrid on the point mass alone (one vehicle: the cheapest to compile).
+TINY_DEFAULT = ["--num-envs", "8", "--steps-per-epoch", "10", "--total-steps", "320", "--eval-every", "2",
+                "--checkpoint-every", "1", "--eval-episodes", "2", "--buffer-size", "1000", "--batch-size", "32",
+                "--warmup", "64", "--updates-per-step", "2", "--trajectory", "linear"]
+TINY = TINY_DEFAULT + ["--algo", "ddpg"]
 
 
 def pytest_sessionfinish(session):

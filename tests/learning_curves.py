@@ -8,7 +8,7 @@ import argparse
 
 import numpy as np
 
-from test_algos import LEARNING, landing_curve, learner
+from test_algos import LEARNING, landing_curve, learner, learning_start
 
 
 def main() -> None:
@@ -22,7 +22,7 @@ def main() -> None:
             continue
         trainer, eval_env = learner(algo, setting, decay)
         curves = np.asarray(landing_curve(trainer, eval_env, epochs + args.extra, num_seeds=args.seeds))
-        rises = np.maximum.accumulate(curves[:, 1:], axis=1) - curves[:, :1]  # best so far over the start
+        rises = np.maximum.accumulate(curves[:, 1:], axis=1) - learning_start(algo, curves)[:, None]  # best so far
         print(f"{algo} ({setting}): the test asserts a rise over {rise} after {epochs} epochs (the best of its agents)")
         for epoch in range(rises.shape[1]):
             mark = "  <- the test's epochs" if epoch + 1 == epochs else ""

@@ -144,31 +144,50 @@ EASY = EnvParams(action_dims=3, trajectory=("linear", "circular"), noise_std=(0.
 
 
 # (algo, setting, agents, epochs, exploration decay in env steps, rise). Each row was set from
-# five seeds' curves on the AMD EPYC development machine (`python tests/learning_curves.py ALGO`:
-# the worst seed's rise after the row's epochs is in its comment), so that a seed or a processor
-# that learns a little slower (floats differ from the first update) still passes. Where one seed
-# in five never learned in time, the row trains three agents and asserts the best one's rise.
+# five seeds' curves (`python tests/learning_curves.py ALGO`: the worst seed's rise after the row's
+# epochs is in its comment; on the AMD EPYC development machine unless it says so), so that a seed or
+# a processor that learns a little slower (floats differ from the first update) still passes. Where
+# one seed in five never learned in time, the row trains three agents and asserts the best one's rise.
 LEARNING = [
+    # From its first epoch (FROM_FIRST_EPOCH): worst of five 0.926 from epoch 9 (at 4: 0.590; Intel Xeon).
+    ("ddpg-vehicles", "train mix", 1, 14, 1_500_000, 0.5),
     # One seed of five still at 0 after 12 epochs; the others rose 1.0 by epoch 6-10.
     ("ddpg", "easy", 3, 10, 1_000_000, 0.5),
     ("ddpg-2d", "easy", 1, 16, 1_000_000, 0.5),  # worst of five 0.656 (at 10 epochs: 0.0)
-    # The paper's memoryless variant learned nothing on the easy setting in 20 epochs (5 seeds).
-    ("ddpg-faithful", "train mix", 1, 10, 1_500_000, 0.2),  # worst of five 0.441 (from epoch 8)
     ("td3", "easy", 1, 16, 1_000_000, 0.5),  # worst of five 0.781 (at 10: 0.266)
     # On the easy setting ddpg-3d learned to climb out of reach of crashes in one seed of two.
-    ("ddpg-3d", "train mix", 1, 10, 1_500_000, 0.2),  # worst of five 0.441
+    ("ddpg-3d", "train mix", 1, 50, 1_500_000, 0.5),  # worst of five 0.961 (at 40: 0.879, at 30: 0.062; Intel Xeon)
     ("dqn-single", "easy", 1, 18, 500_000, 0.5),  # worst of five 0.859 (at 12: 0.445)
     # dqn-multi's rewards x 0.01 learn slower at first.
     ("dqn-multi", "easy", 1, 24, 500_000, 0.3),  # worst of five 0.938 (at 18: 0.305)
 ]
 
+# The algorithms that do not learn in a test's budget, and what was measured instead.
+NOT_LEARNING = {
+    # The paper's memoryless variant: on the easy setting nothing in 20 epochs (5 seeds); on the train mix the
+    # worst of five seeds rose 0.004 in 60 epochs, one seed 0.527 after 52 (Intel Xeon); in 4 M env steps
+    # nothing on any of three seeds (docs/comparison.md).
+    "ddpg-faithful": "learns nothing in 4 M env steps",
+}
 
-CI_LEARNING = {"ddpg-3d"}  # the learning test in the slow tier (the cheapest, about 12 s on 2 cores); the rest nightly
+CI_LEARNING = {"ddpg-vehicles"}  # the default's learning test runs in the slow tier; the rest nightly
+
+
+# The residual actors: under them a tracker that lands on its own (the untrained actor's output is small), which
+# their first updates, on a critic not yet trained, pull them off; the rise is from their first epoch, and they
+# must also get back to the untrained landing.
+FROM_FIRST_EPOCH = {"ddpg-vehicles"}
+
+
+def learning_start(algo: str, curves):
+    """Each agent's landing that a LEARNING row's rise is measured from: the untrained policy's, or with a
+    tracker under the actor (FROM_FIRST_EPOCH) the first epoch's."""
+    return curves[:, 1] if algo in FROM_FIRST_EPOCH else curves[:, 0]
 
 
 def test_every_off_policy_algorithm_has_a_learning_test():
     off_policy = {name for name, algo in registry.ALGOS.items() if algo.family in registry.FAMILIES}
-    assert off_policy == {algo for algo, *_ in LEARNING}
+    assert off_policy == {algo for algo, *_ in LEARNING} | set(NOT_LEARNING)
 
 
 @pytest.mark.parametrize("algo, setting, agents, epochs, decay, rise", [
@@ -178,10 +197,14 @@ def test_short_training_improves_landing(algo, setting, agents, epochs, decay, r
     (training.fit): the best greedy landing at sigma 0 (after every epoch) rises well above the
     untrained policy's. The best of the evaluations, since these learners rise and fall early in a
     run (train.py keeps its best policy for that reason), and of the agents; "train mix" is
-    train.py's trainer and training mix."""
+    train.py's trainer and training mix (for a residual actor, FROM_FIRST_EPOCH, the rise is over its first
+    epoch's, and it gets back to the untrained landing)."""
     trainer, eval_env = learner(algo, setting, decay)
     curves = np.asarray(landing_curve(trainer, eval_env, epochs, num_seeds=agents))
-    assert (curves[:, 1:].max(axis=1) - curves[:, 0]).max() > rise, curves
+    best = curves[:, 1:].max(axis=1)
+    assert (best - learning_start(algo, curves)).max() > rise, curves
+    if algo in FROM_FIRST_EPOCH:
+        assert (best >= curves[:, 0] - 0.05).any(), curves
 
 
 def learner(algo: str, setting: str, decay: int):
@@ -190,7 +213,7 @@ def learner(algo: str, setting: str, decay: int):
         env = UAVLanding(EASY)
         return OffPolicyTrainer(env, registry.make_agent(algo, EASY, total_steps=decay), num_envs=256,
                                 steps_per_epoch=100), env
-    return build(TrainArgs(algo=algo, total_steps=decay))
+    return build(dataclasses.replace(TrainArgs.defaults(algo), total_steps=decay))  # as train.py --algo sets it
 
 
 def landing_curve(trainer, eval_env, epochs: int, seed: int = 0, num_seeds: int = 1) -> list:

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from conftest import TINY, tiny_args
+from conftest import TINY, TINY_DEFAULT, tiny_args
 from helpers import damage, newest
 from scripts import error_line, eval_script, exits, export_script, run, train_script
 from uavland_jax.agents import brax_peers
@@ -57,7 +57,7 @@ def test_bad_flags_give_one_line_and_exit_2(argv, tmp_path, capsys):
 
 @pytest.mark.parametrize("argv, says", [
     (["--accelerometer", "--disturbance-std", "1"], "--accelerometer needs an accelerometer in the env"),
-    (["--accelerometer", "--accel-std", "0.01"], "--accelerometer measures the filter's disturbance"),
+    (["--algo", "ddpg", "--accelerometer", "--accel-std", "0.01"], "--accelerometer measures the filter's disturbance"),
     (["--accel-bias-std", "0.1"], "accel_bias_std needs an accelerometer"),
     (["--algo", "brax-sac", "--accel-std", "0.01"], "reads the paper's 12 readings"),
 ])
@@ -260,20 +260,38 @@ def test_a_run_with_the_cameras_strategy_trains_evaluates_and_exports_it(tmp_pat
 
 
 @pytest.mark.slow
-def test_a_residual_run_over_the_tracker_trains_and_exports_it(tmp_path):
-    """--ddpg.feedforward and --ddpg.centring-gain put the tracker under the actor, --ddpg.action-penalty keeps
-    the actor near it, --ddpg.vertical hold holds where Table 2 climbs; the run records them and export.py
-    writes them (format 7)."""
+def test_the_default_run_trains_the_vehicle_hybrid_exports_it_and_eval_flies_the_paper_vehicle(tmp_path):
+    """train.py's default (--algo ddpg-vehicles): the tracker under the actor, the "hold" vertical, over the point
+    mass and the attitude plant; the run records them, export.py writes them (format 7), and eval.py's tables fly
+    the paper's vehicle, the point mass (the PID's cells those of eval.py without a checkpoint)."""
     run = tmp_path / "run"
-    flags = ["--noise-from", "deck", "--disturbance-std", "1", "--ddpg.feedforward", "--ddpg.centring-gain", "1",
-             "--ddpg.action-penalty", "0.1", "--ddpg.vertical", "hold", "--plant", "attitude", "--command-delay", "1"]
-    assert train_script.main(TINY + flags + ["--run-dir", str(run)]) == 0
+    assert train_script.main(TINY_DEFAULT + ["--run-dir", str(run)]) == 0
     saved = load_policy(run)
+    assert saved.algo == "ddpg-vehicles" and saved.env_params.plant == ("point_mass", "attitude")
     assert (saved.hybrid.feedforward, saved.hybrid.centring_gain, saved.settings["action_penalty"]) == (True, 1.0, 0.1)
     assert export_script.main(["--checkpoint", str(run), "--out", str(tmp_path / "export"), "--no-onnx"]) == 0
     exported = numpy_controller.load(tmp_path / "export")
-    assert exported.feedforward and exported.centring_gain == 1.0 and exported.policy["vertical"] == "hold"
+    assert exported.feedforward and exported.centring_limit == 2.0 and exported.policy["vertical"] == "hold"
     assert exported.settings["format_version"] == 7
+    flags = ["--episodes", "4", "--sigmas", "2", "--trajectories", "random2"]
+    assert eval_script.main(["--checkpoint", str(run), "--out", str(tmp_path / "with"), *flags]) == 0
+    assert eval_script.main(["--controller", "pid", "--out", str(tmp_path / "alone"), *flags]) == 0
+    pid = [{section: json.loads((tmp_path / out / "results.json").read_text())[section]["pid"]
+            for section in ("noise", "landing_noise")} for out in ("with", "alone")]
+    assert pid[0] == pid[1]
+
+
+def test_the_default_run_is_the_vehicle_hybrid_and_ddpg_the_paper_hybrid():
+    """train.py without --algo trains ddpg-vehicles (its preset, mix and filter; a flag still wins over them);
+    --algo ddpg, TrainArgs()'s own defaults."""
+    default = train_script.parse_args([])
+    assert default == TrainArgs.defaults() and default.algo == "ddpg-vehicles"
+    assert (default.env.plant, default.env.command_delay) == (("point_mass", "attitude"), (0, 1, 2))
+    assert (default.kalman.noise_from, default.kalman.disturbance_std, default.kalman.platform_accel_std) == (
+        "deck", 1.0, 20.0)
+    assert (default.ddpg.vertical, default.ddpg.centring_limit, default.ddpg.command_history) == ("hold", 2.0, 1)
+    assert train_script.parse_args(["--plant", "attitude"]).env.plant == ("attitude",)
+    assert train_script.parse_args(["--algo", "ddpg"]) == TrainArgs()
 
 
 @pytest.mark.slow

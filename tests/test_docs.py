@@ -46,8 +46,9 @@ def help_text(main) -> str:
 def cli_reference() -> str:
     parts = ["# Command-line reference\n",
              "Every flag of the three scripts, as their `--help` prints it. `train.py`'s `--ddpg.*` and `--dqn.*`",
-             "defaults are the chosen `--algo`'s (`python train.py --help --algo td3` shows TD3's); the defaults",
-             "below are `--algo ddpg`'s.\n"]
+             "defaults, and the training mix and filter an algorithm sets, are the chosen `--algo`'s (`python",
+             "train.py --help --algo td3` shows TD3's); the defaults below are the default `--algo ddpg-vehicles`'s",
+             "(`--help --algo ddpg` shows the paper hybrid's).\n"]
     for name, main in (("train.py", train_script.main), ("eval.py", eval_script.main),
                        ("export.py", export_script.main)):
         parts += [f"## `{name}`\n", "```", help_text(main), "```\n"]

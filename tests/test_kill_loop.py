@@ -20,7 +20,8 @@ ROOT = Path(__file__).resolve().parents[1]
 RUN = ["--num-envs", "8", "--steps-per-epoch", "10", "--total-steps", "16000", "--eval-every", "10",
        "--eval-episodes", "2", "--buffer-size", "2000", "--batch-size", "32", "--warmup", "64",
        "--updates-per-step", "2", "--trajectory", "linear", "--checkpoint-every", "100000",
-       "--checkpoint-every-s", "0.2", "--keep", "mean"]  # one evaluation program to compile (keep.py)
+       "--checkpoint-every-s", "0.2", "--keep", "mean",  # one evaluation program to compile (keep.py)
+       "--algo", "ddpg"]  # one vehicle to compile
 KILLS = 5
 
 

@@ -1,10 +1,12 @@
-"""Every algorithm train.py and eval.py know, in one table: which agent family runs it and what
-it sets in that family's config (its preset). A new off-policy algorithm is an agent module and
-a line here; its flags (`--ddpg.*`, `--dqn.*`) and checkpoints follow."""
+"""Every algorithm train.py and eval.py know, in one table: which agent family runs it, what it
+sets in that family's config (its preset) and in the run's training mix and filter. A new
+off-policy algorithm is an agent module and a line here; its flags (`--ddpg.*`, `--dqn.*`) and
+checkpoints follow."""
 
 from __future__ import annotations
 
 import dataclasses
+from types import MappingProxyType
 from typing import Mapping, NamedTuple
 
 from uavland_jax.agents import dqn
@@ -24,6 +26,8 @@ class Algo(NamedTuple):
     family: str  # a FAMILIES key, or "brax" for Brax's own training loops (agents/brax_peers.py)
     preset: dict  # the family config's fields this algorithm sets
     about: str
+    # The run's other settings it sets: {"env": EnvMix's fields, "kalman": FilterSettings' fields}.
+    run: Mapping[str, dict] = MappingProxyType({})
 
 
 FAMILIES = {
@@ -34,7 +38,17 @@ FAMILIES = {
 TD3_CRITICS = dict(twin_critics=True, policy_delay=2, target_noise=0.2)  # TD3's changes to DDPG
 # The paper's own variant of the hybrid: its memoryless raw readings, a symmetric critic, no vertical priority.
 FAITHFUL_CHANGES = dict(filter="none", asymmetric=False, vertical_priority=False)
+# The vehicle-robust hybrid (docs/vehicles.md): a tracker under a residual actor that also sees its last command,
+# smoothed commands, Table 2 holding where it climbs, trained over the point mass and the attitude plant with
+# 0-2 steps of command delay, on a filter that reads the noise from the deck and estimates the vehicle's lag.
+VEHICLE_CHANGES = dict(command_history=1, command_smoothing=0.1, feedforward=True, centring_gain=1.0,
+                       centring_limit=2.0, action_penalty=0.1, vertical="hold")
+VEHICLE_RUN = dict(env=dict(plant=("point_mass", "attitude"), command_delay=(0, 1, 2)),
+                   kalman=dict(noise_from="deck", disturbance_std=1.0, platform_accel_std=20.0))
+DEFAULT_ALGO = "ddpg-vehicles"  # train.py's
 ALGOS = {
+    "ddpg-vehicles": Algo("ddpg", VEHICLE_CHANGES, "the default: the hybrid over a tracker, trained on the point "
+                          "mass and a slow, delayed vehicle, one controller for both", VEHICLE_RUN),
     "ddpg": Algo("ddpg", {}, "the paper's hybrid: DDPG flies vx, vy; Table 2 flies vz"),
     "ddpg-faithful": Algo("ddpg", FAITHFUL_CHANGES, "the hybrid as the paper built it: raw readings, memoryless, "
                           "a critic that sees them too, no vertical priority"),

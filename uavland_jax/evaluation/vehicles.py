@@ -66,6 +66,12 @@ def vehicle_params(label: str, env_params: EnvParams, ground_effect: bool = Fals
     return flying(VEHICLES[label], env_params, ground_effect)
 
 
+def paper_vehicle(env_params: EnvParams) -> EnvParams:
+    """`env_params` flying the paper's vehicle, the point mass with no command delay: the paper's tables' for
+    any policy, whatever vehicles it trained on (eval.py --vehicles flies the others)."""
+    return flying(VEHICLES["point mass"], env_params)
+
+
 def flying(fields: dict, env_params: EnvParams, ground_effect: bool = False) -> EnvParams:
     """`env_params` flying the vehicle of these EnvParams fields, a drone with the ground effect if asked."""
     fields = fields | ({"ground_effect": True} if ground_effect and fields["plant"] in DRONES else {})

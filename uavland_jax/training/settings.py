@@ -177,7 +177,9 @@ class Processes:
 
 @dataclasses.dataclass(frozen=True)
 class TrainArgs:
-    """Train a tracking-and-landing policy; by default the paper's hybrid (§3): DDPG flies vx, vy, Table 2 flies vz."""
+    """Train a tracking-and-landing policy: by default (TrainArgs.defaults(), train.py) the paper's hybrid (§3, DDPG
+    flies vx, vy, Table 2 flies vz) over a tracker, on the point mass and a slow, delayed vehicle (--algo
+    ddpg-vehicles); these fields' own defaults are the paper's hybrid on the point mass (--algo ddpg)."""
 
     algo: Annotated[AlgoName, tyro.conf.arg(help=ALGO_HELP)] = "ddpg"
     num_envs: int = 256
@@ -222,12 +224,15 @@ class TrainArgs:
     """the DQN family (dqn-single, dqn-multi)"""
 
     @staticmethod
-    def defaults(algo: str = "ddpg") -> "TrainArgs":
-        """The defaults for `algo`: its family's config with its preset."""
+    def defaults(algo: str = registry.DEFAULT_ALGO) -> "TrainArgs":
+        """The defaults for `algo` (train.py's own by default): its family's config with its preset,
+        its training mix and filter."""
         family = registry.family_of(algo)
         configs = {name: registry.default_config(algo) if name == family else f.config()
                    for name, f in registry.FAMILIES.items()}
-        return TrainArgs(algo=algo, **configs)
+        run = {name: dataclasses.replace(getattr(TrainArgs, name), **fields)
+               for name, fields in registry.ALGOS[algo].run.items()}
+        return TrainArgs(algo=algo, **configs, **run)
 
     @property
     def family(self) -> str:
