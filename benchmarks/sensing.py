@@ -1,6 +1,6 @@
 """Which part of the sensors per source costs the landings (docs/sensing.md): a policy (the shipped
-pretrained/ddpg, or a run's), pid and the filtered PID at the tables' sigma 0, from the paper's
-sensor through GPS alone to exact GPS with ever narrower cameras; the same tables as eval.py
+pretrained/ddpg or another exported controller, or a run's), pid and the filtered PID at the tables'
+sigma 0, from the paper's sensor through GPS alone to exact GPS with ever narrower cameras; the same tables as eval.py
 --sensing (success / crash / timeout, the camera's in-view share), on this ladder of settings.
 With --ablation, which part of the camera's strategy wins them back: the policy's actor flown with
 one more piece of it a row, on the nominal suite, calm and in 4 m/s wind; and where the whole
@@ -10,6 +10,7 @@ arena's wall or clipped its speed during the episode.
     python benchmarks/sensing.py                        # 200 episodes a cell
     python benchmarks/sensing.py --checkpoint runs/mine --episodes 1000
     python benchmarks/sensing.py --ablation --episodes 1000
+    python benchmarks/sensing.py --ablation --policy-file pretrained/ddpg-vehicles --episodes 1000
 """
 
 from __future__ import annotations
@@ -80,14 +81,15 @@ def clipped_split(make, env_params, episodes: int) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--checkpoint", type=Path, help="a run to fly (default: the shipped pretrained/ddpg)")
+    parser.add_argument("--checkpoint", type=Path, help="a run to fly (default: --policy-file's)")
+    parser.add_argument("--policy-file", type=Path, default=PRETRAINED, help="an exported controller to fly")
     parser.add_argument("--episodes", type=int, default=200, help="episodes per trajectory and setting")
     parser.add_argument("--ablation", action="store_true", help="the camera's strategy built up a piece at a time")
     args = parser.parse_args()
     if args.episodes < 1:
         parser.error("--episodes must be positive")
     try:
-        saved = load_policy(args.checkpoint) if args.checkpoint else exported_policy(PRETRAINED)
+        saved = load_policy(args.checkpoint) if args.checkpoint else exported_policy(args.policy_file)
     except (ValueError, CheckpointError) as error:
         raise SystemExit(f"error: {error}") from None
     start = time.perf_counter()
@@ -96,7 +98,7 @@ def main() -> int:
     else:
         controllers, settings = sensing_controllers({POLICY: saved.controller}, {"pid": pid_controller}), LADDER
     results = evaluate_sensing(controllers, saved.env_params, args.episodes, 0, PAPER_TRAJECTORIES, settings)
-    print(f"{args.checkpoint or PRETRAINED}, {args.episodes} episodes a cell, sigma 0, window off "
+    print(f"{args.checkpoint or args.policy_file}, {args.episodes} episodes a cell, sigma 0, window off "
           f"(GPS: {GPS['own_pos_std']:g} m, {GPS['own_vel_std']:g} m/s)\n")
     for table in sensing_tables(results):
         print(table.markdown() + "\n")
