@@ -289,7 +289,7 @@ def test_the_default_run_is_the_vehicle_hybrid_and_ddpg_the_paper_hybrid():
     assert (default.env.plant, default.env.command_delay) == (("point_mass", "attitude"), (0, 1, 2))
     assert (default.kalman.noise_from, default.kalman.disturbance_std, default.kalman.platform_accel_std) == (
         "deck", 1.0, 20.0)
-    assert (default.ddpg.vertical, default.ddpg.centring_limit, default.ddpg.command_history) == ("hold", 2.0, 1)
+    assert (default.ddpg.vertical, default.ddpg.centring_gain, default.ddpg.centring_limit) == ("hold", 1.0, 2.0)
     assert train_script.parse_args(["--plant", "attitude"]).env.plant == ("attitude",)
     assert train_script.parse_args(["--algo", "ddpg"]) == TrainArgs()
 
