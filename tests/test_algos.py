@@ -149,7 +149,7 @@ EASY = EnvParams(action_dims=3, trajectory=("linear", "circular"), noise_std=(0.
 # a processor that learns a little slower (floats differ from the first update) still passes. Where
 # one seed in five never learned in time, the row trains three agents and asserts the best one's rise.
 LEARNING = [
-    # From its first epoch (FROM_FIRST_EPOCH): worst of five 0.926 from epoch 9 (at 4: 0.590; Intel Xeon).
+    # From its first epoch (FROM_FIRST_EPOCH): worst of five 0.879 from epoch 6 (at 3: 0.629; Intel Xeon).
     ("ddpg-vehicles", "train mix", 1, 14, 1_500_000, 0.5),
     # One seed of five still at 0 after 12 epochs; the others rose 1.0 by epoch 6-10.
     ("ddpg", "easy", 3, 10, 1_000_000, 0.5),

@@ -268,7 +268,7 @@ def test_the_default_run_trains_the_vehicle_hybrid_exports_it_and_eval_flies_the
     assert train_script.main(TINY_DEFAULT + ["--run-dir", str(run)]) == 0
     saved = load_policy(run)
     assert saved.algo == "ddpg-vehicles" and saved.env_params.plant == ("point_mass", "attitude")
-    assert (saved.hybrid.feedforward, saved.hybrid.centring_gain, saved.settings["action_penalty"]) == (True, 1.0, 0.1)
+    assert (saved.hybrid.feedforward, saved.hybrid.centring_gain, saved.settings["action_penalty"]) == (True, 1.5, 0.1)
     assert export_script.main(["--checkpoint", str(run), "--out", str(tmp_path / "export"), "--no-onnx"]) == 0
     exported = numpy_controller.load(tmp_path / "export")
     assert exported.feedforward and exported.centring_limit == 2.0 and exported.policy["vertical"] == "hold"
@@ -289,7 +289,7 @@ def test_the_default_run_is_the_vehicle_hybrid_and_ddpg_the_paper_hybrid():
     assert (default.env.plant, default.env.command_delay) == (("point_mass", "attitude"), (0, 1, 2))
     assert (default.kalman.noise_from, default.kalman.disturbance_std, default.kalman.platform_accel_std) == (
         "deck", 1.0, 20.0)
-    assert (default.ddpg.vertical, default.ddpg.centring_gain, default.ddpg.centring_limit) == ("hold", 1.0, 2.0)
+    assert (default.ddpg.vertical, default.ddpg.centring_gain, default.ddpg.centring_limit) == ("hold", 1.5, 2.0)
     assert train_script.parse_args(["--plant", "attitude"]).env.plant == ("attitude",)
     assert train_script.parse_args(["--algo", "ddpg"]) == TrainArgs()
 

@@ -207,7 +207,7 @@ def test_the_shipped_vehicle_policy_lands_the_attitude_plant_as_its_model_card_s
     metrics, _ = evaluator.run("policy", Condition("landing", 2.0, WINDOW))
     summary = landing_summary(evaluator.per_trajectory(metrics)["circular"])
     rates = tuple(round(summary[k], 1) for k in ("success_rate", "crash_rate", "timeout_rate"))
-    assert rates == (94.8, 0.1, 5.1), summary
+    assert rates == (96.3, 0.0, 3.7), summary
 
 
 def test_the_cameras_strategy_is_exported_whole():

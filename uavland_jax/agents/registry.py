@@ -41,7 +41,7 @@ FAITHFUL_CHANGES = dict(filter="none", asymmetric=False, vertical_priority=False
 # The vehicle-robust hybrid (docs/vehicles.md): a tracker under a residual actor that also sees its last command,
 # smoothed commands, Table 2 holding where it climbs, trained over the point mass and the attitude plant with
 # 0-2 steps of command delay, on a filter that reads the noise from the deck and estimates the vehicle's lag.
-VEHICLE_CHANGES = dict(command_history=1, command_smoothing=0.1, feedforward=True, centring_gain=1.0,
+VEHICLE_CHANGES = dict(command_history=1, command_smoothing=0.1, feedforward=True, centring_gain=1.5,
                        centring_limit=2.0, action_penalty=0.1, vertical="hold")
 VEHICLE_RUN = dict(env=dict(plant=("point_mass", "attitude"), command_delay=(0, 1, 2)),
                    kalman=dict(noise_from="deck", disturbance_std=1.0, platform_accel_std=20.0))
