@@ -51,11 +51,13 @@ def _check_each_episode_flies_its_own_vehicle(mix: EnvParams, seeds, checked=Non
 MIX = EnvParams(plant=("point_mass", "attitude"), command_delay=(0, 2), task="tracking")
 
 
+@pytest.mark.slow  # about 30 s on 2 cores (three batches compiled)
 def test_a_mixed_batch_flies_each_episode_as_its_own_vehicle():
     """Point mass and attitude plant, delays 0 and 2: the point mass's episodes with the 2-step delay
     and the attitude plant's without move as in an env of that vehicle alone (a delay or plant taken
     from the other draw would fail one of them), and the attitude plant's more than 0.1 m away from
-    the point mass's; the draws near the mix's shares. The slow tier checks all four."""
+    the point mass's; the draws near the mix's shares. test_every_vehicle_and_delay_of_a_mix_flies_as_alone
+    checks all four."""
     seeds = np.arange(32)
     mixed, plants, delays = _check_each_episode_flies_its_own_vehicle(MIX, seeds, checked={(0, 2), (1, 0)})
     attitude = np.flatnonzero((plants == 1) & (delays == 0))
