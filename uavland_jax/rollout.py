@@ -36,24 +36,28 @@ def env_keys(key: jax.Array, num_envs: int) -> jax.Array:
 
 
 def rollout(env: UAVLanding, controller: Controller, key: jax.Array, num_envs: int, num_steps: int,
-            episodes: EpisodeParams | None = None, record: Callable = record_metrics, mesh=None, groups=None):
+            episodes: EpisodeParams | None = None, record: Callable = record_metrics, mesh=None, groups=None,
+            record_carry: bool = False):
     """Runs num_envs episodes of num_steps steps (no reset: steps after `done` are to be masked,
     see evaluation.metrics.alive_mask), from `key` (see env_keys). `episodes`, batched over envs,
     fixes the per-episode parameters; otherwise each env draws them from the env's mix. Returns
     records stacked as (num_steps, num_envs, ...), with the initial state's record first
     (num_steps + 1 rows). With a `mesh` (parallel.make_mesh), the envs are split over its devices;
-    `episodes` laid out by `groups` (env/groups.py; one device) compute each env's trajectory only."""
+    `episodes` laid out by `groups` (env/groups.py; one device) compute each env's trajectory only.
+    With `record_carry`, `record(state, action, carry)` also reads the controller's carry after it acted
+    (its belief: what it knew when it chose the action), the initial one on the first row."""
     keys = env_keys(key, num_envs)
     groups = groups if mesh is None or mesh.size == 1 else None
     states = shard_batch(env.vreset_from_seed(jax.vmap(random.seed_from_key)(keys), episodes, groups), mesh)
     carry = shard_batch(jax.vmap(controller.init)(states.obs, states.pipeline_state.episode), mesh)
-    first = jax.vmap(record)(states, jnp.zeros((num_envs, env.action_size), jnp.float32))
+    read = record if record_carry else (lambda state, action, _: record(state, action))
+    first = jax.vmap(read)(states, jnp.zeros((num_envs, env.action_size), jnp.float32), carry)
 
     def body(c, _):
         state, ctrl = c
         ctrl, action = jax.vmap(controller.act)(ctrl, state.obs)
         state = env.vstep(state, action, groups)
-        return (state, ctrl), jax.vmap(record)(state, action)
+        return (state, ctrl), jax.vmap(read)(state, action, ctrl)
 
     (_, _), rows = jax.lax.scan(body, (states, carry), None, length=num_steps)
     return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rows)

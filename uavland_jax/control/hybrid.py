@@ -249,6 +249,11 @@ def vz_to_actor(vz, params: EnvParams):
     return vz / jnp.where(vz > 0, high, -low)
 
 
+def belief_of(carry):
+    """The policy's belief in a hybrid_controller's carry (HybridStrategy.estimate reads its filter)."""
+    return carry[0]
+
+
 def hybrid_controller(env: UAVLanding, policy: HybridStrategy, actor: Callable) -> Controller:
     """A Controller for rollouts: `actor(actor_input) -> action in [-1, 1]^action_size`. The env must take
     3-D actions (action_dims=3), since the vertical comes from the rules here."""
