@@ -6,11 +6,13 @@ import jax
 import numpy as np
 import pytest
 
+from uavland_jax import UAVLanding
 from uavland_jax.control import pid_controller
 from uavland_jax.control.base import Controller
 from uavland_jax.evaluation.intervals import mean_interval, wilson_interval
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.files import write_atomically
+from uavland_jax.rollout import rollout
 
 pytestmark = pytest.mark.integration  # whole runs through the library or the scripts
 
@@ -34,6 +36,18 @@ def hover(env):
     """A controller that always commands zero velocity (a second, different controller)."""
     zero = env.velocity_to_action(jax.numpy.zeros(3))
     return Controller(lambda obs, episode: (), lambda carry, obs: (carry, zero))
+
+
+def test_a_rollout_records_the_carry_its_controller_acted_with():
+    """rollout(record_carry=True) hands `record` the controller's carry after each act (the initial one on the
+    first row): a controller that counts its steps records 0, 1, 2, ..."""
+    env = UAVLanding()
+    still = hover(env)
+    counting = Controller(lambda obs, episode: jax.numpy.int32(0),
+                          lambda carry, obs: (carry + 1, still.act((), obs)[1]))
+    rows = rollout(env, counting, jax.random.key(0), 3, 5, record=lambda state, action, carry: carry,
+                   record_carry=True)
+    np.testing.assert_array_equal(rows, np.repeat(np.arange(6)[:, None], 3, axis=1))
 
 
 def test_every_controller_sees_the_same_episodes():

@@ -8,7 +8,7 @@ import pytest
 
 from helpers import episode, truth
 from uavland_jax import UAVLanding
-from uavland_jax.control.hybrid import HybridStrategy, belief_of, hybrid_controller
+from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
 from uavland_jax.control.kalman import KalmanConfig, kalman_init, kalman_step
 from uavland_jax.env.params import LANDING
 from uavland_jax.rollout import rollout
@@ -72,22 +72,6 @@ def test_a_known_deck_height_is_held_exactly_through_noisy_readings():
     est = filtered(env, first_obs, obs)
     np.testing.assert_array_equal(est[:, 8], KalmanConfig().platform_top)
     np.testing.assert_array_equal(est[:, 11], 0.0)
-
-
-def test_a_rollout_records_the_belief_the_controller_acted_on():
-    """rollout(record_carry=True) hands `record` the controller's carry after it acted: at sigma 0 its filter's
-    UAV position is the true one of the state it read (the row before), the first row the initial belief's."""
-    env = UAVLanding(task="landing", trajectory="linear", action_dims=3)
-    policy = HybridStrategy(env.params)
-    controller = hybrid_controller(env, policy, lambda x: jnp.zeros(2))
-
-    def record(state, action, carry):
-        return dict(true=state.pipeline_state.uav_pos, estimate=policy.estimate(belief_of(carry)).mean[0:3])
-
-    rows = rollout(env, controller, jax.random.key(0), 4, 30, record=record, record_carry=True)
-    np.testing.assert_allclose(rows["estimate"][0], rows["true"][0], atol=0.02)
-    np.testing.assert_allclose(rows["estimate"][1:], rows["true"][:-1], atol=0.02)
-    assert np.abs(np.diff(rows["true"][:, :, 2], axis=0)).max() > 0.05  # it moved: the rows are told apart
 
 
 @pytest.mark.slow

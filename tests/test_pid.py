@@ -26,6 +26,7 @@ def test_pid_follows_a_3mps_straight_line_within_the_landing_radius():
     assert dist[200:].max() < env.params.land_dist  # after 10 s, always inside 0.8 m
 
 
+@pytest.mark.slow  # 11-22 s on 2 cores: the default tier keeps its margin under 5 minutes
 def test_literal_reading_lags_by_v_over_ki():
     """Documents why we add feed-forward: the literal law trails at v / kI = 3 / 3.5 m."""
     env = UAVLanding(task="tracking", trajectory="linear", linear_speed=(3.0, 3.0), **OPEN_FIELD)

@@ -38,6 +38,7 @@ def test_every_field_is_scaled_or_left_on_purpose():
         scaled_params(base, 0.0)
 
 
+@pytest.mark.slow  # 11-22 s on 2 cores: the default tier keeps its margin under 5 minutes
 def test_a_controller_flies_the_scaled_task_as_the_papers():
     """At scale 1/2 (exact in binary floating point) the point mass's episodes are the paper's at
     half size: the PID and the shipped policy land, crash and time out in the very same episodes at

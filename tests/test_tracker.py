@@ -51,6 +51,7 @@ def test_the_centring_terms_speed_is_bounded_and_the_buffer_still_stores_the_act
         HybridStrategy(EnvParams(action_dims=3), centring_limit=-1.0)
 
 
+@pytest.mark.slow  # 11 s on 2 cores: the default tier keeps its margin under 5 minutes
 def test_the_tracker_alone_lands_on_the_point_mass():
     """No actor: the feedforward and the proportional pull alone land on every trajectory (measured: 100 % of
     these episodes; with the gain at 0, following the platform's velocity alone, 12.5 %)."""
