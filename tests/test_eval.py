@@ -42,9 +42,8 @@ def test_a_rollout_records_the_carry_its_controller_acted_with():
     """rollout(record_carry=True) hands `record` the controller's carry after each act (the initial one on the
     first row): a controller that counts its steps records 0, 1, 2, ..."""
     env = UAVLanding()
-    still = hover(env)
-    counting = Controller(lambda obs, episode: jax.numpy.int32(0),
-                          lambda carry, obs: (carry + 1, still.act((), obs)[1]))
+    zero = env.velocity_to_action(jax.numpy.zeros(3))
+    counting = Controller(lambda obs, episode: jax.numpy.int32(0), lambda carry, obs: (carry + 1, zero))
     rows = rollout(env, counting, jax.random.key(0), 3, 5, record=lambda state, action, carry: carry,
                    record_carry=True)
     np.testing.assert_array_equal(rows, np.repeat(np.arange(6)[:, None], 3, axis=1))
