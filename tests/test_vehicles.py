@@ -155,6 +155,8 @@ def test_bad_vehicle_settings_get_one_line():
         EnvParams(vehicle_spread=0.2)
     with pytest.raises(ValueError, match="ground_effect acts on a crazyflow drone; plant point_mass has none"):
         EnvParams(ground_effect=True)
+    with pytest.raises(ValueError, match="dynamics_hz must be a positive multiple of 100, got 150"):
+        EnvParams(dynamics_hz=150)  # the point mass has no drone to run at that rate, but the value is wrong anywhere
     if vehicles.available():
         with pytest.raises(ValueError, match="multiple of 1/100 s"):
             EnvParams(plant="hb_x500", dt=0.055)

@@ -11,7 +11,7 @@ import dataclasses
 from typing import Sequence
 
 from uavland_jax.checks import require
-from uavland_jax.env.vehicles import DRONES
+from uavland_jax.env.vehicles import DRONES, STATE_HZ
 
 PLANTS = ("point_mass", "attitude") + DRONES  # the last: crazyflow's identified drones (vehicles.py)
 TASKS = ("landing", "tracking")  # an episode's task, EpisodeParams.task indexes this tuple
@@ -159,14 +159,15 @@ class EnvParams:
         for plant in self.plant:
             require(plant in PLANTS, f"plant must be one of {PLANTS}, got {plant!r}")
         if self.crazyflow:
-            from uavland_jax.env.vehicles import STATE_HZ, require_available
+            from uavland_jax.env.vehicles import require_available
 
             for drone in self.drones:
                 require_available(drone)
             require(abs(self.dt * STATE_HZ - round(self.dt * STATE_HZ)) < 1e-9 and self.dt * STATE_HZ >= 1,
                     f"dt must be a multiple of 1/{STATE_HZ} s on a crazyflow vehicle, got {self.dt}")
-            require(self.dynamics_hz >= STATE_HZ and self.dynamics_hz % STATE_HZ == 0,
-                    f"dynamics_hz must be a positive multiple of {STATE_HZ}, got {self.dynamics_hz}")
+        # Checked whatever the plant: a mix's point-mass episodes share the drones' rate, a bad one is bad anywhere.
+        require(self.dynamics_hz >= STATE_HZ and self.dynamics_hz % STATE_HZ == 0,
+                f"dynamics_hz must be a positive multiple of {STATE_HZ}, got {self.dynamics_hz}")
         require(0 <= self.setpoint_leash < float("inf"),
                 f"setpoint_leash must be finite and >= 0, got {self.setpoint_leash}")
         require(0 < self.crash_tilt_deg <= 180, f"crash_tilt_deg must be in (0, 180], got {self.crash_tilt_deg}")
