@@ -254,8 +254,6 @@ def main(argv=None) -> int:
              "or --compare RUN ...")
     if args.animate and (args.out is None or args.compare):
         fail("--animate writes into --out, beside the tables of --checkpoint, --policy-file or --controller")
-    if not 0 <= args.animate <= args.spec.episodes:
-        fail(f"--animate must be in [0, --episodes = {args.spec.episodes}], got {args.animate}")
     if not 0 <= args.animate_sigma < float("inf"):
         fail(f"--animate-sigma must be a finite sensor sigma >= 0, got {args.animate_sigma}")
     for flag, asked in (("--disturbances", args.disturbances), ("--vehicles", args.vehicles),
@@ -275,6 +273,8 @@ def main(argv=None) -> int:
             runs = [load_policy(path, args.agent, which=args.policy) for path in args.checkpoint]
         runs += [exported_policy(path) for path in args.policy_file]  # (a run's trajectory modules are now imported)
         args.spec.validate()
+        if not 0 <= args.animate <= args.spec.episodes:  # after --episodes' own check
+            fail(f"--animate must be in [0, --episodes = {args.spec.episodes}], got {args.animate}")
         if args.vehicles:
             require_vehicles()
         require_memory(args.spec.rollout_bytes(EnvParams().max_steps),

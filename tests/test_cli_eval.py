@@ -181,6 +181,7 @@ def test_every_file_of_a_checkpoint_is_verified(tiny_run, tmp_path, capsys):
     (["--controller", "pid", "--animate-sigma", "inf"], "--animate-sigma"),
     (["--controller", "pid", "--animate-sigma", "-1"], "--animate-sigma"),
     (["--controller", "pid", "--ground-effect"], "give --vehicles too"),
+    (["--controller", "pid", "--episodes", "-3"], "--episodes must be positive"),  # not read as --animate's bound
 ])
 def test_eval_argument_errors_are_one_line(argv, says, capsys):
     exits(2, eval_script.main, argv)
