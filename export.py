@@ -33,13 +33,15 @@ class ExportArgs:
     """Export a trained controller: C99, the actor as ONNX, and the NumPy reference's settings and weights."""
 
     out: Path
-    """folder to write into (created; files in it of the same names are replaced)"""
+    """folder to write into (created; one that holds an exported controller is refused without --replace)"""
     checkpoint: Path | None = None
     """train.py run folder or checkpoint (a DDPG-family run)"""
     policy_file: Path | None = None
     """instead: an exported controller's folder, whose C and ONNX files to write again"""
     agent: int = 0
     """which of a --num-seeds run's agents"""
+    replace: bool = False
+    """write over the exported controller already in --out (its files of the same names are replaced)"""
     policy: Literal["best", "last"] = "best"
     """the checkpoint's best-evaluated policy or its last one"""
     onnx: bool = True
@@ -61,6 +63,11 @@ def main(argv=None) -> int:
         fail("--out must name a folder for the exported files, not the current one")
     if args.out.exists() and not args.out.is_dir():
         fail(f"--out {args.out} is a file, not a folder")
+    held = [name for name in (numpy_controller.SETTINGS_FILE, numpy_controller.DIGEST_FILE)
+            if (args.out / name).exists()]
+    if held and not args.replace:  # an exported controller is a flight artefact: not lost by a slip of --out
+        fail(f"--out {args.out} already holds an exported controller ({held[0]}); pass --replace to write over it "
+             "or choose another folder")
     origin = args.policy_file or Path(f"{args.checkpoint} (exported)")  # what error lines name
     try:  # everything is made and checked in memory first: a failure writes nothing
         if args.checkpoint is not None:

@@ -43,6 +43,20 @@ def test_export_writes_a_runs_controller_that_flies_as_the_run(tiny_run, tmp_pat
         assert (again / name).read_text() == (out / name).read_text()
 
 
+def test_export_writes_over_an_exported_controller_only_when_told(tmp_path, capsys):
+    held = tmp_path / "held"
+    assert export_script.main(["--policy-file", str(PRETRAINED), "--out", str(held), "--no-onnx"]) == 0
+    before, _ = {p.name: p.read_bytes() for p in held.iterdir()}, capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_:
+        export_script.main(["--policy-file", str(PRETRAINED), "--out", str(held), "--no-onnx", "--accelerometer"])
+    (line,) = error_lines(capsys)
+    assert exit_.value.code == 2 and "already holds an exported controller" in line and "--replace" in line
+    assert {p.name: p.read_bytes() for p in held.iterdir()} == before
+    assert export_script.main(["--policy-file", str(PRETRAINED), "--out", str(held), "--no-onnx", "--accelerometer",
+                               "--replace"]) == 0
+    assert numpy_controller.load(held).reading_size == 15
+
+
 def test_bad_exports_get_one_error_line(tmp_path, capsys, monkeypatch):
     other = tmp_path / "other"
     shutil.copytree(PRETRAINED, other)
