@@ -105,7 +105,10 @@ class EvalArgs:
     the first policy, pid and pid-kf, and both with the accelerometer (results.json's sensing and sensing_tracking)"""
     spec: Annotated[EvalSpec, tyro.conf.OmitArgPrefixes] = EvalSpec()
     out: Path | None = None
-    """write results.json, one CSV per table and PNG figures here"""
+    """write results.json, one CSV per table and PNG figures here (a folder that holds results is refused
+    without --replace)"""
+    replace: bool = False
+    """write over the results already in --out (and the episodes already in --dump)"""
     devices: int | None = None
     """devices to split each condition's episodes over (default: all of jax.devices())"""
 
@@ -245,6 +248,12 @@ def main(argv=None) -> int:
     args = parse(EvalArgs, argv, prog="eval.py")
     if args.out is not None and args.out.exists() and not args.out.is_dir():
         fail(f"--out {args.out} is a file, not a folder")
+    written = (("--out", args.out, "results.json"), ("--dump", args.spec.dump, "*.npz"))
+    held = [(flag, path) for flag, path, pattern in written
+            if path is not None and path.is_dir() and any(path.glob(pattern))]
+    if held and not args.replace:  # an earlier evaluation's results are not lost by a slip of the folder
+        fail(f"{held[0][0]} {held[0][1]} already holds an evaluation's results; pass --replace to write over them "
+             "or choose another folder")
     if args.compare and (args.checkpoint or args.controller or args.policy_file):
         fail("--compare takes the runs itself (and adds pid and pid-kf); drop --checkpoint/--policy-file/--controller")
     if args.compare and args.agent:

@@ -51,11 +51,15 @@ def main() -> int:
     parser.add_argument("--episodes", type=int, default=1000, help="episodes per cell")
     parser.add_argument("--runs", type=Path, default=Path("runs/cmp"), help="where the rows' runs go")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/compare"), help="eval.py --compare --out")
+    parser.add_argument("--replace", action="store_true", help="write over the results already in --out")
     args = parser.parse_args()
     if args.seeds < 1 or args.episodes < 1:
         parser.error("--seeds and --episodes must be positive")
+    if (args.out / "results.json").is_file() and not args.replace:  # found before the trainings, not after
+        parser.error(f"--out {args.out} already holds an evaluation's results; pass --replace to write over them")
     runs = [train(algo, flags, run) for algo in args.algos for run, flags in row_runs(algo, args.seeds, args.runs)]
-    return eval_script.main(["--compare", *map(str, runs), "--episodes", str(args.episodes), "--out", str(args.out)])
+    return eval_script.main(["--compare", *map(str, runs), "--episodes", str(args.episodes), "--out", str(args.out)]
+                            + ["--replace"] * args.replace)
 
 
 if __name__ == "__main__":

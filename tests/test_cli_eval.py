@@ -55,6 +55,26 @@ def test_compare_refuses_mixed_flags(tiny_run, capsys):
     assert exit_.value.code == 2 and capsys.readouterr().err.count("\n") == 1
 
 
+def test_eval_writes_over_earlier_results_only_when_told(tmp_path, capsys):
+    """An --out that holds results.json, or a --dump that holds episodes, is refused in one line before anything is
+    evaluated or written; --replace writes over them."""
+    out, dump = tmp_path / "out", tmp_path / "dump"
+    out.mkdir(), dump.mkdir()
+    (out / "results.json").write_text("{}")
+    argv = ["--controller", "pid", "--episodes", "1", "--trajectories", "linear", "--sigmas", "0", "--out", str(out)]
+    exits(2, eval_script.main, argv)
+    line = error_line(capsys)
+    assert f"--out {out} already holds an evaluation's results" in line and "--replace" in line
+    (out / "results.json").unlink()
+    (dump / "pid_landing_sigma0_L0.npz").write_bytes(b"earlier")
+    exits(2, eval_script.main, argv + ["--dump", str(dump)])
+    assert f"--dump {dump} already holds" in error_line(capsys)
+    assert not any(out.iterdir()) and (dump / "pid_landing_sigma0_L0.npz").read_bytes() == b"earlier"
+    (out / "results.json").write_text("{}")
+    assert eval_script.main(argv + ["--replace"]) == 0
+    assert "landing" in json.loads((out / "results.json").read_text())
+
+
 def test_animate_needs_an_out_folder_and_at_most_the_episodes(capsys):
     for argv in (["--controller", "pid", "--animate", "1"],
                  ["--controller", "pid", "--animate", "5", "--episodes", "2", "--out", "x"]):
