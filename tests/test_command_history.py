@@ -44,6 +44,8 @@ def test_the_smoothed_command_moves_its_share_of_the_way_and_the_stored_action_f
     (dict(command_history=-1), "command_history must be >= 0"),
     (dict(command_smoothing=0.1), "needs command_history >= 1"),
     (dict(command_history=1, command_smoothing=-0.1), "command_smoothing must be >= 0"),
+    (dict(command_history=1, command_smoothing=float("nan")), "command_smoothing must be >= 0 and finite"),
+    (dict(centring_gain=float("inf")), "centring_gain must be >= 0 and finite"),
 ])
 def test_bad_history_settings_are_one_clear_error(bad, message):
     with pytest.raises(ValueError, match=message) as error:

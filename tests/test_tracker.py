@@ -91,3 +91,6 @@ def test_a_negative_action_penalty_or_centring_limit_is_one_line():
         DDPGConfig(action_penalty=-0.1).validate()
     with pytest.raises(ValueError, match="centring_limit must be >= 0"):
         DDPGConfig(centring_limit=-1.0).validate()
+    for name in ("action_penalty", "command_smoothing", "centring_gain"):  # a comparison alone let these through
+        with pytest.raises(ValueError, match=f"{name} must be >= 0 and finite"):
+            DDPGConfig(**{name: float("inf" if name != "command_smoothing" else "nan")}).validate()

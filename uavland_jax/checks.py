@@ -1,4 +1,4 @@
-"""The one validation helper (settings checks raise ValueError, which the CLIs print as one line),
+"""The validation helpers (settings checks raise ValueError, which the CLIs print as one line),
 and checks of what the machine has to give: memory, a writable folder, disk space."""
 
 import shutil
@@ -8,6 +8,11 @@ from pathlib import Path
 def require(ok: bool, message: str) -> None:
     if not ok:
         raise ValueError(message)
+
+
+def nonnegative(value: float) -> bool:
+    """Finite and >= 0 (a comparison alone lets NaN or infinity through one side or the other)."""
+    return 0 <= value < float("inf")
 
 
 def first_line(error: BaseException) -> str:

@@ -9,7 +9,7 @@ from typing import Literal
 
 import jax.numpy as jnp
 
-from uavland_jax.checks import require
+from uavland_jax.checks import nonnegative, require
 from uavland_jax.env.params import EnvParams
 
 # The landing reward: Eq. 3, a descent reward while aligned, a landing bonus and a crash penalty.
@@ -35,10 +35,12 @@ class RewardSettings:
     network grows slowly into, and a Huber loss is quadratic only within 1 of its target)"""
 
     def validate_rewards(self) -> None:
-        require(self.landing_bonus >= 0 and self.crash_penalty >= 0, "landing_bonus and crash_penalty must be >= 0")
+        require(nonnegative(self.landing_bonus) and nonnegative(self.crash_penalty),
+                "landing_bonus and crash_penalty must be >= 0 and finite")
         require(self.descent_shaping in DESCENT_SHAPINGS,
                 f"descent_shaping must be one of {DESCENT_SHAPINGS}, got {self.descent_shaping!r}")
-        require(self.reward_scale > 0, f"reward_scale must be positive, got {self.reward_scale}")
+        require(nonnegative(self.reward_scale) and self.reward_scale > 0,
+                f"reward_scale must be positive and finite, got {self.reward_scale}")
 
     def landing_reward(self, stepped, params: EnvParams):
         """Eq. 3 with descent shaping, the landing bonus and the crash penalty. Paid for being low,

@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from uavland_jax.checks import nonnegative
 from uavland_jax.control.base import Controller
 from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step, push_estimate
 from uavland_jax.env.dynamics import lag_gain, norm_bounded
@@ -92,17 +93,16 @@ class HybridStrategy:
     def __post_init__(self):
         if self.command_history < 0:
             raise ValueError(f"command_history must be >= 0, got {self.command_history}")
-        if self.command_smoothing < 0 or (self.command_smoothing > 0 and self.command_history < 1):
-            raise ValueError("command_smoothing must be >= 0 and needs command_history >= 1 (the actor must see "
-                             f"the command it smooths), got {self.command_smoothing} with {self.command_history}")
+        if not nonnegative(self.command_smoothing) or (self.command_smoothing > 0 and self.command_history < 1):
+            raise ValueError("command_smoothing must be >= 0 and finite and needs command_history >= 1 (the actor must "
+                             f"see the command it smooths), got {self.command_smoothing} with {self.command_history}")
         if self.filter not in FILTERS:
             raise ValueError(f"filter must be one of {FILTERS}, got {self.filter!r}")
         if self.vertical not in VERTICALS:
             raise ValueError(f"vertical must be one of {VERTICALS}, got {self.vertical!r}")
-        if self.centring_gain < 0:
-            raise ValueError(f"centring_gain must be >= 0, got {self.centring_gain}")
-        if self.centring_limit < 0:
-            raise ValueError(f"centring_limit must be >= 0, got {self.centring_limit}")
+        for name in ("centring_gain", "centring_limit"):
+            if not nonnegative(getattr(self, name)):
+                raise ValueError(f"{name} must be >= 0 and finite, got {getattr(self, name)}")
 
     @property
     def action_size(self) -> int:

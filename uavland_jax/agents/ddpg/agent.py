@@ -18,7 +18,7 @@ from uavland_jax.agents.ddpg.losses import actor_loss, critic_loss, soft_update,
 from uavland_jax.agents.ddpg.networks import Actor, Critic
 from uavland_jax.agents.off_policy import Agent
 from uavland_jax.agents.rewards import RewardSettings
-from uavland_jax.checks import require
+from uavland_jax.checks import nonnegative, require
 from uavland_jax.control.hybrid import FILTERS, VERTICALS, HybridStrategy
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env.params import EnvParams
@@ -102,21 +102,23 @@ class DDPGConfig(RewardSettings):
         require(self.reward in REWARDS, f"reward must be one of {REWARDS}, got {self.reward!r}")
         self.validate_rewards()
         require(self.policy_delay >= 1, f"policy_delay must be positive, got {self.policy_delay}")
-        require(self.target_noise >= 0 and self.target_noise_clip >= 0, "target noise must be >= 0")
+        require(nonnegative(self.target_noise) and nonnegative(self.target_noise_clip),
+                "target noise must be >= 0 and finite")
         require(not self.guide or self.vertical == "actor", "guide is a curriculum for the actor's vz: it needs"
                 " vertical 'actor'")
-        require(self.centring_gain >= 0, f"centring_gain must be >= 0, got {self.centring_gain}")
-        require(self.centring_limit >= 0, f"centring_limit must be >= 0, got {self.centring_limit}")
-        require(self.action_penalty >= 0, f"action_penalty must be >= 0, got {self.action_penalty}")
+        for name in ("centring_gain", "centring_limit", "action_penalty", "command_smoothing"):
+            require(nonnegative(getattr(self, name)), f"{name} must be >= 0 and finite, got {getattr(self, name)}")
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
-        require(self.smoothness >= 0 and (self.smoothness == 0 or self.command_history >= 1),
-                f"smoothness must be >= 0 and needs command_history >= 1 (the critic must see the last command), "
+        require(nonnegative(self.smoothness) and (self.smoothness == 0 or self.command_history >= 1),
+                f"smoothness must be >= 0 and finite and needs command_history >= 1 (the critic must see the last "
+                f"command), "
                 f"got {self.smoothness} with {self.command_history}")
         require(0 < self.actor_lr <= MAX_LR and 0 < self.critic_lr <= MAX_LR,
                 f"learning rates must be in (0, {MAX_LR:g}], got {self.actor_lr:g} and {self.critic_lr:g}")
         require(0 <= self.gamma < 1, f"gamma must be in [0, 1), got {self.gamma}")
         require(0 < self.tau <= 1, f"tau must be in (0, 1], got {self.tau}")
-        require(self.explore_std_start >= 0 and self.explore_std_end >= 0, "exploration noise must be >= 0")
+        require(nonnegative(self.explore_std_start) and nonnegative(self.explore_std_end),
+                "exploration noise must be >= 0 and finite")
         require(self.explore_decay_steps is not None and self.explore_decay_steps >= 1,
                 "explore_decay_steps must be positive (the registry sets it to the run's length)")
 
