@@ -109,3 +109,19 @@ def test_vertical_priority_leaves_the_descent_its_acceleration():
     free_policy = HybridStrategy(env.params, kalman=known_height, vertical_priority=False)
     free = free_policy.command(jnp.array([1.0, -1.0]), belief, LANDING)
     np.testing.assert_allclose(free[:2], [10.0, -10.0])
+
+
+@pytest.mark.parametrize("bad, says", [
+    (dict(uav_vel_std=-0.01), "uav_vel_std must be >= 0 and finite"),
+    (dict(platform_accel_std=float("nan")), "platform_accel_std must be >= 0 and finite"),
+    (dict(noise_inflation=0.0), "noise_inflation must be positive and finite"),
+    (dict(noise_prior_count=float("inf")), "noise_prior_count must be positive and finite"),
+    (dict(disturbance_std=-1.0), "disturbance_std must be positive and finite"),
+    (dict(platform_top=float("nan")), "platform_top must be finite or None"),
+])
+def test_a_filter_setting_out_of_range_is_one_clear_error(bad, says):
+    """A library user's KalmanConfig is checked as train.py's flags are: a negative or NaN noise would be a
+    filter that silently trusts or ignores its readings."""
+    with pytest.raises(ValueError, match=says) as error:
+        KalmanConfig(**bad)
+    assert "\n" not in str(error.value)
