@@ -125,6 +125,9 @@ def test_brax_training_wrappers_run_the_env():
         (dict(dropout_prob=1.0), "dropout_prob"),
         (dict(latency_steps=-1), "latency_steps"),
         (dict(circle_speed=(1.0, 9.0)), "circle_speed"),
+        (dict(dt=float("inf")), "dt must be positive and finite"),  # passed 'dt > 0'
+        (dict(random2_sigma=float("inf")), "random2_sigma must be finite"),
+        (dict(uav_vz_paper=(-1.0, float("inf"))), "uav_vz_paper must be finite"),
     ],
 )
 def test_invalid_parameters_fail_at_construction(kwargs, message):

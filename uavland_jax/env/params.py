@@ -148,7 +148,7 @@ class EnvParams:
         for task in self.task:
             require(task in TASKS, f"task must be one of {TASKS}, got {task!r}")
         require(self.action_dims in (2, 3), f"action_dims must be 2 or 3, got {self.action_dims}")
-        require(self.dt > 0, f"dt must be positive, got {self.dt}")
+        require(0 < self.dt < float("inf"), f"dt must be positive and finite, got {self.dt}")
         require(self.max_steps >= 2, f"max_steps must be at least 2, got {self.max_steps}")
         require(self.tau > 0, f"tau must be positive, got {self.tau}")
         require(self.accel_max > 0, f"accel_max must be positive, got {self.accel_max}")
@@ -238,6 +238,10 @@ class EnvParams:
                 "an accelerometer (accel_std) needs latency_steps = 0")
         require(0 < self.land_dist < self.track_dist <= self.lost_dist, "need 0 < land_dist < track_dist <= lost_dist")
         require(self.land_height > 0, "land_height must be positive")
+        for field in dataclasses.fields(self):  # what the checks above left: inf passes '> 0', NaN passes 'not < 0'
+            value = getattr(self, field.name)
+            require(all(v == v and abs(v) != float("inf") for v in (value if isinstance(value, tuple) else (value,))
+                        if isinstance(v, float)), f"{field.name} must be finite, got {value}")
 
     @property
     def half_arena(self) -> tuple[float, float]:
