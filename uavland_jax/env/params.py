@@ -8,6 +8,7 @@ the one place that converts between the two.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Sequence
 
 from uavland_jax.checks import require
@@ -240,7 +241,7 @@ class EnvParams:
         require(self.land_height > 0, "land_height must be positive")
         for field in dataclasses.fields(self):  # what the checks above left: inf passes '> 0', NaN passes 'not < 0'
             value = getattr(self, field.name)
-            require(all(v == v and abs(v) != float("inf") for v in (value if isinstance(value, tuple) else (value,))
+            require(all(math.isfinite(v) for v in (value if isinstance(value, tuple) else (value,))
                         if isinstance(v, float)), f"{field.name} must be finite, got {value}")
 
     @property

@@ -111,7 +111,7 @@ class DDPGConfig(RewardSettings):
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
         require(nonnegative(self.smoothness) and (self.smoothness == 0 or self.command_history >= 1),
                 f"smoothness must be >= 0 and finite and needs command_history >= 1 (the critic must see the last "
-                f"command), "
+                "command), "
                 f"got {self.smoothness} with {self.command_history}")
         require(0 < self.actor_lr <= MAX_LR and 0 < self.critic_lr <= MAX_LR,
                 f"learning rates must be in (0, {MAX_LR:g}], got {self.actor_lr:g} and {self.critic_lr:g}")
