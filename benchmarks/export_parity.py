@@ -88,6 +88,8 @@ def main(argv=None) -> int:
     parser.add_argument("--sensing", action="store_true", help="GPS, a 60-degree camera and an accelerometer")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/export_parity.json"))
     args = parser.parse_args(argv)
+    if args.episodes < 1 or not 0 <= args.wind_speed < float("inf"):
+        parser.error("--episodes must be positive and --wind-speed finite and at least 0")
     episodes = 25 if args.quick else args.episodes
     start = time.perf_counter()
 

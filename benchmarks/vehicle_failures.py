@@ -53,8 +53,8 @@ def main() -> int:
     parser.add_argument("--episodes", type=int, default=200, help="per trajectory")
     parser.add_argument("--window", type=int, default=0, help="the intermittent window's length (steps)")
     args = parser.parse_args()
-    if args.episodes < 1 or args.window < 0:
-        parser.error("--episodes must be positive and --window at least 0")
+    if args.episodes < 1 or args.window < 0 or not 0 <= args.sigma < float("inf"):
+        parser.error("--episodes must be positive, --window at least 0 and --sigma finite and at least 0")
     try:
         saved = exported_policy(args.policy_file)
         evaluator = Evaluator({}, args.episodes, 0, ("linear", "random2"), saved.env_params.replace(plant=args.plant))

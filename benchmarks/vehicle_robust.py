@@ -91,6 +91,8 @@ def main() -> int:
     parser.add_argument("--ground-effect", action="store_true", help="crazyflow's drones with the ground effect")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/vehicle_robust.json"))
     args = parser.parse_args()
+    if args.episodes < 1 or args.drone_episodes < 1:
+        parser.error("--episodes and --drone-episodes must be positive")
     try:
         controllers = policies(args.policy, args.vertical)
     except (FormatError, CheckpointError, ValueError) as error:

@@ -23,6 +23,23 @@ def test_every_benchmark_imports_and_parses_its_flags(path, capsys, monkeypatch)
     assert exit_.value.code == 0 and capsys.readouterr().out.startswith("usage:")
 
 
+@pytest.mark.parametrize("name, flags", [
+    ("vehicle_robust", ["--policy", "pretrained/ddpg", "--episodes", "0"]),
+    ("vehicle_failures", ["--sigma", "nan"]), ("vehicle_failures", ["--sigma", "-1"]),
+    ("export_parity", ["--episodes", "0"]), ("export_parity", ["--wind-speed", "-3"]),
+])
+def test_a_benchmarks_bad_number_is_one_line_before_it_runs(name, flags, capsys, monkeypatch):
+    """Each of these was a traceback from deep in the run (a uint32 overflow, NaN to an integer, a zero-size
+    reduction)."""
+    path = BENCHMARKS[[p.stem for p in BENCHMARKS].index(name)]
+    monkeypatch.setattr(sys, "argv", [str(path), *flags])
+    with pytest.raises(SystemExit) as exit_:
+        runpy.run_path(str(path), run_name="__main__")
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith(f"{name}.py: error:")
+
+
 def test_time_to_target_and_startup_estimate():
     landing = [0.1, 0.5, 0.95, 0.97]
     evals = [dict(step=s, train_s=5.0 + 0.01 * s, landing={"a": rate, "b": 0.99})
