@@ -47,8 +47,8 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=1000, help="episodes per trajectory and sigma")
     parser.add_argument("--sigmas", type=float, nargs="+", default=[0.0, 1.0, 2.0, 4.0])
     args = parser.parse_args()
-    if args.episodes < 1:
-        parser.error("--episodes must be positive")
+    if args.episodes < 1 or not all(0 <= sigma < float("inf") for sigma in args.sigmas):
+        parser.error("--episodes must be positive and every sigma finite and at least 0")
     evaluator = Evaluator({name: tracker(k) for name, k in SETTINGS.items()}, args.episodes)
     print("| filter | sigma | " + " | ".join(f"{t} landed / crashed" for t in PAPER_TRAJECTORIES) + " |")
     print("|---|---:|" + "---:|" * len(PAPER_TRAJECTORIES))

@@ -61,6 +61,8 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/gym_throughput.json"))
     args = parser.parse_args(argv)
+    if args.steps < 1:
+        parser.error("--steps must be positive")
     steps = 200 if args.quick else args.steps
     start = time.perf_counter()
     rows = []

@@ -39,6 +39,8 @@ def main() -> int:
     parser.add_argument("--rates", type=int, nargs="+", default=[500, 200, 100])
     parser.add_argument("--episodes", type=int, default=1000, help="per trajectory and condition")
     args = parser.parse_args()
+    if args.episodes < 1:
+        parser.error("--episodes must be positive")
     try:
         saved = exported_policy(args.policy_file)
         make = saved.controller if args.controller == "policy" else pid_kf_controller
