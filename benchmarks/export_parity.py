@@ -40,6 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from env_throughput import machine  # noqa: E402
 
 from uavland_jax.agents.ddpg.networks import Actor  # noqa: E402
+from uavland_jax.checks import nonnegative  # noqa: E402
 from uavland_jax.control.base import HostController  # noqa: E402
 from uavland_jax.deploy import c_source, numpy_controller, onnx_actor  # noqa: E402
 from uavland_jax.deploy.export import exported_policy  # noqa: E402
@@ -88,7 +89,7 @@ def main(argv=None) -> int:
     parser.add_argument("--sensing", action="store_true", help="GPS, a 60-degree camera and an accelerometer")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/export_parity.json"))
     args = parser.parse_args(argv)
-    if args.episodes < 1 or not 0 <= args.wind_speed < float("inf"):
+    if args.episodes < 1 or not nonnegative(args.wind_speed):
         parser.error("--episodes must be positive and --wind-speed finite and at least 0")
     episodes = 25 if args.quick else args.episodes
     start = time.perf_counter()

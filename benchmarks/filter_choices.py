@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from uavland_jax import UAVLanding
+from uavland_jax.checks import nonnegative
 from uavland_jax.control import HybridStrategy, KalmanConfig, hybrid_controller
 from uavland_jax.env import PAPER_TRAJECTORIES
 from uavland_jax.evaluation.protocols import Condition, Evaluator
@@ -47,7 +48,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=1000, help="episodes per trajectory and sigma")
     parser.add_argument("--sigmas", type=float, nargs="+", default=[0.0, 1.0, 2.0, 4.0])
     args = parser.parse_args()
-    if args.episodes < 1 or not all(0 <= sigma < float("inf") for sigma in args.sigmas):
+    if args.episodes < 1 or not all(map(nonnegative, args.sigmas)):
         parser.error("--episodes must be positive and every sigma finite and at least 0")
     evaluator = Evaluator({name: tracker(k) for name, k in SETTINGS.items()}, args.episodes)
     print("| filter | sigma | " + " | ".join(f"{t} landed / crashed" for t in PAPER_TRAJECTORIES) + " |")

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import uavland_jax  # noqa: F401  (switches SciPy's array API on before SciPy loads)
+from uavland_jax.checks import nonnegative
 from uavland_jax.control.hybrid import belief_of
 from uavland_jax.deploy.export import exported_policy
 from uavland_jax.deploy.numpy_controller import FormatError
@@ -53,7 +54,7 @@ def main() -> int:
     parser.add_argument("--episodes", type=int, default=200, help="per trajectory")
     parser.add_argument("--window", type=int, default=0, help="the intermittent window's length (steps)")
     args = parser.parse_args()
-    if args.episodes < 1 or args.window < 0 or not 0 <= args.sigma < float("inf"):
+    if args.episodes < 1 or args.window < 0 or not nonnegative(args.sigma):
         parser.error("--episodes must be positive, --window at least 0 and --sigma finite and at least 0")
     try:
         saved = exported_policy(args.policy_file)

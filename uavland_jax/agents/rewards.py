@@ -39,7 +39,7 @@ class RewardSettings:
                 "landing_bonus and crash_penalty must be >= 0 and finite")
         require(self.descent_shaping in DESCENT_SHAPINGS,
                 f"descent_shaping must be one of {DESCENT_SHAPINGS}, got {self.descent_shaping!r}")
-        require(nonnegative(self.reward_scale) and self.reward_scale > 0,
+        require(0 < self.reward_scale < float("inf"),
                 f"reward_scale must be positive and finite, got {self.reward_scale}")
 
     def landing_reward(self, stepped, params: EnvParams):

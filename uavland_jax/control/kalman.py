@@ -126,7 +126,7 @@ class KalmanConfig:
                     "accel_noise_std") + (("disturbance_std",) if self.disturbance_std is not None else ())
         for name in positive:
             value = getattr(self, name)
-            require(nonnegative(value) and value > 0, f"{name} must be positive and finite, got {value}")
+            require(0 < value < float("inf"), f"{name} must be positive and finite, got {value}")
         require(self.platform_top is None or abs(self.platform_top) < float("inf"),
                 f"platform_top must be finite or None, got {self.platform_top}")
         if self.accelerometer and self.disturbance_std is None:
