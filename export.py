@@ -53,6 +53,9 @@ class ExportArgs:
     """the controller flies the camera's strategy: its filter reads the platform relative to the UAV, as a downward
     camera sees it, Table 2's camera form flies the vertical, a centring gain sits under the actor (docs/sensing.md);
     the actor as trained"""
+    landing_smoothing: float | None = None
+    """s: the controller's command low-pass in a landing instead of the one it trained with: gentler commands near the
+    ground, for a vehicle slower than its training's (docs/vehicles.md); the actor as trained"""
 
 
 def main(argv=None) -> int:
@@ -78,7 +81,7 @@ def main(argv=None) -> int:
         else:
             files = numpy_controller.read_files(args.policy_file)
             numpy_controller.parse(files, origin)  # what cannot be read is refused before it is rewritten
-        files = export.current_settings(files, args.accelerometer, args.camera)
+        files = export.current_settings(files, args.accelerometer, args.camera, args.landing_smoothing)
         # Read back as every reader will: an export that would be refused is not written.
         controller = numpy_controller.NumpyController(*numpy_controller.parse(files, origin))
         files.update(c_source.c_files(controller))

@@ -55,12 +55,14 @@ ABLATION_SETTINGS = {label: SETTINGS[label] for label in ("nominal", "wind 4 m/s
 
 
 def strategy_ladder(saved) -> dict:
-    """The policy `saved`'s actor with the camera's strategy built up one piece a row (make(env) -> Controller)."""
+    """The policy `saved`'s actor with the camera's strategy built up one piece a row (make(env) -> Controller), every
+    row with the strategy's low-pass in a landing."""
     held_apart = with_accelerometer(dataclasses.replace(saved.hybrid.kalman, hold_per_source=True))
     relative = camera_strategy(held_apart)
-    return {"Table 2; holds per source, the accelerometer": saved.flown_with(kalman=held_apart),
-            "+ the relative filter": saved.flown_with(kalman=relative),
-            "+ the camera's vertical": saved.flown_with(kalman=relative, vertical=CAMERA_STRATEGY["vertical"]),
+    fly = lambda **pieces: saved.flown_with(landing_smoothing=CAMERA_STRATEGY["landing_smoothing"], **pieces)  # noqa: E731
+    return {"Table 2; holds per source, the accelerometer": fly(kalman=held_apart),
+            "+ the relative filter": fly(kalman=relative),
+            "+ the camera's vertical": fly(kalman=relative, vertical=CAMERA_STRATEGY["vertical"]),
             "+ the centring gain: the camera's strategy": saved.flown_with(kalman=relative, **CAMERA_STRATEGY)}
 
 

@@ -50,13 +50,13 @@ BEYOND = {"attitude, 3-step delay": dict(plant="attitude", command_delay=3),
           "hb_x500, +-20 % (mass, thrust, attitude rate, drag)": dict(plant="hb_x500", vehicle_spread=0.2)}
 
 
-def policies(paths, vertical: str | None = None) -> dict:
-    """{name: make(env)} for exported controllers and every agent of train.py runs, flown with `vertical`
-    (None: each with its own)."""
+def policies(paths, **strategy) -> dict:
+    """{name: make(env)} for exported controllers and every agent of train.py runs, flown with the HybridStrategy
+    fields `strategy` (none: each as it is)."""
     made = {}
     for path in paths:
         agents = [exported_policy(path)] if (path / SETTINGS_FILE).is_file() else load_agents(path)
-        made.update({f"{path}:{i}" if len(agents) > 1 else str(path): a.flown_with(vertical=vertical) if vertical
+        made.update({f"{path}:{i}" if len(agents) > 1 else str(path): a.flown_with(**strategy) if strategy
                      else a.controller for i, a in enumerate(agents)})
     return made
 
@@ -88,13 +88,16 @@ def main() -> int:
     parser.add_argument("--beyond", action="store_true",
                         help="instead, vehicles outside the vehicle mix runs' training (BEYOND: a 3-step delay, a "
                              "slower or weaker attitude plant, the X500 randomised)")
+    parser.add_argument("--landing-smoothing", type=float, default=None, metavar="S",
+                        help="fly every policy with this command low-pass in a landing (s; export.py's flag)")
     parser.add_argument("--ground-effect", action="store_true", help="crazyflow's drones with the ground effect")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/vehicle_robust.json"))
     args = parser.parse_args()
     if args.episodes < 1 or args.drone_episodes < 1:
         parser.error("--episodes and --drone-episodes must be positive")
     try:
-        controllers = policies(args.policy, args.vertical)
+        strategy = dict(vertical=args.vertical, landing_smoothing=args.landing_smoothing)
+        controllers = policies(args.policy, **{k: v for k, v in strategy.items() if v is not None})
     except (FormatError, CheckpointError, ValueError) as error:
         parser.exit(1, f"error: {error}\n")
     if any(gain < 0 for gain in args.tracker) or args.tracker_limit < 0:
@@ -137,7 +140,7 @@ def main() -> int:
     print(f"{seconds:.0f} s on {machine()['cpu']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     summary = dict(machine=machine(), seconds=seconds, ground_effect=args.ground_effect, vertical=args.vertical,
-                   tracker_limit=args.tracker_limit, beyond=args.beyond,
+                   tracker_limit=args.tracker_limit, beyond=args.beyond, landing_smoothing=args.landing_smoothing,
                    rows=rows)
     args.out.write_text(json.dumps(summary, indent=1) + "\n")
     return 0

@@ -57,6 +57,7 @@ def replay_jax(saved, recorded) -> np.ndarray:
     readings, n = recorded["reading"], recorded["tasks"].shape[0]
     episode = evaluator.episodes_of(Condition("landing", 0.0))[1]
     episode = jax.tree.map(lambda x: jnp.broadcast_to(x[:1], (n,) + x.shape[1:]), episode)
+    episode = episode.replace(task=jnp.asarray(recorded["tasks"]))
     carry = jax.jit(jax.vmap(controller.init))(jnp.asarray(readings[0]), episode)
     act = jax.jit(jax.vmap(controller.act))
     commands = []

@@ -39,8 +39,8 @@ def test_actor_vertical_maps_both_ways_and_zero_hovers():
     assert float(policy.command(jnp.array([0.0, 0.0, -1.0]), belief, LANDING)[2]) == pytest.approx(low)
     assert float(policy.command(jnp.array([0.0, 0.0, 1.0]), belief, LANDING)[2]) == pytest.approx(high)
     for a in ([0.2, -0.4, -0.7], [0.0, 0.5, 0.3]):
-        np.testing.assert_allclose(policy.executed_action(policy.command(jnp.array(a), belief, LANDING), belief), a,
-                                   atol=1e-6)
+        command = policy.command(jnp.array(a), belief, LANDING)
+        np.testing.assert_allclose(policy.executed_action(command, belief, LANDING), a, atol=1e-6)
 
 
 def test_fixed_vertical_descends_only_when_aligned():

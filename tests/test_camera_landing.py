@@ -98,7 +98,8 @@ def test_the_committed_descent_flies_the_estimate():
     high = belief.replace(belief=belief.belief.replace(mean=mean.at[2].set(3.0)))
     command = policy.command(jnp.array([0.1, 0.0]), high, jnp.int32(0))
     np.testing.assert_allclose(command[:2], [1.0 + 4.0 * 0.3, -4.0 * 0.2], rtol=1e-5)
-    np.testing.assert_allclose(policy.executed_action(command, high), [0.1, 0.0], atol=1e-6)  # the actor's, stored
+    stored = policy.executed_action(command, high, jnp.int32(0))
+    np.testing.assert_allclose(stored, [0.1, 0.0], atol=1e-6)  # the actor's, stored
 
 
 def test_the_sighting_counts_the_steps_since_the_platform_changed():

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from exports import PRETRAINED, replay_jax, sealed, synthetic_readings
+from exports import PRETRAINED, VEHICLES_PRETRAINED, replay_jax, sealed, synthetic_readings
 
 from scripts import error_lines, eval_script, export_script, run
 from uavland_jax.control.base import HostController
@@ -79,7 +79,11 @@ def test_bad_exports_get_one_error_line(tmp_path, capsys, monkeypatch):
                        (export_script.main, ["--policy-file", str(other), "--out", str(tmp_path / "o")]),
                        (eval_script.main, ["--policy-file", str(tmp_path / "missing")]),
                        (eval_script.main, ["--controller", "pid", "--runtime", "c"]),
-                       (export_script.main, ["--out", str(tmp_path / "o")])):
+                       (export_script.main, ["--out", str(tmp_path / "o")]),
+                       (export_script.main, ["--policy-file", str(PRETRAINED), "--out", str(tmp_path / "o"),
+                                             "--landing-smoothing", "0.3"]),  # its actor sees no last command
+                       (export_script.main, ["--policy-file", str(VEHICLES_PRETRAINED), "--out", str(tmp_path / "o"),
+                                             "--landing-smoothing", "nan"])):
         with pytest.raises(SystemExit) as exit_:
             main(argv)
         assert exit_.value.code == 2
@@ -185,7 +189,7 @@ def test_an_export_given_an_accelerometer_reads_fifteen_values(tmp_path, capsys)
     assert export_script.main(["--policy-file", str(PRETRAINED), "--out", str(out), "--no-onnx"]
                               + ["--accelerometer"]) == 0
     settings = json.loads((out / "controller.json").read_text())
-    assert settings["format_version"] == numpy_controller.FORMAT_VERSION == 7
+    assert settings["format_version"] == numpy_controller.FORMAT_VERSION == 8
     assert settings["kalman"]["accelerometer"] and settings["kalman"]["disturbance_std"] == 1.0
     assert numpy_controller.load(out).reading_size == 15 and numpy_controller.load(PRETRAINED).reading_size == 12
     recorded = synthetic_readings(accelerometer=True)
@@ -214,11 +218,34 @@ def test_an_export_given_a_camera_flies_the_cameras_strategy(tmp_path):
         assert gap.max() < 1e-3 and np.mean(gap <= 1e-4) > 0.95, (runtime, gap.max())
 
 
+def test_an_export_given_a_landing_low_pass_flies_it_in_landings_alone(tmp_path):
+    """export.py --landing-smoothing: the same actor, its command's low-pass slower in a landing; NumPy and C fly
+    the JAX controller's commands, and a tracking UAV's are the export's before."""
+    out = tmp_path / "gentle"
+    assert export_script.main(["--policy-file", str(VEHICLES_PRETRAINED), "--out", str(out), "--no-onnx",
+                               "--landing-smoothing", "0.5"]) == 0
+    settings = json.loads((out / "controller.json").read_text())
+    assert settings["policy"]["landing_smoothing"] == 0.5 and settings["policy"]["command_smoothing"] == 0.1
+    camera = tmp_path / "camera"  # the camera's strategy lands as quick as it tracks: its view narrows near the ground
+    assert export_script.main(["--policy-file", str(out), "--out", str(camera), "--no-onnx", "--camera"]) == 0
+    assert json.loads((camera / "controller.json").read_text())["policy"]["landing_smoothing"] is None
+    recorded = synthetic_readings()
+    recorded["tasks"][::2] = numpy_controller.TRACKING
+    recorded["command"] = replay_jax(export.exported_policy(out), recorded)
+    plain = replay_jax(export.exported_policy(VEHICLES_PRETRAINED), recorded)
+    tracking = recorded["tasks"] == numpy_controller.TRACKING
+    np.testing.assert_array_equal(recorded["command"][:, tracking], plain[:, tracking])
+    assert np.abs(recorded["command"][:, ~tracking] - plain[:, ~tracking]).max() > 0.5
+    for runtime in export.RUNTIMES:
+        gap = np.abs(replay(export.host_controller(out, runtime), recorded) - recorded["command"]).max(-1)
+        assert gap.max() < 1e-3 and np.mean(gap <= 1e-4) > 0.95, (runtime, gap.max())
+
+
 @pytest.mark.parametrize("version, added", [(3, ("accelerometer", "accel_noise_std")),
-                                            (4, ("hold_per_source", "relative")), (5, ()), (6, ())])
+                                            (4, ("hold_per_source", "relative")), (5, ()), (6, ()), (7, ())])
 def test_an_older_export_reads_as_before(tmp_path, version, added):
-    """Format 4 added the accelerometer, 5 the camera's strategy, 6 the feedforward, 7 the "hold" vertical; an
-    older file has none and flies the same commands."""
+    """Format 4 added the accelerometer, 5 the camera's strategy, 6 the feedforward, 7 the "hold" vertical, 8 the
+    landing's own low-pass; an older file has none and flies the same commands."""
     settings = json.loads((PRETRAINED / "controller.json").read_text())
     settings["format_version"] = version
     for key in added:
@@ -227,6 +254,8 @@ def test_an_older_export_reads_as_before(tmp_path, version, added):
         del settings["policy"]["centring_gain"], settings["constants"]["camera"]
     if version < 6:
         del settings["policy"]["feedforward"]
+    if version < 8:
+        del settings["policy"]["landing_smoothing"], settings["constants"]["landing_smoothing_gain"]
     weights = dict(np.load(PRETRAINED / "controller.npz"))
     export.write_controller(tmp_path, export.controller_bytes(settings, weights))
     recorded = synthetic_readings()

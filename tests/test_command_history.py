@@ -10,7 +10,7 @@ import pytest
 from uavland_jax.control.hybrid import HybridStrategy, hybrid_controller
 from uavland_jax.control.kalman import KalmanConfig, noise_std_estimate
 from uavland_jax.env import EnvParams, UAVLanding, random
-from uavland_jax.env.params import LANDING
+from uavland_jax.env.params import LANDING, TRACKING
 
 PARAMS = EnvParams(task="landing", action_dims=3)
 READING = jnp.zeros(12).at[2].set(5.0).at[6].set(2.0)
@@ -35,9 +35,24 @@ def test_the_smoothed_command_moves_its_share_of_the_way_and_the_stored_action_f
     belief = policy.perceive(policy.perceive_first(READING), jnp.array([2.0, -1.0, 0.0]), READING)
     command = policy.command(jnp.array([0.5, 0.5]), belief, LANDING)
     np.testing.assert_allclose(command[:2], [2.0 + gain * 3.0, -1.0 + gain * 6.0], rtol=1e-6)
-    stored = policy.executed_action(command, belief)  # the action whose smoothed step is the command
+    stored = policy.executed_action(command, belief, LANDING)  # the action whose smoothed step is the command
     np.testing.assert_allclose(stored, [0.5, 0.5], rtol=1e-5)
     np.testing.assert_allclose(policy.command(stored, belief, LANDING), command, rtol=1e-6)
+
+
+def test_a_landing_has_its_own_low_pass_and_the_stored_action_flies_it_in_either_task():
+    policy = HybridStrategy(PARAMS, command_history=1, command_smoothing=0.1, landing_smoothing=0.3,
+                            vertical_priority=False)
+    gains = {LANDING: 1.0 - np.exp(-PARAMS.dt / 0.3), TRACKING: 1.0 - np.exp(-PARAMS.dt / 0.1)}
+    assert policy.landing_smoothing_gain == pytest.approx(gains[LANDING])
+    belief = policy.perceive(policy.perceive_first(READING), jnp.array([2.0, -1.0, 0.0]), READING)
+    for task, gain in gains.items():
+        command = policy.command(jnp.array([0.5, 0.5]), belief, task)
+        np.testing.assert_allclose(command[:2], [2.0 + gain * 3.0, -1.0 + gain * 6.0], rtol=1e-6)
+        np.testing.assert_allclose(policy.executed_action(command, belief, task), [0.5, 0.5], rtol=1e-5)
+    one = HybridStrategy(PARAMS, command_history=1, command_smoothing=0.1, vertical_priority=False)
+    np.testing.assert_array_equal(policy.command(jnp.array([0.5, 0.5]), belief, TRACKING),
+                                  one.command(jnp.array([0.5, 0.5]), belief, TRACKING))
 
 
 @pytest.mark.parametrize("bad, message", [
@@ -46,6 +61,9 @@ def test_the_smoothed_command_moves_its_share_of_the_way_and_the_stored_action_f
     (dict(command_history=1, command_smoothing=-0.1), "command_smoothing must be >= 0"),
     (dict(command_history=1, command_smoothing=float("nan")), "command_smoothing must be >= 0 and finite"),
     (dict(centring_gain=float("inf")), "centring_gain must be >= 0 and finite"),
+    (dict(landing_smoothing=0.3), "landing_smoothing .* needs command_history >= 1"),
+    (dict(command_history=1, landing_smoothing=0.0), "landing_smoothing must be positive and finite"),
+    (dict(command_history=1, landing_smoothing=float("nan")), "landing_smoothing must be positive and finite"),
 ])
 def test_bad_history_settings_are_one_clear_error(bad, message):
     with pytest.raises(ValueError, match=message) as error:

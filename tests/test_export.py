@@ -125,6 +125,21 @@ def test_the_holding_vertical_is_exported_whole(tmp_path):
     assert_hosts_fly(tmp_path, recorded, 0.95)
 
 
+def test_the_landing_low_pass_is_exported_whole(tmp_path):
+    """A slower low-pass in a landing than in tracking: half the UAVs track, half land; NumPy and C fly the JAX
+    controller's commands, whose landings the slower low-pass changes and whose tracking it leaves bit for bit."""
+    smoothed = dict(BOUNDED, policy=dict(BOUNDED["policy"], landing_smoothing=0.3))
+    saved = export_random_actor(tmp_path, "kalman", "hold", smoothed)
+    recorded = synthetic_readings()
+    recorded["tasks"][::2] = numpy_controller.TRACKING
+    recorded["command"] = replay_jax(saved, recorded)
+    plain = replay_jax(export_random_actor(tmp_path / "plain", "kalman", "hold", BOUNDED), recorded)
+    tracking = recorded["tasks"] == numpy_controller.TRACKING
+    np.testing.assert_array_equal(recorded["command"][:, tracking], plain[:, tracking])
+    assert np.abs(recorded["command"][:, ~tracking, :2] - plain[:, ~tracking, :2]).max() > 0.5
+    assert_hosts_fly(tmp_path, recorded, 0.95)
+
+
 def export_random_actor(folder: Path, filter_: str, vertical: str, extras: dict):
     """The pretrained policy's settings with this perception, vertical and `extras`, and a random actor of the
     right shape, exported into `folder`; its JAX controller."""
@@ -136,6 +151,7 @@ def export_random_actor(folder: Path, filter_: str, vertical: str, extras: dict)
     settings["kalman"].update(extras.get("kalman", {}))
     strategy = HybridStrategy(EnvParams(), **extras.get("policy", {}))  # the gain as export.py writes it
     settings["constants"].update(smoothing_gain=float(np.float32(strategy.smoothing_gain)),
+                                 landing_smoothing_gain=float(np.float32(strategy.landing_smoothing_gain)),
                                  camera=export.CAMERA_CONSTANTS)
     settings["actor"].update(input_size=inputs, output_size=outputs)
     params = Actor(hidden=16, action_size=outputs).init(jax.random.key(3), jnp.zeros(inputs))["params"]
@@ -201,13 +217,13 @@ def test_the_shipped_policy_lands_on_any_machine_what_its_tables_say():
 @pytest.mark.slow
 def test_the_shipped_vehicle_policy_lands_the_attitude_plant_as_its_model_card_says():
     """pretrained/ddpg-vehicles's weakest cell on our attitude plant with a one-step delay (1000 episodes,
-    circular, sigma 2, window on) reads what its model card measured on an Intel Xeon."""
+    circular, sigma 2, window on) reads what its model card measured on an AMD EPYC."""
     evaluator = vehicle_evaluator("attitude, 1-step delay", {"policy": export.exported_policy(VEHICLES_PRETRAINED)
                                                              .controller}, EnvParams(), 1000)
     metrics, _ = evaluator.run("policy", Condition("landing", 2.0, WINDOW))
     summary = landing_summary(evaluator.per_trajectory(metrics)["circular"])
     rates = tuple(round(summary[k], 1) for k in ("success_rate", "crash_rate", "timeout_rate"))
-    assert rates == (96.3, 0.0, 3.7), summary
+    assert rates == (95.8, 0.0, 4.2), summary
 
 
 def test_the_cameras_strategy_is_exported_whole():

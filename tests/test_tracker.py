@@ -26,7 +26,7 @@ def test_the_tracker_flies_under_the_actor_and_the_buffer_stores_the_actors_acti
     belief = belief.replace(mean=mean)
     command = policy.command(jnp.array([0.1, -0.2]), belief, jnp.int32(0))
     np.testing.assert_allclose(command[:2], [1.0 + 2.0 + 1.5 * 0.4, -2.0 + 1.0 - 1.5 * 0.3], rtol=1e-6)
-    np.testing.assert_allclose(policy.executed_action(command, belief), [0.1, -0.2], atol=1e-6)
+    np.testing.assert_allclose(policy.executed_action(command, belief, jnp.int32(0)), [0.1, -0.2], atol=1e-6)
     alone = HybridStrategy(EnvParams(action_dims=3), centring_gain=1.5, vertical_priority=False)
     np.testing.assert_allclose(alone.command(jnp.array([0.1, -0.2]), belief, jnp.int32(0))[:2],
                                [1.0 + 1.5 * 0.4, -2.0 - 1.5 * 0.3], rtol=1e-6)
@@ -43,7 +43,7 @@ def test_the_centring_terms_speed_is_bounded_and_the_buffer_still_stores_the_act
     belief = belief.replace(mean=mean)
     command = policy.command(jnp.array([0.1, -0.2]), belief, jnp.int32(0))
     np.testing.assert_allclose(command[:2], [1.0 + 2.0 + 2.4, -2.0 + 1.0 - 1.8], rtol=1e-6)
-    np.testing.assert_allclose(policy.executed_action(command, belief), [0.1, -0.2], atol=1e-6)
+    np.testing.assert_allclose(policy.executed_action(command, belief, jnp.int32(0)), [0.1, -0.2], atol=1e-6)
     near = belief.replace(mean=mean.at[6:8].set(jnp.array([0.4, -0.3])))  # 0.75 m/s: inside the bound, as before
     np.testing.assert_allclose(policy.command(jnp.zeros(2), near, jnp.int32(0))[:2], [2.0 + 0.6, 1.0 - 0.45],
                                rtol=1e-6)
@@ -94,3 +94,6 @@ def test_a_negative_action_penalty_or_centring_limit_is_one_line():
     for name in ("action_penalty", "command_smoothing", "centring_gain"):  # a comparison alone let these through
         with pytest.raises(ValueError, match=f"{name} must be >= 0 and finite"):
             DDPGConfig(**{name: float("inf" if name != "command_smoothing" else "nan")}).validate()
+    for bad in (dict(landing_smoothing=0.3), dict(command_history=1, landing_smoothing=float("inf"))):
+        with pytest.raises(ValueError, match="landing_smoothing must be positive and finite"):
+            DDPGConfig(**bad).validate()

@@ -33,7 +33,7 @@ from uavland_jax.control.base import Controller
 from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step, push_estimate
 from uavland_jax.env.dynamics import lag_gain, norm_bounded
 from uavland_jax.env.landing_rules import COMMIT_GAIN, camera_commit, camera_vz, climb_back_vz, holding_vz, landing_vz
-from uavland_jax.env.params import TRACKING, EnvParams
+from uavland_jax.env.params import LANDING, TRACKING, EnvParams
 from uavland_jax.env.sensors import OBS_SIZE
 from uavland_jax.env.uav_landing import UAVLanding, observed_height_dist
 
@@ -42,8 +42,9 @@ VERTICALS = ("rules", "fixed", "actor", "camera", "hold")
 FIXED_DESCENT = 1.0  # m/s, the "fixed" vertical's descent while aligned (within land_dist)
 # The camera's strategy for an actor trained without one (docs/sensing.md): Table 2's camera form and a centring
 # gain of 4/s under the actor (measured over 0, 2, 4, 6 and 8: an actor trained on Eq. 3 trails the platform by
-# up to land_dist, which the camera's view does not forgive), with camera_strategy's filter.
-CAMERA_STRATEGY = dict(vertical="camera", centring_gain=4.0)
+# up to land_dist, which the camera's view does not forgive), with camera_strategy's filter; a landing's commands as
+# quick as tracking's (a gentler landing loses a view that narrows near the ground: docs/sensing.md).
+CAMERA_STRATEGY = dict(vertical="camera", centring_gain=4.0, landing_smoothing=None)
 INPUT_SCALE = 5.0  # m and m/s: typical relative distances and speeds, to keep network inputs near 1
 
 
@@ -79,6 +80,10 @@ class HybridStrategy:
     # s: the horizontal command follows the actor's through a first-order low-pass of this time
     # constant (0: off), so that a vehicle is not asked to jump; it needs command_history >= 1.
     command_smoothing: float = 0.0
+    # s: the low-pass's time constant in a landing instead (None: command_smoothing's). Near the ground a slow
+    # vehicle asked to jump tilts past what its thrust holds, sinks and touches down beside the pad (a flight
+    # stack's land mode is gentler than its cruise too); at altitude a tracker needs the quicker command.
+    landing_smoothing: float | None = None
     # 1/s: the horizontal command gains this times the estimated offset to the platform, a proportional
     # loop under the actor (0: off). An actor trained on Eq. 3, paid alike anywhere within land_dist,
     # trails the platform by up to that, which a camera's view, narrowing near the ground, does not forgive.
@@ -96,6 +101,10 @@ class HybridStrategy:
         if not nonnegative(self.command_smoothing) or (self.command_smoothing > 0 and self.command_history < 1):
             raise ValueError("command_smoothing must be >= 0 and finite and needs command_history >= 1 (the actor must "
                              f"see the command it smooths), got {self.command_smoothing} with {self.command_history}")
+        if self.landing_smoothing is not None and not (0 < self.landing_smoothing < float("inf")
+                                                       and self.command_history >= 1):
+            raise ValueError("landing_smoothing must be positive and finite (or None) and needs command_history >= 1, "
+                             f"got {self.landing_smoothing} with {self.command_history}")
         if self.filter not in FILTERS:
             raise ValueError(f"filter must be one of {FILTERS}, got {self.filter!r}")
         if self.vertical not in VERTICALS:
@@ -160,13 +169,32 @@ class HybridStrategy:
     @property
     def smoothing_gain(self) -> float:
         """The share of the step from the last horizontal command to the actor's that one step takes."""
-        return 1.0 if self.command_smoothing == 0 else float(1.0 - np.exp(-self.params.dt / self.command_smoothing))
+        return self._gain(self.command_smoothing)
+
+    @property
+    def landing_smoothing_gain(self) -> float:
+        """smoothing_gain in a landing."""
+        return self.smoothing_gain if self.landing_smoothing is None else self._gain(self.landing_smoothing)
+
+    @property
+    def smooths(self) -> bool:
+        """Whether the horizontal command is low-passed, in either task."""
+        return self.command_smoothing > 0 or self.landing_smoothing is not None
+
+    def _gain(self, time_constant: float) -> float:
+        return 1.0 if time_constant == 0 else float(1.0 - np.exp(-self.params.dt / time_constant))
+
+    def _smoothing_gain_of(self, task):
+        """The low-pass's gain in the task `task` (params.TASKS's index)."""
+        if self.landing_smoothing is None:
+            return self.smoothing_gain
+        return jnp.where(task == LANDING, jnp.float32(self.landing_smoothing_gain), jnp.float32(self.smoothing_gain))
 
     def command(self, action, belief, task) -> jax.Array:
         """Velocity command (m/s, our frame): actor's (vx, vy) in [-1, 1], vz from `vertical`,
         or 0 in a tracking episode (`task`: params.TASKS's index; altitude held)."""
         p = self.params
-        last = self._recalled(belief).commands[0] if self.command_smoothing else None
+        last = self._recalled(belief).commands[0] if self.smooths else None
         unseen = belief.unseen if self.vertical == "camera" else None
         belief = self.estimate(belief)
         action = jnp.clip(jnp.nan_to_num(action), -1.0, 1.0)
@@ -190,7 +218,7 @@ class HybridStrategy:
         if self.kalman.disturbance_std is not None and self.filter == "kalman":
             vxy = vxy - push_estimate(belief) / lag_gain(p)  # cancels the estimated push (kalman.py)
         if last is not None:
-            vxy = last + self.smoothing_gain * (vxy - last)
+            vxy = last + self._smoothing_gain_of(task) * (vxy - last)
         if self.vertical_priority:
             vxy = self._leave_room_for_vz(vxy, vz, belief.mean[3:6])
         return jnp.concatenate([vxy, vz[None]])
@@ -214,15 +242,15 @@ class HybridStrategy:
         accel_xy = norm_bounded(gain * (vxy - velocity[:2]), room)
         return velocity[:2] + accel_xy / gain
 
-    def executed_action(self, command, belief) -> jax.Array:
-        """The actor's action in [-1, 1] that `command` flies from `belief` (what the replay buffer
-        stores; with smoothing, the action whose smoothed step is `command`; with a centring gain, less
-        its term)."""
+    def executed_action(self, command, belief, task) -> jax.Array:
+        """The actor's action in [-1, 1] that `command` flies from `belief` in the task `task` (what the
+        replay buffer stores; with smoothing, the action whose smoothed step is `command`; with a centring
+        gain, less its term)."""
         p = self.params
         vxy = command[:2]
-        if self.command_smoothing:
+        if self.smooths:
             last = self._recalled(belief).commands[0]
-            vxy = last + (vxy - last) / self.smoothing_gain
+            vxy = last + (vxy - last) / self._smoothing_gain_of(task)
         if self.centring_gain or self.feedforward:
             vxy = vxy - self.tracker(self.estimate(belief).mean)
         action = vxy / p.uav_vxy_max

@@ -95,6 +95,7 @@ def c_files(controller: NumpyController) -> dict[str, str]:
         commit_seen_steps=c.commit_seen_steps, commit_gain=c_float(c.commit_gain),
         has_platform_top=int(k["platform_top"] is not None), platform_top=c_float(k["platform_top"] or 0.0),
         known_start=int(k["known_start"]), history=c.history, smoothing_gain=c_float(c.smoothing_gain),
+        landing_smoothing_gain=c_float(c.landing_smoothing_gain),
         estimates_disturbance=int(c.estimates_disturbance), accelerometer=int(c.accelerometer),
         accel_var=c_float(c.accel_var if c.accelerometer else 0.0), reading_size=c.reading_size,
         disturbance_size=4 if c.accelerometer else 2,

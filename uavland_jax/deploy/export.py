@@ -77,6 +77,7 @@ def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, 
         "source": dict(source, package_version=uavland_jax.__version__),
         "policy": dict(filter=hybrid.filter, vertical=hybrid.vertical, vertical_priority=hybrid.vertical_priority,
                        command_history=hybrid.command_history, command_smoothing=hybrid.command_smoothing,
+                       landing_smoothing=hybrid.landing_smoothing,
                        centring_gain=hybrid.centring_gain, centring_limit=hybrid.centring_limit,
                        feedforward=hybrid.feedforward),
         "env": {name: _plain(getattr(p, name)) for name in ENV_FIELDS},
@@ -84,19 +85,22 @@ def controller_files(saved: SavedPolicy, source: dict) -> tuple[dict, dict[str, 
         # float32 values as the JAX code computes them, so that NumPy and C use the same bits.
         "constants": dict(lag_gain=float(jnp.float32(lag_gain(p))), lag_keep=float(jnp.exp(jnp.float32(-p.dt / p.tau))),
                           input_scale=INPUT_SCALE, fixed_descent=FIXED_DESCENT,
-                          smoothing_gain=float(np.float32(hybrid.smoothing_gain)), camera=CAMERA_CONSTANTS),
+                          smoothing_gain=float(np.float32(hybrid.smoothing_gain)),
+                          landing_smoothing_gain=float(np.float32(hybrid.landing_smoothing_gain)),
+                          camera=CAMERA_CONSTANTS),
         "actor": dict(input_size=hybrid.actor_input_size, hidden=int(weights["fc1_bias"].shape[0]),
                       output_size=hybrid.action_size, layers=layers),
     }
     return settings, weights
 
 
-def current_settings(files: dict[str, str | bytes], accelerometer: bool = False,
-                     camera: bool = False) -> dict[str, str | bytes]:
+def current_settings(files: dict[str, str | bytes], accelerometer: bool = False, camera: bool = False,
+                     landing_smoothing: float | None = None) -> dict[str, str | bytes]:
     """An exported controller's files with its settings in today's format version (the fields an older
     version lacks at the defaults it flew with); with `accelerometer`, its filter measuring the
     disturbance with one (control/kalman.py's with_accelerometer): the controller then reads 15 values;
-    with `camera`, the camera's strategy (control/hybrid.py's CAMERA_STRATEGY)."""
+    with `camera`, the camera's strategy (control/hybrid.py's CAMERA_STRATEGY); with `landing_smoothing`
+    (s), its command's low-pass in a landing (HybridStrategy.landing_smoothing)."""
     settings = json.loads(files[fmt.SETTINGS_FILE])
     for asked, flag in ((accelerometer, "--accelerometer"), (camera, "--camera")):
         if asked and settings["policy"]["filter"] != "kalman":
@@ -105,11 +109,15 @@ def current_settings(files: dict[str, str | bytes], accelerometer: bool = False,
         raise ExportError("--camera flies Table 2's camera form: this policy's actor flies its vertical")
     kalman = KalmanConfig(**settings["kalman"])
     kalman = with_accelerometer(kalman) if accelerometer else kalman
-    policy = dict(dict(centring_gain=0.0, centring_limit=0.0, feedforward=False),
+    policy = dict(dict(centring_gain=0.0, centring_limit=0.0, feedforward=False, landing_smoothing=None),
                   **settings["policy"])  # fields an older file lacks
     if camera:
         kalman, policy = camera_strategy(kalman), dict(policy, **CAMERA_STRATEGY)
-    constants = dict(settings["constants"], camera=CAMERA_CONSTANTS)
+    if landing_smoothing is not None:
+        policy["landing_smoothing"] = landing_smoothing
+    hybrid = HybridStrategy(EnvParams(**settings["env"]), **policy, kalman=kalman)  # ValueError if it cannot fly
+    constants = dict(settings["constants"], camera=CAMERA_CONSTANTS,
+                     landing_smoothing_gain=float(np.float32(hybrid.landing_smoothing_gain)))
     settings = dict(settings, format_version=fmt.FORMAT_VERSION, kalman=exported_kalman(kalman), policy=policy,
                     constants=constants)
     return dict(files, **{fmt.SETTINGS_FILE: json.dumps(settings, indent=1) + "\n"})

@@ -37,14 +37,15 @@ from typing import NamedTuple
 import numpy as np
 
 FORMAT = "uavland_jax controller"
-FORMAT_VERSION = 7  # 2: a known deck height is held exactly; 3: command history and smoothing, the
+FORMAT_VERSION = 8  # 2: a known deck height is held exactly; 3: command history and smoothing, the
 # deck's noise channels, the disturbance estimate (a version-2 file has none of them, and reads as before);
 # 4: the accelerometer (15 readings; a version-3 file has none, and reads as before); 5: the camera's
 # strategy (holds judged per source, the relative filter, the camera's vertical, the centring gain; a
 # version-4 file has none of them, and reads as before); 6: the tracker's feedforward under the actor (a
 # version-5 file has none, and reads as before); 7: the "hold" vertical and the centring term's limit (a
-# version-6 file has neither, and reads as before)
-READABLE_VERSIONS = (2, 3, 4, 5, 6, 7)
+# version-6 file has neither, and reads as before); 8: the command's low-pass in a landing (a version-7 file
+# has none: its one low-pass in both tasks, as before)
+READABLE_VERSIONS = (2, 3, 4, 5, 6, 7, 8)
 VERTICALS = ("rules", "fixed", "actor", "camera", "hold")  # control/hybrid.py's
 SETTINGS_FILE, WEIGHTS_FILE, DIGEST_FILE = "controller.json", "controller.npz", "digest.json"
 LANDING, TRACKING = 0, 1  # the task, as the env's TASKS index it
@@ -267,6 +268,8 @@ class NumpyController:
         self.commit_seen_steps, self.commit_gain = int(camera["commit_seen_steps"]), F(camera["commit_gain"])
         self.min_range = F(camera["min_range"])
         self.history, self.smoothing_gain = int(self.policy["command_history"]), F(c.get("smoothing_gain", 1.0))
+        # In a landing; a file before version 8 has one low-pass for both tasks.
+        self.landing_smoothing_gain = F(c.get("landing_smoothing_gain", self.smoothing_gain))
         self.estimates_disturbance = k["disturbance_std"] is not None
         self.accelerometer = bool(k["accelerometer"])
         self.reading_size = 15 if self.accelerometer else 12  # the accelerometer's x, y, z after the 12
@@ -542,9 +545,10 @@ class NumpyController:
             vxy = np.where(commits[:, None], mean[:, 9:11] + self.commit_gain * offset, vxy)
         if self.estimates_disturbance and self.policy["filter"] == "kalman":
             vxy = vxy - disturbance / self.lag_gain  # cancels the estimated push
-        if self.history and self.smoothing_gain != 1:  # the horizontal command's low-pass
+        if self.history and (self.smoothing_gain != 1 or self.landing_smoothing_gain != 1):  # the command's low-pass
             last = commands[:, 0]
-            vxy = last + self.smoothing_gain * (vxy - last)
+            gain = np.where(task == LANDING, self.landing_smoothing_gain, self.smoothing_gain)[:, None]
+            vxy = last + gain * (vxy - last)
         if self.policy["vertical_priority"]:
             vxy = self._leave_room_for_vz(vxy, vz, mean[:, 3:6])
         return np.concatenate([vxy, vz[:, None]], 1)

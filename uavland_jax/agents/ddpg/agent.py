@@ -88,6 +88,10 @@ class DDPGConfig(RewardSettings):
     command_smoothing: float = 0.0
     """s: the horizontal command follows the actor's through a first-order low-pass of this time constant (0: off;
     needs command_history >= 1)"""
+    landing_smoothing: float | None = None
+    """s: that low-pass's time constant in a landing instead (None: command_smoothing's): gentler commands near the
+    ground, where a slow vehicle asked to jump tilts, sinks and touches down beside the pad (needs command_history
+    >= 1)"""
     smoothness: float = 0.0
     """the learning reward loses this times the squared step-to-step change of the horizontal command ((m/s)^2 a
     step; needs command_history >= 1: the critic sees the last command in the actor's input)"""
@@ -108,6 +112,10 @@ class DDPGConfig(RewardSettings):
                 " vertical 'actor'")
         for name in ("centring_gain", "centring_limit", "action_penalty", "command_smoothing"):
             require(nonnegative(getattr(self, name)), f"{name} must be >= 0 and finite, got {getattr(self, name)}")
+        require(self.landing_smoothing is None or (0 < self.landing_smoothing < float("inf")
+                                                   and self.command_history >= 1),
+                f"landing_smoothing must be positive and finite (or None) and needs command_history >= 1, got "
+                f"{self.landing_smoothing} with {self.command_history}")
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
         require(nonnegative(self.smoothness) and (self.smoothness == 0 or self.command_history >= 1),
                 f"smoothness must be >= 0 and finite and needs command_history >= 1 (the critic must see the last "
@@ -145,8 +153,8 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
     c = config
     policy = HybridStrategy(env_params, filter=c.filter, kalman=kalman, vertical_priority=c.vertical_priority,
                           vertical=c.vertical, command_history=c.command_history,
-                          command_smoothing=c.command_smoothing, centring_gain=c.centring_gain,
-                          centring_limit=c.centring_limit, feedforward=c.feedforward)
+                          command_smoothing=c.command_smoothing, landing_smoothing=c.landing_smoothing,
+                          centring_gain=c.centring_gain, centring_limit=c.centring_limit, feedforward=c.feedforward)
     actor, critic = Actor(hidden=c.hidden, action_size=policy.action_size), Critic(hidden=c.hidden)
     actor_opt, critic_opt = optax.adam(c.actor_lr), optax.adam(c.critic_lr)
     critic_size = critic_input_size(policy, c.asymmetric)
@@ -177,7 +185,7 @@ def make_agent(config: DDPGConfig, env_params: EnvParams, kalman: KalmanConfig =
             share = decaying(env_steps, 1.0, 0.0, c.explore_decay_steps)
             guided = jnp.mod(jnp.arange(action.shape[0]) * GOLDEN, 1.0) < share
             command = jnp.where(guided[:, None], jax.vmap(table2.command)(action, belief, task), command)
-        return command, jax.vmap(policy.executed_action)(command, belief)
+        return command, jax.vmap(policy.executed_action)(command, belief, task)
 
     def reward(stepped, command, belief):
         # The time limit never stops bootstrapping; a crash ends all future reward; a landing may

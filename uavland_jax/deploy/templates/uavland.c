@@ -12,6 +12,7 @@ static const int FILTER_KALMAN = $filter_kalman; /* 1: the Kalman estimate; 0: t
 static const int VERTICAL = $vertical_index; /* 0: Table 2; 1: fixed descent when aligned; 2: the actor's; 3: the camera's; 4: Table 2 holding */
 static const int VERTICAL_PRIORITY = $vertical_priority;
 static const float SMOOTHING_GAIN = $smoothing_gain; /* the horizontal command's low-pass: 1 is none */
+static const float LANDING_SMOOTHING_GAIN = $landing_smoothing_gain; /* the same in a landing */
 static const float CENTRING_GAIN = $centring_gain; /* 1/s, times the estimated offset, added to the actor's */
 static const float CENTRING_LIMIT = $centring_limit; /* m/s, the bound on that term's speed (0: none) */
 static const int FEEDFORWARD = $feedforward; /* the estimated platform velocity added too */
@@ -445,9 +446,10 @@ void uavland_step(uavland_state *s, const float reading[UAVLAND_READING_SIZE], f
         vx = vx - s->disturbance[0] / LAG_GAIN;
         vy = vy - s->disturbance[1] / LAG_GAIN;
     }
-    if (UAVLAND_HISTORY > 0 && SMOOTHING_GAIN != 1.0f) { /* the horizontal command's low-pass */
-        vx = s->commands[0][0] + SMOOTHING_GAIN * (vx - s->commands[0][0]);
-        vy = s->commands[0][1] + SMOOTHING_GAIN * (vy - s->commands[0][1]);
+    if (UAVLAND_HISTORY > 0 && (SMOOTHING_GAIN != 1.0f || LANDING_SMOOTHING_GAIN != 1.0f)) { /* the low-pass */
+        const float gain = s->task == UAVLAND_LANDING ? LANDING_SMOOTHING_GAIN : SMOOTHING_GAIN;
+        vx = s->commands[0][0] + gain * (vx - s->commands[0][0]);
+        vy = s->commands[0][1] + gain * (vy - s->commands[0][1]);
     }
     if (VERTICAL_PRIORITY) { /* leave the vertical command its share of the acceleration bound */
         float accel_z = LAG_GAIN * (vz - m[5]);
