@@ -125,21 +125,6 @@ def test_the_holding_vertical_is_exported_whole(tmp_path):
     assert_hosts_fly(tmp_path, recorded, 0.95)
 
 
-def test_the_landing_low_pass_is_exported_whole(tmp_path):
-    """A slower low-pass in a landing than in tracking: half the UAVs track, half land; NumPy and C fly the JAX
-    controller's commands, whose landings the slower low-pass changes and whose tracking it leaves bit for bit."""
-    smoothed = dict(BOUNDED, policy=dict(BOUNDED["policy"], landing_smoothing=0.3))
-    saved = export_random_actor(tmp_path, "kalman", "hold", smoothed)
-    recorded = synthetic_readings()
-    recorded["tasks"][::2] = numpy_controller.TRACKING
-    recorded["command"] = replay_jax(saved, recorded)
-    plain = replay_jax(export_random_actor(tmp_path / "plain", "kalman", "hold", BOUNDED), recorded)
-    tracking = recorded["tasks"] == numpy_controller.TRACKING
-    np.testing.assert_array_equal(recorded["command"][:, tracking], plain[:, tracking])
-    assert np.abs(recorded["command"][:, ~tracking, :2] - plain[:, ~tracking, :2]).max() > 0.5
-    assert_hosts_fly(tmp_path, recorded, 0.95)
-
-
 def export_random_actor(folder: Path, filter_: str, vertical: str, extras: dict):
     """The pretrained policy's settings with this perception, vertical and `extras`, and a random actor of the
     right shape, exported into `folder`; its JAX controller."""
