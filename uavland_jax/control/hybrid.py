@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from uavland_jax.checks import nonnegative
+from uavland_jax.checks import nonnegative, require
 from uavland_jax.control.base import Controller
 from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step, push_estimate
 from uavland_jax.env.dynamics import lag_gain, norm_bounded
@@ -63,6 +63,15 @@ class Sighting:
 
     belief: KalmanState | Recalling
     unseen: jax.Array  # int32, steps since the platform's readings last changed (0: this step)
+
+
+
+def check_landing_smoothing(landing_smoothing: float | None, command_history: int) -> None:
+    """ValueError (one line) unless a landing's low-pass of `landing_smoothing` s (None: none of its own) can fly
+    with an actor that sees its last `command_history` commands (HybridStrategy's and DDPGConfig's check)."""
+    require(landing_smoothing is None or (0 < landing_smoothing < float("inf") and command_history >= 1),
+            "landing_smoothing must be positive and finite (or None) and needs command_history >= 1, "
+            f"got {landing_smoothing} with {command_history}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,10 +110,7 @@ class HybridStrategy:
         if not nonnegative(self.command_smoothing) or (self.command_smoothing > 0 and self.command_history < 1):
             raise ValueError("command_smoothing must be >= 0 and finite and needs command_history >= 1 (the actor must "
                              f"see the command it smooths), got {self.command_smoothing} with {self.command_history}")
-        if self.landing_smoothing is not None and not (0 < self.landing_smoothing < float("inf")
-                                                       and self.command_history >= 1):
-            raise ValueError("landing_smoothing must be positive and finite (or None) and needs command_history >= 1, "
-                             f"got {self.landing_smoothing} with {self.command_history}")
+        check_landing_smoothing(self.landing_smoothing, self.command_history)
         if self.filter not in FILTERS:
             raise ValueError(f"filter must be one of {FILTERS}, got {self.filter!r}")
         if self.vertical not in VERTICALS:

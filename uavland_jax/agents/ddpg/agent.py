@@ -19,7 +19,7 @@ from uavland_jax.agents.ddpg.networks import Actor, Critic
 from uavland_jax.agents.off_policy import Agent
 from uavland_jax.agents.rewards import RewardSettings
 from uavland_jax.checks import nonnegative, require
-from uavland_jax.control.hybrid import FILTERS, VERTICALS, HybridStrategy
+from uavland_jax.control.hybrid import FILTERS, VERTICALS, HybridStrategy, check_landing_smoothing
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env.params import EnvParams
 
@@ -112,10 +112,7 @@ class DDPGConfig(RewardSettings):
                 " vertical 'actor'")
         for name in ("centring_gain", "centring_limit", "action_penalty", "command_smoothing"):
             require(nonnegative(getattr(self, name)), f"{name} must be >= 0 and finite, got {getattr(self, name)}")
-        require(self.landing_smoothing is None or (0 < self.landing_smoothing < float("inf")
-                                                   and self.command_history >= 1),
-                f"landing_smoothing must be positive and finite (or None) and needs command_history >= 1, got "
-                f"{self.landing_smoothing} with {self.command_history}")
+        check_landing_smoothing(self.landing_smoothing, self.command_history)
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
         require(nonnegative(self.smoothness) and (self.smoothness == 0 or self.command_history >= 1),
                 f"smoothness must be >= 0 and finite and needs command_history >= 1 (the critic must see the last "
