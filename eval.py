@@ -25,7 +25,7 @@ from typing import Annotated, Literal
 import jax
 import tyro
 
-from uavland_jax.checks import require_memory, require_room
+from uavland_jax.checks import nonnegative, require_memory, require_room
 from uavland_jax.cli import fail, parse
 from uavland_jax.control import pid_controller, pid_kf_controller
 from uavland_jax.deploy.c_source import CompileError
@@ -263,7 +263,7 @@ def main(argv=None) -> int:
              "or --compare RUN ...")
     if args.animate and (args.out is None or args.compare):
         fail("--animate writes into --out, beside the tables of --checkpoint, --policy-file or --controller")
-    if not 0 <= args.animate_sigma < float("inf"):
+    if not nonnegative(args.animate_sigma):
         fail(f"--animate-sigma must be a finite sensor sigma >= 0, got {args.animate_sigma}")
     for flag, asked in (("--disturbances", args.disturbances), ("--vehicles", args.vehicles),
                         ("--sensing", args.sensing)):

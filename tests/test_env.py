@@ -128,6 +128,8 @@ def test_brax_training_wrappers_run_the_env():
         (dict(dt=float("inf")), "dt must be positive and finite"),  # passed 'dt > 0'
         (dict(random2_sigma=float("inf")), "random2_sigma must be finite"),
         (dict(uav_vz_paper=(-1.0, float("inf"))), "uav_vz_paper must be finite"),
+        (dict(tau=float("inf")), "tau must be positive and finite"),  # passed 'tau > 0': a UAV that never moves
+        (dict(attitude_tau=float("inf")), "attitude_tau must be positive and finite"),
     ],
 )
 def test_invalid_parameters_fail_at_construction(kwargs, message):

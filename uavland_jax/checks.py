@@ -15,6 +15,11 @@ def nonnegative(value: float) -> bool:
     return 0 <= value < float("inf")
 
 
+def positive(value: float) -> bool:
+    """Finite and > 0."""
+    return 0 < value < float("inf")
+
+
 def first_line(error: BaseException) -> str:
     """An exception in one line: its type and the first line of its message (for an error line
     about code that is not ours: a library's, a user's module)."""

@@ -9,7 +9,7 @@ from typing import Literal
 
 import jax.numpy as jnp
 
-from uavland_jax.checks import nonnegative, require
+from uavland_jax.checks import nonnegative, positive, require
 from uavland_jax.env.params import EnvParams
 
 # The landing reward: Eq. 3, a descent reward while aligned, a landing bonus and a crash penalty.
@@ -39,7 +39,7 @@ class RewardSettings:
                 "landing_bonus and crash_penalty must be >= 0 and finite")
         require(self.descent_shaping in DESCENT_SHAPINGS,
                 f"descent_shaping must be one of {DESCENT_SHAPINGS}, got {self.descent_shaping!r}")
-        require(0 < self.reward_scale < float("inf"),
+        require(positive(self.reward_scale),
                 f"reward_scale must be positive and finite, got {self.reward_scale}")
 
     def landing_reward(self, stepped, params: EnvParams):

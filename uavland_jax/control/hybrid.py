@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from uavland_jax.checks import nonnegative, require
+from uavland_jax.checks import nonnegative, positive, require
 from uavland_jax.control.base import Controller
 from uavland_jax.control.kalman import KalmanConfig, KalmanState, kalman_init, kalman_step, push_estimate
 from uavland_jax.env.dynamics import lag_gain, norm_bounded
@@ -69,7 +69,7 @@ class Sighting:
 def check_landing_smoothing(landing_smoothing: float | None, command_history: int) -> None:
     """ValueError (one line) unless a landing's low-pass of `landing_smoothing` s (None: none of its own) can fly
     with an actor that sees its last `command_history` commands (HybridStrategy's and DDPGConfig's check)."""
-    require(landing_smoothing is None or (0 < landing_smoothing < float("inf") and command_history >= 1),
+    require(landing_smoothing is None or (positive(landing_smoothing) and command_history >= 1),
             "landing_smoothing must be positive and finite (or None) and needs command_history >= 1, "
             f"got {landing_smoothing} with {command_history}")
 

@@ -58,7 +58,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from uavland_jax.checks import nonnegative, require
+from uavland_jax.checks import nonnegative, positive, require
 from uavland_jax.env.dynamics import lag_gain, uav_step
 from uavland_jax.env.params import EnvParams
 from uavland_jax.env.sensors import ACCEL_SIZE, OBS_SIZE, noise_mask
@@ -122,11 +122,12 @@ class KalmanConfig:
     def __post_init__(self):
         for name in ("uav_vel_std", "platform_accel_std", "platform_z_accel_std"):  # process noise (0: the model exact)
             require(nonnegative(getattr(self, name)), f"{name} must be >= 0 and finite, got {getattr(self, name)}")
-        positive = ("floor_std", "noise_prior_std", "noise_prior_count", "noise_inflation", "disturbance_prior_std",
-                    "accel_noise_std") + (("disturbance_std",) if self.disturbance_std is not None else ())
-        for name in positive:
+        strictly_positive = ("floor_std", "noise_prior_std", "noise_prior_count", "noise_inflation",
+                             "disturbance_prior_std", "accel_noise_std")
+        strictly_positive += ("disturbance_std",) if self.disturbance_std is not None else ()
+        for name in strictly_positive:
             value = getattr(self, name)
-            require(0 < value < float("inf"), f"{name} must be positive and finite, got {value}")
+            require(positive(value), f"{name} must be positive and finite, got {value}")
         require(self.platform_top is None or abs(self.platform_top) < float("inf"),
                 f"platform_top must be finite or None, got {self.platform_top}")
         if self.accelerometer and self.disturbance_std is None:

@@ -11,7 +11,7 @@ import dataclasses
 import math
 from typing import Sequence
 
-from uavland_jax.checks import require
+from uavland_jax.checks import nonnegative, positive, require
 from uavland_jax.env.vehicles import DRONES, STATE_HZ
 
 PLANTS = ("point_mass", "attitude") + DRONES  # the last: crazyflow's identified drones (vehicles.py)
@@ -149,11 +149,11 @@ class EnvParams:
         for task in self.task:
             require(task in TASKS, f"task must be one of {TASKS}, got {task!r}")
         require(self.action_dims in (2, 3), f"action_dims must be 2 or 3, got {self.action_dims}")
-        require(0 < self.dt < float("inf"), f"dt must be positive and finite, got {self.dt}")
+        require(positive(self.dt), f"dt must be positive and finite, got {self.dt}")
         require(self.max_steps >= 2, f"max_steps must be at least 2, got {self.max_steps}")
-        require(self.tau > 0, f"tau must be positive, got {self.tau}")
-        require(self.accel_max > 0, f"accel_max must be positive, got {self.accel_max}")
-        require(self.uav_vxy_max > 0, f"uav_vxy_max must be positive, got {self.uav_vxy_max}")
+        require(positive(self.tau), f"tau must be positive and finite, got {self.tau}")
+        require(positive(self.accel_max), f"accel_max must be positive and finite, got {self.accel_max}")
+        require(positive(self.uav_vxy_max), f"uav_vxy_max must be positive and finite, got {self.uav_vxy_max}")
         lo, hi = self.uav_vz_paper
         require(lo < 0 < hi, f"uav_vz_paper must bracket 0 (climb < 0 < descend), got {self.uav_vz_paper}")
         require(len(self.plant) > 0, "plant must name at least one vehicle")
@@ -169,7 +169,7 @@ class EnvParams:
         # Checked whatever the plant: a mix's point-mass episodes share the drones' rate, a bad one is bad anywhere.
         require(self.dynamics_hz >= STATE_HZ and self.dynamics_hz % STATE_HZ == 0,
                 f"dynamics_hz must be a positive multiple of {STATE_HZ}, got {self.dynamics_hz}")
-        require(0 <= self.setpoint_leash < float("inf"),
+        require(nonnegative(self.setpoint_leash),
                 f"setpoint_leash must be finite and >= 0, got {self.setpoint_leash}")
         require(0 < self.crash_tilt_deg <= 180, f"crash_tilt_deg must be in (0, 180], got {self.crash_tilt_deg}")
         require(0 <= self.vehicle_spread < 1, f"vehicle_spread must be in [0, 1), got {self.vehicle_spread}")
@@ -177,7 +177,7 @@ class EnvParams:
                 f"ground_effect acts on a crazyflow drone; plant {', '.join(self.plant)} has none")
         require(self.vehicle_spread == 0 or self.crazyflow,
                 f"vehicle_spread randomises a crazyflow drone; plant {', '.join(self.plant)} has none")
-        require(self.attitude_tau > 0, f"attitude_tau must be positive, got {self.attitude_tau}")
+        require(positive(self.attitude_tau), f"attitude_tau must be positive and finite, got {self.attitude_tau}")
         require(0 < self.tilt_max_deg < 90, f"tilt_max_deg must be in (0, 90), got {self.tilt_max_deg}")
         require(self.thrust_max_g > 1, f"thrust_max_g must exceed 1 (the UAV must hover), got {self.thrust_max_g}")
         require(len(self.command_delay) > 0, "command_delay needs at least one value")
@@ -200,14 +200,14 @@ class EnvParams:
         require(self.random2_theta > 0 and self.random2_sigma >= 0, "random2_theta > 0 and random2_sigma >= 0 required")
         require(len(self.wind_speed) > 0, "wind_speed needs at least one value")
         for speed in self.wind_speed:
-            require(0 <= speed < float("inf"), f"wind_speed must be finite and >= 0, got {speed}")
-        require(0 <= self.gust_intensity < float("inf"),
+            require(nonnegative(speed), f"wind_speed must be finite and >= 0, got {speed}")
+        require(nonnegative(self.gust_intensity),
                 f"gust_intensity must be finite and >= 0, got {self.gust_intensity}")
-        require(0 < self.gust_length < float("inf"), f"gust_length must be positive, got {self.gust_length}")
-        require(0 <= self.drag_coeff < float("inf"), f"drag_coeff must be finite and >= 0, got {self.drag_coeff}")
+        require(positive(self.gust_length), f"gust_length must be positive, got {self.gust_length}")
+        require(nonnegative(self.drag_coeff), f"drag_coeff must be finite and >= 0, got {self.drag_coeff}")
         require(len(self.noise_std) > 0, "noise_std needs at least one value")
         for sigma in self.noise_std:
-            require(sigma >= 0 and sigma == sigma and sigma != float("inf"),
+            require(nonnegative(sigma),
                     f"noise_std must be finite and >= 0, got {sigma}")
         require(len(self.window_len) > 0, "window_len needs at least one value")
         for length in self.window_len:
@@ -222,17 +222,17 @@ class EnvParams:
                 f"latency_steps must be in [0, max_steps), got {self.latency_steps}")
         for name in ("own_pos_std", "own_vel_std"):
             std = getattr(self, name)
-            require(std is None or 0 <= std < float("inf"), f"{name} must be None or finite and >= 0, got {std}")
+            require(std is None or nonnegative(std), f"{name} must be None or finite and >= 0, got {std}")
         fov = self.camera_fov_deg
         require(fov is None or 0 < fov < 180, f"camera_fov_deg must be None or in (0, 180), got {fov}")
-        require(0 < self.camera_range < float("inf"), f"camera_range must be positive, got {self.camera_range}")
-        require(0 <= self.camera_angle_std < float("inf"),
+        require(positive(self.camera_range), f"camera_range must be positive, got {self.camera_range}")
+        require(nonnegative(self.camera_angle_std),
                 f"camera_angle_std must be finite and >= 0, got {self.camera_angle_std}")
         require(fov is None or self.latency_steps == 0, "a camera (camera_fov_deg) needs latency_steps = 0")
         for name in ("accel_std", "own_pos_bias_std", "accel_bias_std"):
             std = getattr(self, name)
-            require(std is None or 0 <= std < float("inf"), f"{name} must be finite and >= 0, got {std}")
-        require(0 < self.bias_tau < float("inf"), f"bias_tau must be positive and finite, got {self.bias_tau}")
+            require(std is None or nonnegative(std), f"{name} must be finite and >= 0, got {std}")
+        require(positive(self.bias_tau), f"bias_tau must be positive and finite, got {self.bias_tau}")
         require(self.accel_std is not None or self.accel_bias_std == 0,
                 "accel_bias_std needs an accelerometer (accel_std)")
         require(self.accel_std is None or self.latency_steps == 0,

@@ -13,6 +13,7 @@ far less: docs/vehicles.md).
 
 from __future__ import annotations
 
+from uavland_jax.checks import positive
 from uavland_jax.env.params import EnvParams
 
 # EnvParams fields in m, m/s or m/s^2 (m/s/sqrt(s) for random2's diffusion): the ones a scale multiplies.
@@ -28,7 +29,7 @@ CRAZYFLIE_SCALE = 0.2  # the paper's 37 x 85 m arena, 5 m/s platforms and 5 m st
 
 def scaled_params(params: EnvParams, scale: float) -> EnvParams:
     """`params` with every field of SCALED_FIELDS times `scale` (> 0)."""
-    if not 0 < scale < float("inf"):
+    if not positive(scale):
         raise ValueError(f"scale must be positive and finite, got {scale}")
 
     def times(value):

@@ -16,7 +16,7 @@ from uavland_jax.agents import registry
 from uavland_jax.agents.ddpg.agent import DDPGConfig
 from uavland_jax.agents.dqn import DQNConfig
 from uavland_jax.agents.off_policy import OffPolicyTrainer, ReplayConfig
-from uavland_jax.checks import require
+from uavland_jax.checks import positive, require
 from uavland_jax.control.kalman import NOISE_CHANNELS, KalmanConfig
 from uavland_jax.env import PAPER_TRAJECTORIES, EnvParams, UAVLanding
 from uavland_jax.env.params import PLANTS
@@ -149,14 +149,15 @@ class FilterSettings:
         return kalman if self.filter_priors else dataclasses.replace(kalman, known_start=False, platform_top=None)
 
     def validate(self) -> None:
-        require(self.noise_inflation > 0, f"--noise-inflation must be positive, got {self.noise_inflation}")
-        require(0 < self.platform_accel_std < float("inf"),
+        require(positive(self.noise_inflation),
+                f"--noise-inflation must be positive and finite, got {self.noise_inflation}")
+        require(positive(self.platform_accel_std),
                 f"--platform-accel-std must be positive, got {self.platform_accel_std}")
-        require(self.disturbance_std is None or 0 < self.disturbance_std < float("inf"),
+        require(self.disturbance_std is None or positive(self.disturbance_std),
                 f"--disturbance-std must be positive, got {self.disturbance_std}")
         require(not self.accelerometer or self.disturbance_std is not None,
                 "--accelerometer measures the filter's disturbance estimate: add --disturbance-std")
-        require(0 < self.accel_noise_std < float("inf"),
+        require(positive(self.accel_noise_std),
                 f"--accel-noise-std must be positive, got {self.accel_noise_std}")
 
 
