@@ -97,3 +97,5 @@ def test_a_negative_action_penalty_or_centring_limit_is_one_line():
     for bad in (dict(landing_smoothing=0.3), dict(command_history=1, landing_smoothing=float("inf"))):
         with pytest.raises(ValueError, match="landing_smoothing must be positive and finite"):
             DDPGConfig(**bad).validate()
+    with pytest.raises(ValueError, match="command_smoothing .* needs command_history >= 1"):  # once only when built
+        DDPGConfig(command_smoothing=0.1, command_history=0).validate()

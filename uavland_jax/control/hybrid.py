@@ -66,6 +66,14 @@ class Sighting:
 
 
 
+def check_command_smoothing(command_smoothing: float, command_history: int) -> None:
+    """ValueError (one line) unless a low-pass of `command_smoothing` s (0: off) can fly with an actor that sees its
+    last `command_history` commands (HybridStrategy's and DDPGConfig's check)."""
+    require(nonnegative(command_smoothing) and (command_smoothing == 0 or command_history >= 1),
+            "command_smoothing must be >= 0 and finite and needs command_history >= 1 (the actor must see the command "
+            f"it smooths), got {command_smoothing} with {command_history}")
+
+
 def check_landing_smoothing(landing_smoothing: float | None, command_history: int) -> None:
     """ValueError (one line) unless a landing's low-pass of `landing_smoothing` s (None: none of its own) can fly
     with an actor that sees its last `command_history` commands (HybridStrategy's and DDPGConfig's check)."""
@@ -107,9 +115,7 @@ class HybridStrategy:
     def __post_init__(self):
         if self.command_history < 0:
             raise ValueError(f"command_history must be >= 0, got {self.command_history}")
-        if not nonnegative(self.command_smoothing) or (self.command_smoothing > 0 and self.command_history < 1):
-            raise ValueError("command_smoothing must be >= 0 and finite and needs command_history >= 1 (the actor must "
-                             f"see the command it smooths), got {self.command_smoothing} with {self.command_history}")
+        check_command_smoothing(self.command_smoothing, self.command_history)
         check_landing_smoothing(self.landing_smoothing, self.command_history)
         if self.filter not in FILTERS:
             raise ValueError(f"filter must be one of {FILTERS}, got {self.filter!r}")

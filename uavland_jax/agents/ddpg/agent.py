@@ -19,7 +19,13 @@ from uavland_jax.agents.ddpg.networks import Actor, Critic
 from uavland_jax.agents.off_policy import Agent
 from uavland_jax.agents.rewards import RewardSettings
 from uavland_jax.checks import nonnegative, require
-from uavland_jax.control.hybrid import FILTERS, VERTICALS, HybridStrategy, check_landing_smoothing
+from uavland_jax.control.hybrid import (
+    FILTERS,
+    VERTICALS,
+    HybridStrategy,
+    check_command_smoothing,
+    check_landing_smoothing,
+)
 from uavland_jax.control.kalman import KalmanConfig
 from uavland_jax.env.params import EnvParams
 
@@ -110,8 +116,9 @@ class DDPGConfig(RewardSettings):
                 "target noise must be >= 0 and finite")
         require(not self.guide or self.vertical == "actor", "guide is a curriculum for the actor's vz: it needs"
                 " vertical 'actor'")
-        for name in ("centring_gain", "centring_limit", "action_penalty", "command_smoothing"):
+        for name in ("centring_gain", "centring_limit", "action_penalty"):
             require(nonnegative(getattr(self, name)), f"{name} must be >= 0 and finite, got {getattr(self, name)}")
+        check_command_smoothing(self.command_smoothing, self.command_history)
         check_landing_smoothing(self.landing_smoothing, self.command_history)
         require(self.hidden >= 1, f"hidden must be positive, got {self.hidden}")
         require(nonnegative(self.smoothness) and (self.smoothness == 0 or self.command_history >= 1),
