@@ -11,6 +11,10 @@ arena's wall or clipped its speed during the episode.
     python benchmarks/sensing.py --checkpoint runs/mine --episodes 1000
     python benchmarks/sensing.py --ablation --episodes 1000
     python benchmarks/sensing.py --ablation --policy-file pretrained/ddpg-vehicles --episodes 1000
+    python benchmarks/sensing.py --ablation --policy-file pretrained/ddpg-vehicles --vehicle hb_x500
+
+`--vehicle` flies another vehicle of eval.py --vehicles' (crazyflow's X500 with the crazyflow extra), the
+same episodes and sensors.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from uavland_jax.control.hybrid import CAMERA_STRATEGY, camera_strategy
 from uavland_jax.control.kalman import with_accelerometer
 from uavland_jax.deploy.export import exported_policy
 from uavland_jax.env import PAPER_TRAJECTORIES
+from uavland_jax.env.vehicles import DRONES
 from uavland_jax.evaluation.cells import POLICY
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.evaluation.sensing import (
@@ -36,6 +41,7 @@ from uavland_jax.evaluation.sensing import (
     sensing_controllers,
     sensing_tables,
 )
+from uavland_jax.evaluation.vehicles import SCALED, VEHICLES, require_vehicles, vehicle_params
 from uavland_jax.training import CheckpointError, load_policy
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained" / "ddpg"
@@ -87,25 +93,31 @@ def main() -> int:
     parser.add_argument("--policy-file", type=Path, default=PRETRAINED, help="an exported controller to fly")
     parser.add_argument("--episodes", type=int, default=200, help="episodes per trajectory and setting")
     parser.add_argument("--ablation", action="store_true", help="the camera's strategy built up a piece at a time")
+    parser.add_argument("--vehicle", default="point mass", choices=[v for v in VEHICLES if v not in SCALED],
+                        help="the vehicle every controller flies (default: the point mass)")
     args = parser.parse_args()
     if args.episodes < 1:
         parser.error("--episodes must be positive")
     try:
+        if VEHICLES[args.vehicle]["plant"] in DRONES:
+            require_vehicles()
         saved = load_policy(args.checkpoint) if args.checkpoint else exported_policy(args.policy_file)
     except (ValueError, CheckpointError) as error:
         raise SystemExit(f"error: {error}") from None
+    env_params = vehicle_params(args.vehicle, saved.env_params)
     start = time.perf_counter()
     if args.ablation:
         controllers, settings = strategy_ladder(saved), ABLATION_SETTINGS
     else:
         controllers, settings = sensing_controllers({POLICY: saved.controller}, {"pid": pid_controller}), LADDER
-    results = evaluate_sensing(controllers, saved.env_params, args.episodes, 0, PAPER_TRAJECTORIES, settings)
-    print(f"{args.checkpoint or args.policy_file}, {args.episodes} episodes a cell, sigma 0, window off "
+    results = evaluate_sensing(controllers, env_params, args.episodes, 0, PAPER_TRAJECTORIES, settings)
+    print(f"{args.checkpoint or args.policy_file} on the {args.vehicle}, {args.episodes} episodes a cell, sigma 0, "
+          "window off "
           f"(GPS: {GPS['own_pos_std']:g} m, {GPS['own_vel_std']:g} m/s)\n")
     for table in sensing_tables(results):
         print(table.markdown() + "\n")
     if args.ablation:
-        print(clipped_split(list(controllers.values())[-1], saved.env_params, args.episodes) + "\n")
+        print(clipped_split(list(controllers.values())[-1], env_params, args.episodes) + "\n")
     print(f"{time.perf_counter() - start:.0f} s")
     return 0
 
