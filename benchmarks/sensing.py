@@ -112,8 +112,7 @@ def main() -> int:
         controllers, settings = sensing_controllers({POLICY: saved.controller}, {"pid": pid_controller}), LADDER
     results = evaluate_sensing(controllers, env_params, args.episodes, 0, PAPER_TRAJECTORIES, settings)
     print(f"{args.checkpoint or args.policy_file} on the {args.vehicle}, {args.episodes} episodes a cell, sigma 0, "
-          "window off "
-          f"(GPS: {GPS['own_pos_std']:g} m, {GPS['own_vel_std']:g} m/s)\n")
+          f"window off (GPS: {GPS['own_pos_std']:g} m, {GPS['own_vel_std']:g} m/s)\n")
     for table in sensing_tables(results):
         print(table.markdown() + "\n")
     if args.ablation:

@@ -207,8 +207,7 @@ class EnvParams:
         require(nonnegative(self.drag_coeff), f"drag_coeff must be finite and >= 0, got {self.drag_coeff}")
         require(len(self.noise_std) > 0, "noise_std needs at least one value")
         for sigma in self.noise_std:
-            require(nonnegative(sigma),
-                    f"noise_std must be finite and >= 0, got {sigma}")
+            require(nonnegative(sigma), f"noise_std must be finite and >= 0, got {sigma}")
         require(len(self.window_len) > 0, "window_len needs at least one value")
         for length in self.window_len:
             require(
