@@ -49,6 +49,7 @@ def test_the_accelerometer_reads_the_steps_mean_acceleration():
     assert np.abs(np.diff(velocity[..., :2], axis=1)).max() > 0.01  # the command and the gusts move it
 
 
+@pytest.mark.slow  # a long rollout's statistics
 def test_the_accelerometers_noise_and_the_biases_statistics():
     """The noise's sigma (within 10 % over 28 500 readings), and each bias's stationary sigma (within
     10 %) and autocorrelation exp(-lag / tau) over 4000 episodes' draws."""
@@ -88,6 +89,7 @@ def test_the_gps_bias_moves_both_positions_with_a_camera():
     np.testing.assert_allclose(np.asarray(biased.obs[..., 6:9] - plain.obs[..., 6:9]), shift, atol=1e-5)
 
 
+@pytest.mark.slow  # long rollouts
 @pytest.mark.parametrize("sigma, offset", [(0.0, 0.0), (2.0, 0.3)])
 def test_the_filter_measures_a_steady_push_with_the_accelerometer(sigma, offset):
     """In steady 3.6 m/s wind (no gusts), 1 s in: the accelerometer's filter knows the push within

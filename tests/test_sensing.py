@@ -34,6 +34,7 @@ def test_the_range_at_its_edge():
     assert not bool(in_view(uav + jnp.array([0.0, 0.0, 0.02]), jnp.zeros(3), params))
 
 
+@pytest.mark.slow  # a long rollout's statistics
 def test_own_state_sigmas_and_the_cameras_noise_as_stated(key):
     """Over 20 000 episodes' first readings: GPS position and velocity with their own sigmas, the
     platform's relative position with camera_angle_std times the range, its velocity sqrt(2) / dt
