@@ -30,7 +30,6 @@ from uavland_jax.control.hybrid import CAMERA_STRATEGY, camera_strategy
 from uavland_jax.control.kalman import with_accelerometer
 from uavland_jax.deploy.export import exported_policy
 from uavland_jax.env import PAPER_TRAJECTORIES
-from uavland_jax.env.vehicles import DRONES
 from uavland_jax.evaluation.cells import POLICY
 from uavland_jax.evaluation.protocols import Condition, Evaluator
 from uavland_jax.evaluation.sensing import (
@@ -41,7 +40,7 @@ from uavland_jax.evaluation.sensing import (
     sensing_controllers,
     sensing_tables,
 )
-from uavland_jax.evaluation.vehicles import SCALED, VEHICLES, require_vehicles, vehicle_params
+from uavland_jax.evaluation.vehicles import SCALED, VEHICLES, vehicle_params
 from uavland_jax.training import CheckpointError, load_policy
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained" / "ddpg"
@@ -99,12 +98,10 @@ def main() -> int:
     if args.episodes < 1:
         parser.error("--episodes must be positive")
     try:
-        if VEHICLES[args.vehicle]["plant"] in DRONES:
-            require_vehicles()
         saved = load_policy(args.checkpoint) if args.checkpoint else exported_policy(args.policy_file)
+        env_params = vehicle_params(args.vehicle, saved.env_params)  # a drone without crazyflow: its one line
     except (ValueError, CheckpointError) as error:
         raise SystemExit(f"error: {error}") from None
-    env_params = vehicle_params(args.vehicle, saved.env_params)
     start = time.perf_counter()
     if args.ablation:
         controllers, settings = strategy_ladder(saved), ABLATION_SETTINGS

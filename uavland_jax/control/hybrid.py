@@ -65,7 +65,6 @@ class Sighting:
     unseen: jax.Array  # int32, steps since the platform's readings last changed (0: this step)
 
 
-
 def check_command_smoothing(command_smoothing: float, command_history: int) -> None:
     """ValueError (one line) unless a low-pass of `command_smoothing` s (0: off) can fly with an actor that sees its
     last `command_history` commands (HybridStrategy's and DDPGConfig's check)."""
