@@ -46,7 +46,8 @@ def test_train_py_as_a_user_runs_it_exits_2_with_one_line(tmp_path):
 @pytest.mark.parametrize("argv", [["--trajectory", "figure8"], ["--num-envs", "0"], ["--num-envs", "many"],
                                   ["--no-such-flag"], ["--noise-std", "-1"], ["--ddpg.guide"],
                                   ["--algo", "ddpg-3d", "--ddpg.reward-scale", "0"], ["--platform-accel-std", "0"],
-                                  ["--ddpg.vertical", "sideways"], ["--ddpg.centring-limit", "-1"]])
+                                  ["--ddpg.vertical", "sideways"], ["--ddpg.centring-limit", "-1"],
+                                  ["--camera-pad-radius", "0.8"]])
 def test_bad_flags_give_one_line_and_exit_2(argv, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_:
         train_script.main(argv + ["--run-dir", str(tmp_path / "run")])

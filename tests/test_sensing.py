@@ -27,6 +27,19 @@ def test_the_cone_at_its_edge(platform, seen):
     assert bool(in_view(jnp.array([0.0, 0.0, 5.0]), jnp.array(platform), params)) is seen
 
 
+@pytest.mark.parametrize("uav, platform, seen", [
+    ((0.0, 0.0, 5.0), (3.68, 0.0, 0.0), True),  # the cone's edge 2.887 m out, the deck's 0.8 m beyond it
+    ((0.0, 0.0, 5.0), (3.69, 0.0, 0.0), False),
+    ((0.0, 0.0, 5.0), (2.6, 2.6, 0.0), True),  # 3.68 m out diagonally
+    ((0.0, 0.0, 0.01), (0.79, 0.0, 0.0), True),  # at touchdown the cone is a point, the deck reaches 0.8 m
+    ((0.0, 0.0, 0.01), (0.81, 0.0, 0.0), False),
+    ((0.0, 0.0, 5.0), (0.5, 0.0, 5.0), False),  # level with the UAV: nothing below it to see
+])
+def test_the_deck_seen_by_its_extent_at_its_edge(uav, platform, seen):
+    params = EnvParams(**CAMERA, camera_pad_radius=0.8)
+    assert bool(in_view(jnp.array(uav), jnp.array(platform), params)) is seen
+
+
 def test_the_range_at_its_edge():
     params = EnvParams(**CAMERA)
     uav = jnp.array([0.0, 0.0, 7.99])
@@ -98,6 +111,9 @@ def test_the_papers_sensor_is_the_default():
     (dict(camera_fov_deg=180.0), "camera_fov_deg must be None or in"),
     (dict(camera_range=0.0), "camera_range must be positive"),
     (dict(camera_angle_std=float("inf")), "camera_angle_std must be finite"),
+    (dict(camera_fov_deg=60.0, camera_pad_radius=-0.1), "camera_pad_radius must be finite and >= 0"),
+    (dict(camera_fov_deg=60.0, camera_pad_radius=float("inf")), "camera_pad_radius must be finite and >= 0"),
+    (dict(camera_pad_radius=0.8), "camera_pad_radius needs a camera"),
     (dict(camera_fov_deg=60.0, latency_steps=2), "needs latency_steps = 0"),
 ])
 def test_bad_sensor_settings_say_what_is_wrong(bad, message):

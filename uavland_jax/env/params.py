@@ -110,9 +110,12 @@ class EnvParams:
     # The platform through a downward camera that a gimbal holds level: seen inside a cone of full
     # angle camera_fov_deg below the UAV and within camera_range, relative to the UAV's own reading,
     # with noise that grows with range (camera_angle_std: pixel error over focal length); out of
-    # view, the platform's values are held. None: no camera (the paper's model).
+    # view, the platform's values are held. None: no camera (the paper's model). camera_pad_radius: the
+    # platform is seen while any point of its deck within this radius of its centre is in the cone (a
+    # marker board over the deck, whose pose comes from any marker seen); 0, its centre alone.
     camera_fov_deg: float | None = None  # degrees, the cone's full angle
     camera_range: float = 30.0  # m, the farthest detection
+    camera_pad_radius: float = 0.0  # m
     camera_angle_std: float = 0.003  # rad: 1 px at a 320 px focal length (640 px across 90 degrees)
     # An accelerometer (IMU): the UAV's mean acceleration over each step (its delta-velocity over dt,
     # gravity removed, world frame) with noise of this sigma per axis; the observation gains its three
@@ -225,6 +228,9 @@ class EnvParams:
         fov = self.camera_fov_deg
         require(fov is None or 0 < fov < 180, f"camera_fov_deg must be None or in (0, 180), got {fov}")
         require(positive(self.camera_range), f"camera_range must be positive, got {self.camera_range}")
+        require(nonnegative(self.camera_pad_radius),
+                f"camera_pad_radius must be finite and >= 0, got {self.camera_pad_radius}")
+        require(fov is not None or self.camera_pad_radius == 0, "camera_pad_radius needs a camera (camera_fov_deg)")
         require(nonnegative(self.camera_angle_std),
                 f"camera_angle_std must be finite and >= 0, got {self.camera_angle_std}")
         require(fov is None or self.latency_steps == 0, "a camera (camera_fov_deg) needs latency_steps = 0")

@@ -6,9 +6,10 @@ The paper's model adds one sigma to all 12 values. Per source (EnvParams.per_sou
 UAV's own position and velocity read with sigmas of their own (GPS), and the platform is seen by a
 downward camera: its position relative to the UAV, with noise that grows with range, is added to
 the UAV's own reading (as a flight stack places a detection in its world frame), and outside the
-camera's cone or range the platform's six values are held while the UAV's keep coming. An
-accelerometer (EnvParams.accel_std) adds three values, never held: the UAV's mean acceleration over
-the step. GPS position and accelerometer biases wander slowly (first-order Gauss-Markov)."""
+camera's cone (its centre, or its deck's marker board: camera_pad_radius) or range the platform's six
+values are held while the UAV's keep coming. An accelerometer (EnvParams.accel_std) adds three
+values, never held: the UAV's mean acceleration over the step. GPS position and accelerometer
+biases wander slowly (first-order Gauss-Markov)."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -60,12 +61,13 @@ def window_start(u, window_len, task, params: EnvParams):
 
 
 def in_view(uav_pos, plat_pos, params: EnvParams):
-    """Whether the platform's centre is inside the camera's cone (full angle camera_fov_deg about
-    the vertical below the UAV: a gimbal holds the camera level) and within camera_range."""
+    """Whether the platform is inside the camera's cone (full angle camera_fov_deg about the vertical
+    below the UAV: a gimbal holds the camera level), its centre or a point of its deck within
+    camera_pad_radius of it, and its centre within camera_range."""
     rel = plat_pos - uav_pos
     below = -rel[..., 2]
     cone = below * np.tan(np.deg2rad(params.camera_fov_deg / 2))
-    return (below > 0) & (jnp.linalg.norm(rel[..., :2], axis=-1) <= cone) & \
+    return (below > 0) & (jnp.linalg.norm(rel[..., :2], axis=-1) <= cone + params.camera_pad_radius) & \
         (jnp.linalg.norm(rel, axis=-1) <= params.camera_range)
 
 

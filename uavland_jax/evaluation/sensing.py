@@ -1,8 +1,9 @@
 """Landing and tracking under the sensors per source (eval.py --sensing; docs/sensing.md): around a
 nominal suite (GPS 1 m and 0.1 m/s, a 60-degree camera with 1 px of error), one setting changed at
-a time: a 90-degree camera, a worse GPS, more pixel noise, 4 m/s wind with gusts; the paper's
-sensor beside, for scale. The tables' sigma no longer reaches a source with a sensor of its own,
-so every cell is at sigma 0, window off: what is left is the sensors'.
+a time: a 90-degree camera, the platform seen by a marker board over its deck (land_dist's 0.8 m)
+where the nominal camera needs its centre, a worse GPS, more pixel noise, 4 m/s wind with gusts;
+the paper's sensor beside, for scale. The tables' sigma no longer reaches a source with a sensor of
+its own, so every cell is at sigma 0, window off: what is left is the sensors'.
 
 Every controller flies as it is (a policy with the filter it was trained with); the filtered PID
 judges each source's hold apart, as a filter built for this sensor suite would. results.json:
@@ -40,6 +41,7 @@ SETTINGS = {  # label -> (EnvParams fields, wind speed m/s)
     "the paper's sensor": (PAPER, 0.0),
     "nominal": (NOMINAL, 0.0),
     "camera 90 deg": (NOMINAL | dict(camera_fov_deg=90.0), 0.0),
+    "deck marker 0.8 m": (NOMINAL | dict(camera_pad_radius=0.8), 0.0),
     "GPS 2.5 m, 0.3 m/s": (NOMINAL | dict(own_pos_std=2.5, own_vel_std=0.3), 0.0),
     "pixel error 0.01 rad": (NOMINAL | dict(camera_angle_std=0.01), 0.0),
     "wind 4 m/s": (NOMINAL, 4.0),

@@ -80,6 +80,9 @@ class EnvMix:
     """the camera's farthest detection (m)"""
     camera_angle_std: float = EnvParams.camera_angle_std
     """the camera's detection error over its focal length (rad): its noise is this times the range"""
+    camera_pad_radius: float = EnvParams.camera_pad_radius
+    """the camera sees the platform while any point of its deck within this radius (m) of its centre is in view (a
+    marker board over the deck); 0: its centre alone"""
     accel_std: float | None = None
     """an accelerometer: the observation gains the UAV's mean acceleration over each step with this sigma (m/s^2 per
     axis; docs/sensing.md); None: none"""
@@ -106,7 +109,8 @@ class EnvMix:
                          dynamics_hz=self.dynamics_hz,
                          own_pos_std=self.own_pos_std, own_vel_std=self.own_vel_std,
                          camera_fov_deg=self.camera_fov_deg, camera_range=self.camera_range,
-                         camera_angle_std=self.camera_angle_std, accel_std=self.accel_std,
+                         camera_angle_std=self.camera_angle_std, camera_pad_radius=self.camera_pad_radius,
+                         accel_std=self.accel_std,
                          accel_bias_std=self.accel_bias_std, own_pos_bias_std=self.own_pos_bias_std,
                          bias_tau=self.bias_tau)
 
