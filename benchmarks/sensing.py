@@ -12,9 +12,11 @@ arena's wall or clipped its speed during the episode.
     python benchmarks/sensing.py --ablation --episodes 1000
     python benchmarks/sensing.py --ablation --policy-file pretrained/ddpg-vehicles --episodes 1000
     python benchmarks/sensing.py --ablation --policy-file pretrained/ddpg-vehicles --vehicle hb_x500
+    python benchmarks/sensing.py --ablation --camera-pad-radius 0.8 --episodes 1000
 
 `--vehicle` flies another vehicle of eval.py --vehicles' (crazyflow's X500 with the crazyflow extra), the
-same episodes and sensors.
+same episodes and sensors; `--camera-pad-radius` has every camera see the platform by a marker board over
+its deck (EnvParams.camera_pad_radius) instead of its centre alone.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import sys
 import time
 from pathlib import Path
 
+from uavland_jax.checks import nonnegative
 from uavland_jax.control import pid_controller
 from uavland_jax.control.hybrid import CAMERA_STRATEGY, camera_strategy
 from uavland_jax.control.kalman import with_accelerometer
@@ -71,10 +74,18 @@ def strategy_ladder(saved) -> dict:
             "+ the centring gain: the camera's strategy": saved.flown_with(kalman=relative, **CAMERA_STRATEGY)}
 
 
-def clipped_split(make, env_params, episodes: int) -> str:
-    """The controller `make`'s landings on the nominal suite in calm air, split by whether the env changed
-    the platform's motion (turned it at the arena's wall, or clipped its speed to platform_v_max)."""
-    evaluator = Evaluator({"camera": make}, episodes, 0, env_params=env_params.replace(**NOMINAL))
+def with_board(settings: dict, radius: float) -> dict:
+    """`settings` (label -> (EnvParams fields, wind speed)) with every camera seeing the deck's board of `radius` m."""
+    board = lambda fields: fields | dict(camera_pad_radius=radius) if fields.get("camera_fov_deg") else fields  # noqa: E731
+    return {label: (board(fields), wind) for label, (fields, wind) in settings.items()}
+
+
+def clipped_split(make, env_params, episodes: int, radius: float = 0.0) -> str:
+    """The controller `make`'s landings on the nominal suite (every camera seeing a board of `radius` m) in calm
+    air, split by whether the env changed the platform's motion (turned it at the arena's wall, or clipped its
+    speed to platform_v_max)."""
+    nominal = with_board({"nominal": (NOMINAL, 0.0)}, radius)["nominal"][0]
+    evaluator = Evaluator({"camera": make}, episodes, 0, env_params=env_params.replace(**nominal))
     metrics, _ = evaluator.run("camera", Condition("landing", 0.0))
     lines = ["| trajectory | landed (%) | episodes whose platform the env turned or clipped (%) | landed among them "
              "(%) | landed among the others (%) |", "|---|---:|---:|---:|---:|"]
@@ -94,9 +105,13 @@ def main() -> int:
     parser.add_argument("--ablation", action="store_true", help="the camera's strategy built up a piece at a time")
     parser.add_argument("--vehicle", default="point mass", choices=[v for v in VEHICLES if v not in SCALED],
                         help="the vehicle every controller flies (default: the point mass)")
+    parser.add_argument("--camera-pad-radius", type=float, default=0.0,
+                        help="every camera sees the platform by a marker board of this radius over its deck (m)")
     args = parser.parse_args()
     if args.episodes < 1:
         parser.error("--episodes must be positive")
+    if not nonnegative(args.camera_pad_radius):
+        parser.error(f"--camera-pad-radius must be finite and >= 0, got {args.camera_pad_radius}")
     try:
         saved = load_policy(args.checkpoint) if args.checkpoint else exported_policy(args.policy_file)
         env_params = vehicle_params(args.vehicle, saved.env_params)  # a drone without crazyflow: its one line
@@ -107,13 +122,15 @@ def main() -> int:
         controllers, settings = strategy_ladder(saved), ABLATION_SETTINGS
     else:
         controllers, settings = sensing_controllers({POLICY: saved.controller}, {"pid": pid_controller}), LADDER
+    settings = with_board(settings, args.camera_pad_radius)
     results = evaluate_sensing(controllers, env_params, args.episodes, 0, PAPER_TRAJECTORIES, settings)
+    board = f", the deck's board {args.camera_pad_radius:g} m" if args.camera_pad_radius else ""
     print(f"{args.checkpoint or args.policy_file} on the {args.vehicle}, {args.episodes} episodes a cell, sigma 0, "
-          f"window off (GPS: {GPS['own_pos_std']:g} m, {GPS['own_vel_std']:g} m/s)\n")
+          f"window off (GPS: {GPS['own_pos_std']:g} m, {GPS['own_vel_std']:g} m/s{board})\n")
     for table in sensing_tables(results):
         print(table.markdown() + "\n")
     if args.ablation:
-        print(clipped_split(list(controllers.values())[-1], env_params, args.episodes) + "\n")
+        print(clipped_split(list(controllers.values())[-1], env_params, args.episodes, args.camera_pad_radius) + "\n")
     print(f"{time.perf_counter() - start:.0f} s")
     return 0
 

@@ -29,7 +29,7 @@ def test_every_benchmark_imports_and_parses_its_flags(path, capsys, monkeypatch)
     ("export_parity", ["--episodes", "0"]), ("export_parity", ["--wind-speed", "-3"]),
     ("filter_choices", ["--sigmas", "nan"]), ("gym_throughput", ["--steps", "0"]),
     ("vehicle_rates", ["--episodes", "0"]),  # printed a table of NaN and exited 0
-    ("sensing", ["--vehicle", "rotor"]), ("sensing", ["--episodes", "0"]),
+    ("sensing", ["--vehicle", "rotor"]), ("sensing", ["--episodes", "0"]), ("sensing", ["--camera-pad-radius", "-1"]),
 ])
 def test_a_benchmarks_bad_number_is_one_line_before_it_runs(name, flags, capsys, monkeypatch):
     """Each of these was a traceback from deep in the run (a uint32 overflow, NaN to an integer, a zero-size
