@@ -117,8 +117,8 @@ def test_the_sighting_counts_the_steps_since_the_platform_changed():
 
 @pytest.mark.parametrize("name", ["pid-kf", "hybrid"])
 def test_commands_do_not_depend_on_the_cameras_settings(name):
-    """A controller with the camera's filter and vertical built for an env whose camera, GPS and platform
-    noise differ gives bit-identical commands on the same readings."""
+    """A controller with the camera's filter and vertical built for an env whose camera (its deck's board
+    too), GPS and platform noise differ gives bit-identical commands on the same readings."""
     env = UAVLanding(SENSORS)
     state = env.reset_with(jax.random.key(3), episode(trajectory=1))
     readings = [state.obs]
@@ -138,7 +138,7 @@ def test_commands_do_not_depend_on_the_cameras_settings(name):
 
     base = commands(SENSORS)
     other = commands(SENSORS.replace(camera_fov_deg=60.0, camera_angle_std=0.003, own_pos_std=2.5,
-                                 own_vel_std=0.3, camera_range=12.0, noise_std=2.0))
+                                 own_vel_std=0.3, camera_range=12.0, camera_pad_radius=0.8, noise_std=2.0))
     np.testing.assert_array_equal(other, base)
     assert np.isfinite(base).all() and np.ptp(base, axis=0).max() > 0
 
