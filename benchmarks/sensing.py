@@ -84,8 +84,8 @@ def clipped_split(make, env_params, episodes: int, radius: float = 0.0) -> str:
     """The controller `make`'s landings on the nominal suite (every camera seeing a board of `radius` m) in calm
     air, split by whether the env changed the platform's motion (turned it at the arena's wall, or clipped its
     speed to platform_v_max)."""
-    nominal = with_board({"nominal": (NOMINAL, 0.0)}, radius)["nominal"][0]
-    evaluator = Evaluator({"camera": make}, episodes, 0, env_params=env_params.replace(**nominal))
+    nominal = env_params.replace(**NOMINAL, camera_pad_radius=radius)
+    evaluator = Evaluator({"camera": make}, episodes, 0, env_params=nominal)
     metrics, _ = evaluator.run("camera", Condition("landing", 0.0))
     lines = ["| trajectory | landed (%) | episodes whose platform the env turned or clipped (%) | landed among them "
              "(%) | landed among the others (%) |", "|---|---:|---:|---:|---:|"]
