@@ -79,6 +79,7 @@ def test_the_accelerometers_noise_and_the_biases_statistics():
     assert np.abs(carried).max() > 0.1
 
 
+@pytest.mark.slow  # a long rollout's statistics
 def test_the_gps_bias_moves_both_positions_with_a_camera():
     """The camera's fix is placed from the UAV's own reading: the GPS's bias cancels in the relative
     position that the controllers fly by."""

@@ -49,6 +49,7 @@ def relative_and_apart():
     return tracked(SENSORS, RELATIVE), tracked(SENSORS, KalmanConfig(hold_per_source=True))
 
 
+@pytest.mark.slow  # a long rollout's statistics (with the next test)
 def test_the_relative_filter_cancels_the_gps_error(relative_and_apart):
     """GPS of 1 m in both readings: the platform placed from the UAV's estimate by the camera's fix is
     known relative to the UAV to the camera's accuracy, not the GPS's (measured 0.06 against 0.28 m)."""
@@ -58,6 +59,7 @@ def test_the_relative_filter_cancels_the_gps_error(relative_and_apart):
     assert rms[0] < 0.1 < 0.2 < rms[1], rms
 
 
+@pytest.mark.slow  # the same rollouts
 def test_each_source_has_its_own_sigma_estimate(relative_and_apart):
     """Own position 1 m, own velocity 0.1 m/s, the camera's 0.01 rad and its velocity's sqrt(2) / dt times
     that, per metre of range, each within 20 % over 400 steps (the inflated design's innovations leave the

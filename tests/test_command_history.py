@@ -102,6 +102,7 @@ def noise_estimates(noise_from: str) -> dict:
     return {s: estimate[sigma == s] for s in (0.0, 2.0)}
 
 
+@pytest.mark.slow  # long rollouts' statistics
 def test_the_decks_channels_estimate_the_noise_on_a_vehicle_the_model_does_not_fit():
     """On the attitude plant with a delay, the channels the point-mass model predicts read its
     mismatch as noise; the deck's height and vertical speed (known exactly) do not."""
