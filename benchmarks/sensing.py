@@ -76,8 +76,8 @@ def strategy_ladder(saved) -> dict:
 
 def with_board(settings: dict, radius: float) -> dict:
     """`settings` (label -> (EnvParams fields, wind speed)) with every camera seeing the deck's board of `radius` m."""
-    board = lambda fields: fields | dict(camera_pad_radius=radius) if fields.get("camera_fov_deg") else fields  # noqa: E731
-    return {label: (board(fields), wind) for label, (fields, wind) in settings.items()}
+    return {label: (fields | dict(camera_pad_radius=radius) if fields.get("camera_fov_deg") else fields, wind)
+            for label, (fields, wind) in settings.items()}
 
 
 def clipped_split(make, env_params, episodes: int, radius: float = 0.0) -> str:
