@@ -13,7 +13,8 @@ lowest-highest over the paper's four trajectories, the worst trajectory's crash 
 shares, and the command change (m/s a step, over 50 episodes a trajectory). The same episodes fly
 on every vehicle (docs/vehicles.md). `--beyond` flies vehicles outside the vehicle mix runs' training
 instead (BEYOND). `--rangefinder SIGMA` gives every vehicle an accelerometer and a downward rangefinder
-and every policy's filter both (export.py --rangefinder); the paper's sigma stays on the 12 readings.
+and every policy's filter both (export.py --rangefinder); the paper's sigma stays on the 12 readings. `--seed N`
+flies other episodes (0 by default).
 """
 
 from __future__ import annotations
@@ -100,10 +101,13 @@ def main() -> int:
     parser.add_argument("--rangefinder", type=float, default=None, metavar="M",
                         help="every vehicle with an accelerometer (evaluation/sensing.py's) and a rangefinder of this "
                              "sigma (m), every policy's filter fusing both; the tracker without them")
+    parser.add_argument("--seed", type=int, default=0, help="the episodes' seed (the same episodes for every policy)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/vehicle_robust.json"))
     args = parser.parse_args()
     if args.episodes < 1 or args.drone_episodes < 1:
         parser.error("--episodes and --drone-episodes must be positive")
+    if not 0 <= args.seed < 2**31:
+        parser.error(f"--seed must be in [0, 2^31), got {args.seed}")
     if args.rangefinder is not None and not nonnegative(args.rangefinder):
         parser.error(f"--rangefinder must be finite and >= 0, got {args.rangefinder}")
     try:
@@ -131,10 +135,11 @@ def main() -> int:
     for label in chosen:
         fields = BEYOND[label] if args.beyond else VEHICLES[label]
         episodes = args.drone_episodes if fields["plant"] in vehicles.DRONES else args.episodes
+        seed, ground_effect = args.seed, args.ground_effect
         if args.beyond:
-            evaluator = Evaluator(controllers, episodes, env_params=flying(fields, sensors, args.ground_effect))
+            evaluator = Evaluator(controllers, episodes, seed, env_params=flying(fields, sensors, ground_effect))
         else:
-            evaluator = vehicle_evaluator(label, controllers, sensors, episodes, ground_effect=args.ground_effect)
+            evaluator = vehicle_evaluator(label, controllers, sensors, episodes, seed, ground_effect=ground_effect)
         for name in evaluator.controllers:
             for sigma in SIGMAS:
                 for window in WINDOWS:
@@ -154,8 +159,7 @@ def main() -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     summary = dict(machine=machine(), seconds=seconds, ground_effect=args.ground_effect, vertical=args.vertical,
                    tracker_limit=args.tracker_limit, beyond=args.beyond, landing_smoothing=args.landing_smoothing,
-                   rangefinder=args.rangefinder,
-                   rows=rows)
+                   rangefinder=args.rangefinder, seed=args.seed, rows=rows)
     args.out.write_text(json.dumps(summary, indent=1) + "\n")
     return 0
 

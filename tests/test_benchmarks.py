@@ -26,6 +26,7 @@ def test_every_benchmark_imports_and_parses_its_flags(path, capsys, monkeypatch)
 @pytest.mark.parametrize("name, flags", [
     ("vehicle_robust", ["--policy", "pretrained/ddpg", "--episodes", "0"]),
     ("vehicle_robust", ["--policy", "pretrained/ddpg", "--rangefinder", "nan"]),
+    ("vehicle_robust", ["--policy", "pretrained/ddpg", "--seed", "-1"]),
     ("vehicle_failures", ["--sigma", "nan"]), ("vehicle_failures", ["--sigma", "-1"]),
     ("export_parity", ["--episodes", "0"]), ("export_parity", ["--wind-speed", "-3"]),
     ("filter_choices", ["--sigmas", "nan"]), ("gym_throughput", ["--steps", "0"]),
