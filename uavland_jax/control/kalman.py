@@ -401,8 +401,8 @@ def correct_with_range(state: KalmanState, height, config: KalmanConfig) -> Kalm
     """The UAV's z (position, velocity) corrected by the rangefinder's height (H = [1, 0]); every step,
     since a rangefinder's reading is never held."""
     a, b, d = state.cov[2, 0], state.cov[2, 1], state.cov[2, 2]
-    innov = height - state.mean[2]
-    k_pos, k_vel = a / (a + config.range_noise_std**2), b / (a + config.range_noise_std**2)
+    innov, var = height - state.mean[2], config.range_noise_std**2
+    k_pos, k_vel = a / (a + var), b / (a + var)
     mean = state.mean.at[2].add(k_pos * innov).at[5].add(k_vel * innov)
     cov = state.cov.at[2].set(jnp.stack([(1 - k_pos) * a, (1 - k_pos) * b, d - k_vel * b]))
     return state.replace(mean=mean, cov=cov)
